@@ -1,0 +1,15 @@
+"""Reference policies for ptc-env: the paper's TBG protocols, the literature comparators, learned policies.
+
+``make_policy(name, env, **gains)`` builds any registered scripted policy; ``list_policies()`` names them.
+"""
+
+from __future__ import annotations
+
+from .policy import Policy, PolicySpec
+from .registry import POLICIES, list_policies, make_policy, register
+
+# Importing the modules registers their policies.
+from . import protocols  # noqa: E402,F401
+from . import comparators  # noqa: E402,F401
+
+__all__ = ["Policy", "PolicySpec", "POLICIES", "list_policies", "make_policy", "register"]

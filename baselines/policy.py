@@ -1,0 +1,102 @@
+"""The policy interface shared by scripted protocols and learned policies.
+
+A policy is built from the environment's *public* description (:class:`PolicySpec`: order, t_f,
+control period, observation layout, action scaling) and sees only the agents' local observations.
+Its vectorized core :meth:`Policy.act` maps a matrix of observations, one row per agent, to one
+auxiliary input per row; row i may use only row i (and the policy's own memory of agent i), which
+is what makes the protocol distributed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+
+__all__ = ["PolicySpec", "Policy"]
+
+
+@dataclass(frozen=True)
+class PolicySpec:
+    """What a policy may know about the environment: nothing that is not public or local."""
+
+    order: int
+    t_f: float
+    dt: float
+    slices: Mapping[str, slice]
+    action_bound: float
+    normalize_actions: bool
+    agents: tuple[str, ...]
+
+    @classmethod
+    def from_env(cls, env: Any) -> PolicySpec:
+        cfg = env.config
+        return cls(
+            order=cfg.order,
+            t_f=cfg.t_f,
+            dt=cfg.dt,
+            slices=dict(env.observation_layout.slices),
+            action_bound=cfg.action_bound,
+            normalize_actions=cfg.normalize_actions,
+            agents=tuple(env.possible_agents),
+        )
+
+
+class Policy:
+    """Base class: subclasses set ``name``, ``required_fields`` and implement :meth:`act`.
+
+    Call it with the observation dict to get the action dict, or use :meth:`predict` (the
+    stable-baselines3 signature) with an ``(n_agents, obs_dim)`` array.
+    """
+
+    name: ClassVar[str] = "policy"
+    required_fields: ClassVar[tuple[str, ...]] = ("e",)
+
+    def __init__(self, spec: PolicySpec | Any) -> None:
+        self.spec = spec if isinstance(spec, PolicySpec) else PolicySpec.from_env(spec)
+        missing = [f for f in self.required_fields if f not in self.spec.slices]
+        if missing:
+            raise ValueError(
+                f"policy {self.name!r} needs observation field(s) {missing}; create the env with "
+                f"observation_fields including them (it has {list(self.spec.slices)})"
+            )
+        self.n = self.spec.order
+
+    # -------------------------------------------------------------- to override
+    def reset(self, rows: np.ndarray | None = None) -> None:
+        """Forget per-agent memory (all agents, or only ``rows``) at the start of an episode."""
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """Auxiliary inputs v ``(M,)`` for local observations ``obs`` ``(M, obs_dim)``, one row per agent."""
+        raise NotImplementedError
+
+    # ---------------------------------------------------------------- helpers
+    def field(self, obs: np.ndarray, name: str) -> np.ndarray:
+        """A field of every row: ``(M, size)`` for vector fields, ``(M,)`` for scalars."""
+        sl = self.spec.slices[name]
+        return obs[:, sl] if sl.stop - sl.start > 1 else obs[:, sl.start]
+
+    def _to_action(self, v: np.ndarray) -> np.ndarray:
+        return v / self.spec.action_bound if self.spec.normalize_actions else v
+
+    # -------------------------------------------------------------- interfaces
+    def __call__(self, observations: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        agents: Sequence[str] = list(observations)
+        obs = np.stack([observations[a] for a in agents]).astype(float, copy=False)
+        v = self._to_action(self.act(obs))
+        return {a: v[i : i + 1] for i, a in enumerate(agents)}
+
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: Any = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]:
+        """stable-baselines3's signature: ``observation`` ``(n_slots, obs_dim)`` -> actions ``(n_slots, 1)``."""
+        obs = np.atleast_2d(np.asarray(observation, dtype=float))
+        if episode_start is not None and np.any(episode_start):
+            self.reset(np.flatnonzero(episode_start))
+        return self._to_action(self.act(obs))[:, None], state

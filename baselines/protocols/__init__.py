@@ -1,0 +1,1 @@
+"""The paper's TBG protocols (and the sampled-data variant, and linear consensus)."""

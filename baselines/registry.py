@@ -1,0 +1,37 @@
+"""Names of the scripted policies: ``make_policy(name, env, **gains)`` and ``list_policies()``."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+from .policy import Policy
+
+__all__ = ["register", "make_policy", "list_policies", "POLICIES"]
+
+POLICIES: dict[str, type[Policy]] = {}
+P = TypeVar("P", bound=type[Policy])
+
+
+def register(name: str) -> Callable[[P], P]:
+    """Class decorator: make a policy available under ``name``."""
+
+    def deco(cls: P) -> P:
+        if name in POLICIES:
+            raise ValueError(f"policy name {name!r} is already registered")
+        cls.name = name
+        POLICIES[name] = cls
+        return cls
+
+    return deco
+
+
+def make_policy(name: str, env: Any, **gains: Any) -> Policy:
+    """The policy ``name`` built from ``env``'s public description, with ``gains`` overriding its defaults."""
+    if name not in POLICIES:
+        raise ValueError(f"unknown policy {name!r}; choose from {list_policies()}")
+    return POLICIES[name](env, **gains)
+
+
+def list_policies() -> list[str]:
+    return list(POLICIES)

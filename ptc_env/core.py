@@ -1,0 +1,469 @@
+"""The batched simulator core: B copies of the leader-follower system stepped together in numpy.
+
+Knows nothing about PettingZoo or policies. Public arrays put the batch axis first
+(``x`` is ``(B, N, n)``); internally the batch axis is innermost, ``(N, n, B)``, so that every
+elementwise update runs over contiguous memory and the graph coupling of all environments is a
+single product ``A @ S`` with ``S`` the ``(N, (n+1) B)`` stack of states and buffered inputs.
+
+One control step of length ``dt`` holds the action and splits into ``substeps`` physics steps of
+``h = dt / substeps``, each advanced by forward Euler (the paper's scheme), classical RK4, or the
+exact zero-order-hold transition of the integrator chain. The input transformation
+u_i = (-f_i + v_i)/g_i (eq. CLtransformation) runs at the physics rate; when the plant is the
+nominal model it cancels exactly and f, g are never evaluated.
+
+Neighbours' inputs reach an agent through a buffer of ``comm_delay`` control steps (the paper's
+"inputs from the previous time instant", Remark 3): at step k agent i observes
+sum_j a_ij v_j(k - comm_delay). ``comm_delay=0`` is instantaneous communication: the loop of
+Remark 3 is solved exactly. Agent i then observes no neighbour inputs and its action a_i is the
+part of v_i it computes locally, v_i = a_i + beta_i^{-1} sum_j a_ij v_j with the same-step v_j,
+i.e. v = (L + M)^{-1} diag(beta) a; a protocol of the form v_i = beta_i^{-1}(sum_j a_ij v_j + r_i)
+runs unchanged in both settings.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from typing import Literal
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from .chain import zoh
+from .disturbances import Disturbance, NoDisturbance
+from .dynamics import AgentModels, Leader, default_leader, integrator_chain
+from .graphs import Graph
+
+__all__ = ["BatchSim", "INTEGRATORS", "ACTION_MODES"]
+
+INTEGRATORS = ("euler", "rk4", "exact")
+ACTION_MODES = ("v", "u")
+
+InitialState = Callable[[np.random.Generator], np.ndarray]
+
+
+class BatchSim:
+    """``n_envs`` independent copies of one scenario, stepped in lockstep.
+
+    Args:
+        graph: communication graph (a_ij, b_i).
+        order: n, the length of each integrator chain.
+        dt: control period (an action is held for dt).
+        substeps: physics steps per control step.
+        integrator: ``"euler" | "rk4" | "exact"``.
+        agents: nominal models used by the input transformation (default: integrator chains).
+        plant: the true models (default: the nominal ones, i.e. no mismatch).
+        disturbance: matched disturbance rho_i(t) (default none).
+        leader: leader initial state and input (default x_l = [-1, 0, ...], u_l = 0).
+        initial_state: ``(N, n)`` array, or a callable ``rng -> (N, n)`` sampled at each reset.
+        comm_delay: control steps between an input being applied and its neighbours seeing it (>= 1),
+            or 0 for instantaneous communication (the algebraic loop solved exactly).
+        action_mode: ``"v"`` (auxiliary input, default) or ``"u"`` (raw plant input u_i).
+        action_bound: actions are clipped to [-action_bound, action_bound]; ``inf`` disables.
+        n_envs: B.
+    """
+
+    def __init__(
+        self,
+        *,
+        graph: Graph,
+        order: int,
+        dt: float,
+        substeps: int = 1,
+        integrator: Literal["euler", "rk4", "exact"] = "euler",
+        agents: AgentModels | None = None,
+        plant: AgentModels | None = None,
+        disturbance: Disturbance | None = None,
+        leader: Leader | None = None,
+        initial_state: np.ndarray | InitialState | None = None,
+        comm_delay: int = 1,
+        action_mode: Literal["v", "u"] = "v",
+        action_bound: float = np.inf,
+        n_envs: int = 1,
+    ) -> None:
+        N = graph.n_followers
+        if not isinstance(order, (int, np.integer)) or order < 1:
+            raise ValueError(f"order must be an integer >= 1; got {order!r}")
+        if not (np.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be a finite number > 0; got {dt!r}")
+        if not isinstance(substeps, (int, np.integer)) or substeps < 1:
+            raise ValueError(f"substeps must be an integer >= 1; got {substeps!r}")
+        if integrator not in INTEGRATORS:
+            raise ValueError(f"integrator must be one of {INTEGRATORS}; got {integrator!r}")
+        if not isinstance(comm_delay, (int, np.integer)) or comm_delay < 0:
+            raise ValueError(f"comm_delay must be an integer >= 0 (control steps; 0 = instantaneous); got {comm_delay!r}")
+        if action_mode not in ACTION_MODES:
+            raise ValueError(f"action_mode must be one of {ACTION_MODES}; got {action_mode!r}")
+        if comm_delay == 0 and action_mode != "v":
+            raise ValueError("comm_delay=0 (the loop solved exactly) needs action_mode='v'")
+        if not (action_bound > 0):
+            raise ValueError(f"action_bound must be > 0 (inf for no clipping); got {action_bound!r}")
+        if not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
+            raise ValueError(f"n_envs must be an integer >= 1; got {n_envs!r}")
+        self.graph = graph
+        self.order = n = int(order)
+        self.n_followers = N
+        self.n_envs = B = int(n_envs)
+        self.dt = float(dt)
+        self.substeps = int(substeps)
+        self.h = self.dt / self.substeps
+        self.integrator = integrator
+        self.agents = agents if agents is not None else integrator_chain(N)
+        self.plant = plant if plant is not None else self.agents
+        for name, models in (("agents", self.agents), ("plant", self.plant)):
+            if models.n_followers != N:
+                raise ValueError(f"{name} describes {models.n_followers} followers; the graph has {N}")
+            models.check_order(n)
+        self.disturbance = disturbance if disturbance is not None else NoDisturbance()
+        self.leader = leader if leader is not None else default_leader(n)
+        if self.leader.x0.shape != (n,):
+            raise ValueError(f"leader_state must have length n = {n}; got {self.leader.x0.shape[0]}")
+        self.comm_delay = int(comm_delay)
+        self.action_mode = action_mode
+        self.action_bound = float(action_bound)
+        self._initial_state = self._check_initial_state(initial_state)
+        # The transformation cancels f, g exactly when plant == nominal: skip them on the hot path.
+        self._linear = self.action_mode == "v" and self.plant is self.agents
+        self._Phi, self._Gamma = zoh(n, self.h)
+
+        # One product gives both coupling terms of every environment. S stacks, per follower row and the
+        # leader's row N, the states (n slots) and the buffered input neighbours see (last slot);
+        # M = [[A, 0], [-(L + M_b), b]] (2N x (N+1)), so rows 0..N-1 of M S hold sum_j a_ij v_j in the
+        # input slot and rows N..2N-1 hold e^f = -((L + M_b) (x) I_n) x + (b (x) I_n) x_l (eq. eq-aux).
+        # The product always has >= 2 columns: a one-column product would switch BLAS kernels and
+        # break bit-for-bit independence of the batch size.
+        b_col = graph.leader_weights.astype(float)[:, None]
+        if graph.is_sparse:
+            A = sp.csr_array(graph.adjacency, dtype=float)
+            zero = sp.csr_array((N, 1))
+            self._M = sp.block_array([[A, zero], [-sp.csr_array(graph.pinned_laplacian), sp.csr_array(b_col)]], format="csr")
+        else:
+            A = np.asarray(graph.adjacency, dtype=float)
+            self._M = np.block([[A, np.zeros((N, 1))], [-np.asarray(graph.pinned_laplacian, dtype=float), b_col]])
+        self._beta = graph.beta.astype(float)
+        self._b = b_col
+        self._S = np.zeros((N + 1, n + 1, B))
+        self._S_flat = self._S.reshape(N + 1, (n + 1) * B)
+        self._X = self._S[:N, :n, :]
+        self._XL = self._S[N, :n, :]
+        self._MS = np.zeros((2 * N, n + 1, B))
+        self._MS_flat = self._MS.reshape(2 * N, (n + 1) * B)
+        self._E = self._MS[N:, :n, :]
+        self._nbr = self._MS[:N, n, :]
+        self._slot = self._S[:N, n, :]  # the buffered inputs the neighbours read
+        self._X_lo, self._X_hi, self._X_last = self._X[:, : n - 1], self._X[:, 1:n], self._X[:, n - 1]
+        self._leader_moves = False
+        self._E0 = np.zeros((N, n, B))
+        # The action as given (v or u, after clipping) and the auxiliary input v it amounts to. With the
+        # default v actions and a one-step buffer all three are one array: the buffer slot of S.
+        self._v_is_slot = action_mode == "v" and comm_delay == 1
+        self._U = self._slot if self._v_is_slot else np.zeros((N, B))
+        self._V = self._U if action_mode == "v" else np.zeros((N, B))
+        self._rho = np.zeros((N, B))
+        self._clipped = np.zeros((N, B), dtype=bool)
+        self._any_clipped = self._clipped_dirty = False
+        self._vbuf = np.zeros((max(self.comm_delay, 1), N, B))
+        if self.comm_delay == 0:
+            self._V = np.zeros((N, B))
+            if graph.is_sparse:
+                lu = spla.splu(sp.csc_matrix(graph.pinned_laplacian))
+                self._solve_loop = lu.solve
+            else:
+                factor = sla.lu_factor(np.asarray(graph.pinned_laplacian, dtype=float))
+                self._solve_loop = lambda rhs: sla.lu_solve(factor, rhs)
+        self._vpos = 0
+        self._k = np.zeros(B, dtype=np.int64)
+        self._t = np.zeros(B)
+        self._tmp = np.empty((N, max(n - 1, 1), B))
+        self._tmp_w = np.empty((N, B))
+        self._params = {
+            key: np.zeros((N, B)) for key in self.disturbance.sample(np.random.default_rng(0), N)
+        }
+        self._rngs = [np.random.default_rng() for _ in range(B)]
+
+    # ------------------------------------------------------------------ setup
+    def _check_initial_state(self, init: np.ndarray | InitialState | None) -> np.ndarray | InitialState:
+        N, n = self.n_followers, self.order
+        if init is None:
+            return lambda rng: rng.uniform(-2.0, 2.0, (N, n))
+        if callable(init):
+            return init
+        arr = np.asarray(init, dtype=float)
+        if arr.shape != (N, n) or not np.all(np.isfinite(arr)):
+            raise ValueError(f"initial_state must be a finite array of shape (N, n) = ({N}, {n}); got shape {arr.shape}")
+        return lambda rng: arr
+
+    def seed(self, seeds: int | Sequence[int] | None) -> None:
+        """Per-environment generators: an int s seeds environment b with s + b; a sequence gives each its own."""
+        if seeds is None or isinstance(seeds, (int, np.integer)):
+            self._rngs = [np.random.default_rng(None if seeds is None else int(seeds) + b) for b in range(self.n_envs)]
+        else:
+            seeds = list(seeds)
+            if len(seeds) != self.n_envs:
+                raise ValueError(f"seeds must have one entry per environment ({self.n_envs}); got {len(seeds)}")
+            self._rngs = [np.random.default_rng(s) for s in seeds]
+
+    def reset(self, env_ids: Sequence[int] | np.ndarray | None = None, *, seeds: Sequence[int | None] | None = None,
+              x0: np.ndarray | None = None) -> None:
+        """Start new episodes in ``env_ids`` (default all). ``seeds[i]`` reseeds env ``env_ids[i]``;
+        ``x0`` ``(len(env_ids), N, n)`` overrides the initial-state sampler."""
+        ids = np.arange(self.n_envs) if env_ids is None else np.asarray(env_ids, dtype=int).reshape(-1)
+        if seeds is not None:
+            for b, s in zip(ids, seeds, strict=True):
+                if s is not None:
+                    self._rngs[b] = np.random.default_rng(s)
+        N, n = self.n_followers, self.order
+        for pos, b in enumerate(ids):
+            rng = self._rngs[b]
+            state = self._initial_state(rng) if x0 is None else x0[pos]
+            state = np.asarray(state, dtype=float)
+            if state.shape != (N, n) or not np.all(np.isfinite(state)):
+                raise ValueError(f"initial state must be a finite array of shape ({N}, {n}); got shape {state.shape}")
+            self._X[:, :, b] = state
+            for key, val in self.disturbance.sample(rng, N).items():
+                self._params[key][:, b] = val
+        self._XL[:, ids] = self.leader.x0[:, None]
+        self._k[ids] = 0
+        self._t[ids] = 0.0
+        self._slot[:, ids] = 0.0
+        self._vbuf[:, :, ids] = 0.0
+        self._V[:, ids] = 0.0
+        self._U[:, ids] = 0.0
+        self._clipped[:, ids] = False
+        self._any_clipped = False
+        self._leader_moves = self.leader.u_l is not None or bool(self.order > 1 and self._XL[1:].any())
+        self._update_coupling()
+        self._E0[:, :, ids] = self._E[:, :, ids]
+        self._rho[:, ids] = self._disturbance_at(self._t)[:, ids]
+
+    # --------------------------------------------------------------- physics
+    def _update_coupling(self) -> None:
+        """Consensus errors e_i^f (eq. follower_error) and neighbour input sums: one product M S."""
+        if isinstance(self._M, np.ndarray):
+            np.matmul(self._M, self._S_flat, out=self._MS_flat)
+        else:
+            self._MS_flat[...] = self._M @ self._S_flat
+
+    def _disturbance_at(self, t: np.ndarray) -> np.ndarray:
+        if self.disturbance.is_zero:
+            return np.zeros((self.n_followers, self.n_envs))
+        return np.broadcast_to(self.disturbance.value(t, self._params), (self.n_followers, self.n_envs))
+
+    def _w(self, X: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """The last chain state's derivative x_in' under the held action at time t."""
+        rho = None if self.disturbance.is_zero else self._disturbance_at(t)
+        if self._linear:
+            return self._V if rho is None else self._V + rho
+        fp, gp = self.plant.f_g(X)
+        if self.action_mode == "v":
+            fn, gn = self.agents.f_g(X) if self.plant is not self.agents else (fp, gp)
+            u = (self._V - fn) / gn  # eq. CLtransformation
+        else:
+            u = self._U
+        w = fp + gp * u
+        return w if rho is None else w + rho
+
+    def _advance_chain(self, X: np.ndarray, w: np.ndarray | float, tmp: np.ndarray | None = None) -> None:
+        """One step of length h of x' = A x + B w with w held (euler or exact ZOH), in place."""
+        n, h = self.order, self.h
+        if self.integrator == "euler":
+            if X is self._X:  # the followers: views and scratch prepared once
+                if n > 1:
+                    np.add(self._X_lo, np.multiply(self._X_hi, h, out=tmp), out=self._X_lo)
+                np.add(self._X_last, np.multiply(w, h, out=self._tmp_w), out=self._X_last)
+                return
+            if n > 1:
+                X[:, : n - 1] += h * X[:, 1:n]
+            X[:, n - 1] += h * w
+        else:  # exact: ascending i only reads the not-yet-updated x_j, j > i
+            Phi, Gamma = self._Phi, self._Gamma
+            for i in range(n):
+                for j in range(i + 1, n):
+                    X[:, i] += Phi[i, j] * X[:, j]
+                X[:, i] += Gamma[i] * w
+
+    def _rk4(self, X: np.ndarray, t: np.ndarray, wfun: Callable[[np.ndarray, np.ndarray], np.ndarray]) -> None:
+        h, n = self.h, self.order
+
+        def deriv(Y: np.ndarray, tt: np.ndarray) -> np.ndarray:
+            d = np.empty_like(Y)
+            d[:, : n - 1] = Y[:, 1:n]
+            d[:, n - 1] = wfun(Y, tt)
+            return d
+
+        Y = np.ascontiguousarray(X)
+        k1 = deriv(Y, t)
+        k2 = deriv(Y + 0.5 * h * k1, t + 0.5 * h)
+        k3 = deriv(Y + 0.5 * h * k2, t + 0.5 * h)
+        k4 = deriv(Y + h * k3, t + h)
+        X += (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+    def step(self, action: np.ndarray) -> None:
+        """Advance every environment by one control period under ``action`` ``(B, N)``."""
+        U = np.asarray(action, dtype=float)
+        B, N = self.n_envs, self.n_followers
+        if U.shape != (B, N):
+            if U.size == B * N:
+                U = U.reshape(B, N)
+            else:
+                raise ValueError(f"action must have shape (n_envs, n_followers) = ({B}, {N}); got {U.shape}")
+        if U.size <= 32:  # small batches: plain Python beats numpy's reduction overhead
+            vals = U.ravel().tolist()
+            peak = max(map(abs, vals)) if math.isfinite(sum(vals)) else math.nan
+        else:
+            peak = float(np.abs(U).max())
+        if not math.isfinite(peak):
+            bad = [f"follower_{i} (env {b})" for b, i in np.argwhere(~np.isfinite(U))[:5]]
+            raise ValueError(f"non-finite action for {', '.join(bad)}: actions must be finite numbers")
+        self._U[...] = U.T
+        self._any_clipped = peak > self.action_bound
+        if self._any_clipped:
+            np.greater(np.abs(self._U), self.action_bound, out=self._clipped)
+            np.clip(self._U, -self.action_bound, self.action_bound, out=self._U)
+        elif self._clipped_dirty:
+            self._clipped[...] = False
+        self._clipped_dirty = self._any_clipped
+        # The input neighbours will see: v itself (already there: _V aliases _U), or the v equivalent
+        # to a raw u under the nominal model.
+        if self.action_mode == "u":
+            fn, gn = self.agents.f_g(self._X)
+            np.add(fn, gn * self._U, out=self._V)
+        elif self.comm_delay == 0:  # (L + M) v = diag(beta) a: the loop of Remark 3, solved exactly
+            self._V[...] = self._solve_loop(self._beta[:, None] * self._U)
+            if self.action_bound < np.inf and float(np.abs(self._V).max()) > self.action_bound:
+                self._clipped |= np.abs(self._V) > self.action_bound
+                self._any_clipped = self._clipped_dirty = True
+                np.clip(self._V, -self.action_bound, self.action_bound, out=self._V)
+        if not self.disturbance.is_zero:
+            self._rho[...] = self._disturbance_at(self._t)
+
+        X, XL = self._X, self._XL[None]
+        leader_moves = self._leader_moves
+        for s in range(self.substeps):
+            t = self._t if s == 0 else (self._k + s / self.substeps) * self.dt
+            if self.integrator == "rk4":
+                self._rk4(X, t, self._w)
+                if leader_moves:
+                    self._rk4(XL, t, lambda Y, tt: self.leader.input(tt)[None])
+                continue
+            if not self._linear:
+                w = self._w(X, t)
+            elif self.disturbance.is_zero:
+                w = self._V
+            else:
+                w = self._V + (self._rho if s == 0 else self._disturbance_at(t))
+            self._advance_chain(X, w, self._tmp)
+            if leader_moves:
+                self._advance_chain(XL, self.leader.input(t)[None])
+        np.add(self._k, 1, out=self._k)
+        np.multiply(self._k, self.dt, out=self._t)
+
+        # Buffer: neighbours see the input of comm_delay steps ago.
+        n = self.order
+        if self.comm_delay > 1:  # ring buffer of the last comm_delay inputs; neighbours read the oldest
+            self._vpos = (self._vpos + 1) % self.comm_delay
+            self._vbuf[self._vpos] = self._V
+            self._slot[...] = self._vbuf[(self._vpos + 1) % self.comm_delay]
+        elif self.comm_delay == 1 and not self._v_is_slot:
+            self._slot[...] = self._V
+        self._update_coupling()
+
+    # ------------------------------------------------------------ read-outs
+    @property
+    def t(self) -> np.ndarray:
+        """Time of each environment, ``(B,)`` (computed as k * dt, no accumulated rounding)."""
+        return self._t
+
+    @property
+    def steps(self) -> np.ndarray:
+        return self._k
+
+    @property
+    def x(self) -> np.ndarray:
+        """Follower states ``(B, N, n)`` (a view)."""
+        return self._X.transpose(2, 0, 1)
+
+    @property
+    def x_leader(self) -> np.ndarray:
+        """Leader states ``(B, n)`` (a view)."""
+        return self._XL.T
+
+    @property
+    def e(self) -> np.ndarray:
+        """Consensus errors e_i^f(t) ``(B, N, n)`` (eq. follower_error; a view)."""
+        return self._E.transpose(2, 0, 1)
+
+    @property
+    def e0(self) -> np.ndarray:
+        """Consensus errors at the start of the episode, e_i^f(0), ``(B, N, n)``."""
+        return self._E0.transpose(2, 0, 1)
+
+    @property
+    def v(self) -> np.ndarray:
+        """Auxiliary inputs applied over the last step ``(B, N)`` (for ``action_mode='u'``, the v equivalent)."""
+        return self._V.T
+
+    @property
+    def applied_action(self) -> np.ndarray:
+        """The last action after clipping ``(B, N)``."""
+        return self._U.T
+
+    @property
+    def any_clipped(self) -> bool:
+        """Whether any action of the last step was clipped."""
+        return bool(self._any_clipped)
+
+    @property
+    def clipped(self) -> np.ndarray:
+        """Which actions of the last step were clipped, ``(B, N)`` bool."""
+        return self._clipped.T
+
+    @property
+    def rho(self) -> np.ndarray:
+        """Disturbance at the start of the last step (after reset: at t = 0), ``(B, N)``."""
+        return self._rho.T
+
+    @property
+    def neighbour_input(self) -> np.ndarray:
+        """sum_j a_ij v_j(k - comm_delay), what agent i receives from its neighbours, ``(B, N)``."""
+        return self._nbr.T
+
+    @property
+    def leader_feedforward(self) -> np.ndarray:
+        """b_i u_l(t), ``(B, N)``."""
+        if self.leader.u_l is None:
+            return np.zeros((self.n_envs, self.n_followers))
+        return (self._b * self.leader.input(self._t)[None, :]).T
+
+    @property
+    def beta(self) -> np.ndarray:
+        """beta_i = b_i + sum_j a_ij (Theorem 1), ``(N,)``."""
+        return self._beta
+
+    def leader_relative_state(self) -> np.ndarray:
+        """x_i - x_l ``(B, N, n)``: global information, only for observation fields that opt into it."""
+        return (self._X - self._XL[None]).transpose(2, 0, 1)
+
+    def disagreement(self) -> np.ndarray:
+        """sum_j a_ij (x_j - x_i) ``(B, N, n)``: the leaderless consensus error."""
+        return (self._E + self._b[:, :, None] * (self._X - self._XL[None])).transpose(2, 0, 1)
+
+    def physical_input(self) -> np.ndarray:
+        """u_i applied to the plant over the last step (eq. CLtransformation at the step's end state), ``(B, N)``."""
+        if self.action_mode == "u":
+            return self._U.T.copy()
+        fn, gn = self.agents.f_g(self._X)
+        return ((self._V - fn) / gn).T
+
+    def any_diverged(self, bound: float) -> bool:
+        """Whether any environment diverged (cheaper than ``diverged(bound).any()``)."""
+        return not float(np.abs(self._S_flat).max()) <= bound
+
+    def diverged(self, bound: float) -> np.ndarray:
+        """Environments whose state is non-finite or exceeds ``bound`` in magnitude, ``(B,)`` bool."""
+        if self.n_envs == 1:
+            return np.array([not np.abs(self._S_flat).max() <= bound])
+        peak = np.abs(self._S_flat).max(axis=0).reshape(-1, self.n_envs).max(axis=0)  # S holds x, x_l, v
+        return ~(peak <= bound)  # NaN compares False, so it counts as diverged

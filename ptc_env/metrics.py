@@ -1,0 +1,334 @@
+"""Episode metrics: the benchmark's definitions of error, settling, effort and return.
+
+Every metric used by the benchmark (CLI tables, figures, result files) is defined here,
+once, as a pure function of a :class:`~ptc_env.trajectory.Trajectory`.  Notation:
+
+* ``t_k``, ``k = 0..T``: the sample times ``traj.t``;
+* ``e_i(t_k)``: the consensus error e_i^f of follower ``i`` (eq. ``follower_error`` of the
+  paper), ``traj.e[k, i]``, a vector of the agent order ``n``;
+* ``v_{k,i}``: the auxiliary input of follower ``i`` applied (zero-order hold) on
+  ``[t_k, t_{k+1})``, ``traj.v[k, i]``, ``k = 0..T-1``;
+* ``h_k = t_{k+1} - t_k``: the length of step ``k`` (equal to ``traj.dt`` on the uniform
+  control grid).
+
+Functions taking ``per_agent`` return a float for the whole system by default and an array
+of shape ``(N,)`` (one entry per follower, in ``traj.agents`` order) when ``per_agent=True``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Union
+
+import numpy as np
+
+from ptc_env.trajectory import Trajectory
+
+__all__ = [
+    "TIME_RTOL",
+    "SUMMARY_KEYS",
+    "error_norms",
+    "overall_error_norm",
+    "index_at",
+    "error_at",
+    "settling_time",
+    "max_abs_input",
+    "input_energy",
+    "input_l1",
+    "total_variation",
+    "episode_return",
+    "consensus_reached",
+    "summarize",
+    "per_agent_table",
+    "format_table",
+]
+
+#: Relative tolerance used when looking a time up on the sample grid (see :func:`index_at`).
+TIME_RTOL: float = 1e-9
+
+Metric = Union[float, np.ndarray]
+
+
+# --------------------------------------------------------------------------- errors
+
+
+def error_norms(traj: Trajectory) -> np.ndarray:
+    """Per-agent consensus error norms ``||e_i^f(t_k)||_2``.
+
+    Returns:
+        Array of shape ``(T+1, N)``; entry ``[k, i]`` is the Euclidean norm of the
+        ``n``-vector ``e_i^f(t_k)``.  Non-finite errors give non-finite norms.
+    """
+    e = np.asarray(traj.e, dtype=float)
+    return np.sqrt(np.sum(e * e, axis=-1))
+
+
+def overall_error_norm(traj: Trajectory) -> np.ndarray:
+    """Norm of the stacked error ``||e^f(t_k)|| = sqrt(sum_i ||e_i^f(t_k)||_2^2)``.
+
+    This is the paper's ``||e^f(t)||`` with ``e^f = [e_1^fT, ..., e_N^fT]^T``.
+
+    Returns:
+        Array of shape ``(T+1,)``.
+    """
+    e = np.asarray(traj.e, dtype=float)
+    return np.sqrt(np.sum(e * e, axis=(-2, -1)))
+
+
+def index_at(traj: Trajectory, time: float) -> int:
+    """Index of the sample that represents ``time`` on the record's grid.
+
+    Defined as the smallest ``k`` with ``t_k >= time - TIME_RTOL * max(1, |time|)``; the
+    slack makes the look-up robust to grids built by accumulating ``dt`` (e.g. ``t_f = 5``
+    is found at the sample ``4.999999999999`` rather than the next one).
+
+    Raises:
+        ValueError: if ``time`` lies beyond the last sample of the record.
+    """
+    t = np.asarray(traj.t, dtype=float)
+    time = float(time)
+    threshold = time - TIME_RTOL * max(1.0, abs(time))
+    k = int(np.searchsorted(t, threshold, side="left"))
+    if k >= t.shape[0]:
+        last = float(t[-1]) if t.shape[0] else float("nan")
+        raise ValueError(f"time={time!r} is beyond the last sample of the record (t[-1]={last!r})")
+    return k
+
+
+def error_at(traj: Trajectory, time: float | None = None) -> tuple[np.ndarray, float]:
+    """Consensus error norms at ``time`` (default: the prescribed time ``t_f``).
+
+    Returns:
+        ``(per_agent, overall)``: ``per_agent[i] = ||e_i^f(t_k)||_2`` and
+        ``overall = ||e^f(t_k)||`` at ``k = index_at(traj, time)``.
+
+    Raises:
+        ValueError: if ``time`` is beyond the record (see :func:`index_at`).
+    """
+    k = index_at(traj, traj.t_f if time is None else time)
+    return error_norms(traj)[k].copy(), float(overall_error_norm(traj)[k])
+
+
+def _settling_from_below(t: np.ndarray, below: np.ndarray) -> np.ndarray:
+    """Settling time along axis 0 of the boolean ``below`` (``norm < tol``), ``(T+1, ...)``."""
+    # stays[k] is True iff below[j] for all j >= k (reverse cumulative AND).
+    stays = np.flip(np.logical_and.accumulate(np.flip(below, axis=0), axis=0), axis=0)
+    any_stays = stays.any(axis=0)
+    first = np.argmax(stays, axis=0)  # first True, 0 when none (masked below)
+    return np.where(any_stays, t[first], np.inf)
+
+
+def settling_time(traj: Trajectory, tol: float, *, per_agent: bool = False) -> Metric:
+    """Settling time to the tolerance ``tol``.
+
+    The settling time is the first sample time ``t_k`` such that the error norm is strictly
+    below ``tol`` at ``t_k`` and at every later sample of the record; ``np.inf`` when there
+    is no such sample (in particular when the last sample is not below ``tol``, or any
+    later norm is non-finite) and whenever the trajectory diverged.  The overall version
+    uses :func:`overall_error_norm`, the per-agent version :func:`error_norms`.
+
+    Only the samples are inspected: a sampled error that dips below ``tol`` and rises again
+    settles at the later crossing.
+    """
+    t = np.asarray(traj.t, dtype=float)
+    if per_agent:
+        n_agents = np.asarray(traj.e).shape[1]
+        if traj.diverged:
+            return np.full(n_agents, np.inf)
+        return _settling_from_below(t, error_norms(traj) < tol).astype(float)
+    if traj.diverged:
+        return math.inf
+    return float(_settling_from_below(t, overall_error_norm(traj) < tol))
+
+
+# --------------------------------------------------------------------------- inputs
+
+
+def _inputs_and_steps(traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
+    """``v`` as ``(T, N)`` floats and the step lengths ``h_k`` as ``(T, 1)``."""
+    v = np.asarray(traj.v, dtype=float)
+    t = np.asarray(traj.t, dtype=float)
+    if v.shape[0] != t.shape[0] - 1:
+        raise ValueError(
+            f"inconsistent trajectory: v has {v.shape[0]} steps but t has {t.shape[0]} samples"
+        )
+    return v, np.diff(t)[:, None]
+
+
+def max_abs_input(traj: Trajectory, per_agent: bool = False) -> Metric:
+    """Peak auxiliary input ``max_k |v_{k,i}|`` (overall: also max over agents), the paper's
+    ``max(|v|)``.  An empty record gives 0."""
+    v, _ = _inputs_and_steps(traj)
+    a = np.abs(v)
+    if per_agent:
+        return a.max(axis=0, initial=0.0)
+    return float(a.max(initial=0.0))
+
+
+def input_energy(traj: Trajectory, per_agent: bool = False) -> Metric:
+    """Input energy ``int_0^{t_T} v_i(t)^2 dt = sum_k v_{k,i}^2 h_k`` (exact under the
+    zero-order hold; ``h_k = dt`` on the control grid).  Overall: sum over agents."""
+    v, h = _inputs_and_steps(traj)
+    per = np.sum(v * v * h, axis=0)
+    return per if per_agent else float(per.sum())
+
+
+def input_l1(traj: Trajectory, per_agent: bool = False) -> Metric:
+    """Input L1 effort ``int_0^{t_T} |v_i(t)| dt = sum_k |v_{k,i}| h_k`` (zero-order hold).
+    Overall: sum over agents."""
+    v, h = _inputs_and_steps(traj)
+    per = np.sum(np.abs(v) * h, axis=0)
+    return per if per_agent else float(per.sum())
+
+
+def total_variation(traj: Trajectory, per_agent: bool = False) -> Metric:
+    """Total variation (chattering) ``sum_{k=0}^{T-2} |v_{k+1,i} - v_{k,i}|`` of the applied
+    input sequence; 0 with fewer than two steps.  Overall: sum over agents."""
+    v, _ = _inputs_and_steps(traj)
+    per = np.sum(np.abs(np.diff(v, axis=0)), axis=0)
+    return per if per_agent else float(per.sum())
+
+
+# --------------------------------------------------------------------------- rewards
+
+
+def episode_return(traj: Trajectory, per_agent: bool = False) -> Metric:
+    """Undiscounted return ``sum_k r_{k,i}``; overall: also summed over agents."""
+    r = np.asarray(traj.rewards, dtype=float)
+    per = r.sum(axis=0)
+    return per if per_agent else float(per.sum())
+
+
+# --------------------------------------------------------------------------- verdicts
+
+
+def consensus_reached(traj: Trajectory, tol: float = 1e-4) -> bool:
+    """Whether prescribed-time consensus was reached to ``tol``.
+
+    True iff the trajectory did not diverge, ``t_f`` lies within the record, and the overall
+    error ``||e^f(t_k)||`` is strictly below ``tol`` at the sample of ``t_f``
+    (:func:`index_at`) and at every later sample of the record.  The paper's criterion is
+    ``||e^f(t_f)|| < 1e-4``.
+    """
+    if traj.diverged:
+        return False
+    try:
+        k = index_at(traj, traj.t_f)
+    except ValueError:
+        return False
+    return bool(np.all(overall_error_norm(traj)[k:] < tol))
+
+
+SUMMARY_KEYS: tuple[str, ...] = (
+    "e_tf",
+    "settling_time",
+    "max_abs_v",
+    "int_v2",
+    "int_abs_v",
+    "total_variation",
+    "return",
+    "consensus_at_tf",
+    "diverged",
+)
+
+
+def summarize(traj: Trajectory, tol: float = 1e-4) -> dict[str, float]:
+    """System-level metrics of one episode, in this key order:
+
+    ``e_tf``: ``||e^f(t_f)||`` (nan if ``t_f`` is beyond the record);
+    ``settling_time``: :func:`settling_time` to ``tol``;
+    ``max_abs_v``: :func:`max_abs_input`; ``int_v2``: :func:`input_energy`;
+    ``int_abs_v``: :func:`input_l1`; ``total_variation``: :func:`total_variation`;
+    ``return``: :func:`episode_return`;
+    ``consensus_at_tf``: 1.0 if :func:`consensus_reached` to ``tol`` else 0.0;
+    ``diverged``: 1.0 if the episode diverged else 0.0.
+    """
+    try:
+        _, e_tf = error_at(traj)
+    except ValueError:
+        e_tf = math.nan
+    return {
+        "e_tf": float(e_tf),
+        "settling_time": float(settling_time(traj, tol)),
+        "max_abs_v": float(max_abs_input(traj)),
+        "int_v2": float(input_energy(traj)),
+        "int_abs_v": float(input_l1(traj)),
+        "total_variation": float(total_variation(traj)),
+        "return": float(episode_return(traj)),
+        "consensus_at_tf": 1.0 if consensus_reached(traj, tol) else 0.0,
+        "diverged": 1.0 if traj.diverged else 0.0,
+    }
+
+
+def per_agent_table(traj: Trajectory, tol: float = 1e-4) -> dict[str, np.ndarray]:
+    """Per-follower versions of :func:`summarize`'s metrics, each an array of shape ``(N,)``.
+
+    Keys: ``e_tf`` (``||e_i^f(t_f)||_2``, nan if ``t_f`` is beyond the record),
+    ``settling_time``, ``max_abs_v``, ``int_v2``, ``int_abs_v``, ``total_variation``,
+    ``return`` (all with ``per_agent=True``).
+    """
+    try:
+        e_tf, _ = error_at(traj)
+    except ValueError:
+        e_tf = np.full(np.asarray(traj.e).shape[1], np.nan)
+    return {
+        "e_tf": np.asarray(e_tf, dtype=float),
+        "settling_time": np.asarray(settling_time(traj, tol, per_agent=True), dtype=float),
+        "max_abs_v": np.asarray(max_abs_input(traj, per_agent=True), dtype=float),
+        "int_v2": np.asarray(input_energy(traj, per_agent=True), dtype=float),
+        "int_abs_v": np.asarray(input_l1(traj, per_agent=True), dtype=float),
+        "total_variation": np.asarray(total_variation(traj, per_agent=True), dtype=float),
+        "return": np.asarray(episode_return(traj, per_agent=True), dtype=float),
+    }
+
+
+# --------------------------------------------------------------------------- output
+
+
+def _cell(value: object, floatfmt: str) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, str):
+        text = value
+    elif isinstance(value, (bool, np.bool_)):
+        text = "1" if value else "0"
+    else:
+        try:
+            text = format(float(value), floatfmt)  # type: ignore[arg-type]
+        except (TypeError, ValueError):
+            text = str(value)
+    return text.replace("|", "\\|")
+
+
+def format_table(
+    rows: Mapping[str, Mapping[str, float]],
+    *,
+    floatfmt: str = ".3g",
+    index_name: str = "",
+) -> str:
+    """Markdown table of ``rows``: one row per name (e.g. a policy), in ``rows`` order.
+
+    The columns are the union of the rows' keys, in first-seen (insertion) order; a row
+    lacking a key gets an empty cell.  Numbers are written with ``format(x, floatfmt)``
+    (``nan``/``inf`` as such), strings verbatim; ``|`` is escaped.  The header of the name
+    column is ``index_name``.  No trailing newline.
+    """
+    columns: list[str] = []
+    seen: set[str] = set()
+    for metrics in rows.values():
+        for key in metrics:
+            if key not in seen:
+                seen.add(key)
+                columns.append(key)
+    header = [_cell(index_name, floatfmt)] + [_cell(c, floatfmt) for c in columns]
+    lines = [
+        "| " + " | ".join(header) + " |",
+        "|" + "|".join(["---"] + ["---:"] * len(columns)) + "|",
+    ]
+    for name, metrics in rows.items():
+        cells = [_cell(str(name), floatfmt)] + [
+            _cell(metrics[c], floatfmt) if c in metrics else "" for c in columns
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)

@@ -1,0 +1,59 @@
+"""The benchmark's task as a local reward: be at consensus from t_f on, with little control effort.
+
+    r_i(k) = -dt * ( w(t) ||e_i^f(t_{k+1})||^2 + w_effort v_i(k)^2 ),   w(t) = w_pre if t < t_f else w_post.
+
+w_post >> w_pre: the error is penalized mildly during the transient (any profile that gets there is
+fine) and heavily from the prescribed time on. A step that diverges earns -divergence_penalty.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["RewardConfig", "compute_reward", "squared_norms"]
+
+RewardFn = Callable[[np.ndarray, np.ndarray, np.ndarray, float], np.ndarray]
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Weights of the default reward, or ``fn(e (B,N,n), v (B,N), t (B,), t_f) -> (B,N)`` to replace it."""
+
+    w_pre: float = 0.1
+    w_post: float = 10.0
+    w_effort: float = 0.01
+    divergence_penalty: float = 100.0
+    fn: RewardFn | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("w_pre", "w_post", "w_effort", "divergence_penalty"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0):
+                raise ValueError(f"reward.{name} must be a finite number >= 0; got {value!r}")
+        if self.fn is not None and not callable(self.fn):
+            raise ValueError(f"reward.fn must be callable fn(e, v, t, t_f); got {self.fn!r}")
+
+
+def compute_reward(
+    cfg: RewardConfig, e: np.ndarray, v: np.ndarray, t: np.ndarray, t_f: float, dt: float, err2: np.ndarray | None = None
+) -> np.ndarray:
+    """Per-agent rewards ``(B, N)`` for errors ``e`` after the step, inputs ``v`` over it, times ``t`` after it.
+
+    ``err2`` (``(B, N)`` squared error norms) may be passed when the caller already has it."""
+    if cfg.fn is not None:
+        return np.asarray(cfg.fn(e, v, t, t_f), dtype=float)
+    if err2 is None:
+        err2 = squared_norms(e)
+    if t.size == 1:  # the ParallelEnv's case: a scalar weight is several numpy calls cheaper
+        w = cfg.w_post if t[0] >= t_f * (1 - 1e-9) else cfg.w_pre
+    else:
+        w = np.where(t >= t_f * (1 - 1e-9), cfg.w_post, cfg.w_pre)[:, None]
+    return (-dt) * (w * err2 + cfg.w_effort * (v * v))
+
+
+def squared_norms(e: np.ndarray) -> np.ndarray:
+    """||e_i||^2 over the last axis."""
+    return np.einsum("...j,...j->...", e, e)
