@@ -7,7 +7,7 @@ from typing import Any, TypeVar
 
 from .policy import Policy
 
-__all__ = ["register", "make_policy", "list_policies", "POLICIES"]
+__all__ = ["register", "make_policy", "list_policies", "fields_for", "POLICIES"]
 
 POLICIES: dict[str, type[Policy]] = {}
 P = TypeVar("P", bound=type[Policy])
@@ -35,3 +35,15 @@ def make_policy(name: str, env: Any, **gains: Any) -> Policy:
 
 def list_policies() -> list[str]:
     return list(POLICIES)
+
+
+def fields_for(names: list[str] | tuple[str, ...], base: tuple[str, ...] | None = None) -> tuple[str, ...]:
+    """The default observation fields plus every opt-in field the named policies require."""
+    from ptc_env.observations import DEFAULT_FIELDS
+
+    fields = list(DEFAULT_FIELDS if base is None else base)
+    for name in names:
+        if name not in POLICIES:
+            raise ValueError(f"unknown policy {name!r}; choose from {list_policies()}")
+        fields += [f for f in POLICIES[name].required_fields if f not in fields]
+    return tuple(fields)

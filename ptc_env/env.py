@@ -130,11 +130,12 @@ class PrescribedTimeConsensusEnv(ParallelEnv):
             a = np.array([actions[agent] for agent in self.agents], dtype=float)
         except KeyError as exc:
             raise ValueError(f"actions must hold one entry per live agent; missing {exc.args[0]!r}") from None
-        except (ValueError, TypeError) as exc:
-            raise ValueError(f"each action must be a number or an array of shape (1,): {exc}") from None
+        except (ValueError, TypeError):
+            a = None
         N = len(self.agents)
-        if a.size != N:
-            raise ValueError(f"each action must be a single value (shape (1,)); got actions of total size {a.size} for {N} agents")
+        if a is None or a.size != N:
+            bad = [agent for agent in self.agents if np.size(actions[agent]) != 1]
+            raise ValueError(f"each action must be a single value (shape (1,)); wrong for {bad or self.agents}")
         a = a.reshape(1, N)
         if self._scale != 1.0:
             a = a * self._scale  # the core clips to action_bound, i.e. to [-1, 1] before scaling

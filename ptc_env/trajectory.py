@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -48,3 +49,39 @@ class Trajectory:
     @property
     def n_steps(self) -> int:
         return self.v.shape[0]
+
+    def save_npz(self, path: str | Path) -> Path:
+        """All arrays and the scalars in one compressed ``.npz``."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.savez_compressed(
+            path, t=self.t, x=self.x, x_leader=self.x_leader, e=self.e, v=self.v, rho=self.rho,
+            rewards=self.rewards, t_f=self.t_f, dt=self.dt, agents=np.array(self.agents), diverged=self.diverged,
+        )
+        return path
+
+    @classmethod
+    def load_npz(cls, path: str | Path) -> Trajectory:
+        with np.load(path) as d:
+            return cls(
+                t=d["t"], x=d["x"], x_leader=d["x_leader"], e=d["e"], v=d["v"], rho=d["rho"], rewards=d["rewards"],
+                t_f=float(d["t_f"]), dt=float(d["dt"]), agents=tuple(str(a) for a in d["agents"]),
+                diverged=bool(d["diverged"]),
+            )
+
+    def save_csv(self, path: str | Path, every: int = 1) -> Path:
+        """One row per (decimated) sample: t, then x_ik, e_ik and v_i of every agent, then x_lk."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        idx = np.arange(0, len(self.t), max(1, int(every)))
+        N, n = self.n_followers, self.order
+        v = np.vstack([self.v, np.full((1, N), np.nan)])  # v has one sample fewer than the states
+        cols = [self.t[idx, None]]
+        header = ["t"]
+        for i, a in enumerate(self.agents):
+            cols += [self.x[idx, i, :], self.e[idx, i, :], v[idx, i, None]]
+            header += [f"{a}.x{k + 1}" for k in range(n)] + [f"{a}.e{k + 1}" for k in range(n)] + [f"{a}.v"]
+        cols.append(self.x_leader[idx])
+        header += [f"leader.x{k + 1}" for k in range(n)]
+        np.savetxt(path, np.hstack(cols), delimiter=",", header=",".join(header), comments="", fmt="%.10g")
+        return path

@@ -2,12 +2,12 @@
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
 
 from ptc_env import graphs
 from ptc_env.core import BatchSim
 from ptc_env.disturbances import BoundedRandom, FunctionDisturbance, PaperDisturbance, Sinusoid
 from ptc_env.dynamics import Leader, paper_agents, with_mismatch
+from ptc_env.reference import solve_ivp_reference
 
 N_PAPER = 8
 
@@ -27,32 +27,7 @@ def make_sim(integrator, dt, *, plant=None, disturbance=None, n_envs=1, substeps
 
 
 def reference_closed_loop(sim: BatchSim, T: float):
-    """The same sampled-data loop with each control interval integrated by solve_ivp (rtol 1e-12)."""
-    nominal, plant, dist = sim.agents, sim.plant, sim.disturbance
-    params = {k: v.copy() for k, v in sim._params.items()}
-    x = sim.x[0].copy()
-    xl = sim.x_leader[0].copy()
-    steps = int(round(T / sim.dt))
-    for k in range(steps):
-        v = feedback(x - xl)
-
-        def rhs(t, y):
-            X = y.reshape(N_PAPER, 3)[:, :, None]
-            fn, gn = nominal.f_g(X)
-            fp, gp = plant.f_g(X)
-            u = (v[:, None] - fn) / gn
-            w = fp + gp * u
-            if not dist.is_zero:
-                w = w + np.broadcast_to(dist.value(np.array([t]), params), (N_PAPER, 1))
-            d = np.empty((N_PAPER, 3))
-            d[:, :2] = y.reshape(N_PAPER, 3)[:, 1:]
-            d[:, 2] = w[:, 0]
-            return d.ravel()
-
-        t0 = k * sim.dt
-        sol = solve_ivp(rhs, (t0, t0 + sim.dt), x.ravel(), method="DOP853", rtol=1e-12, atol=1e-13)
-        x = sol.y[:, -1].reshape(N_PAPER, 3)
-    return x
+    return solve_ivp_reference(sim, feedback, T)
 
 
 def run_core(sim: BatchSim, T: float):

@@ -1,0 +1,82 @@
+"""Run scripted policies on one scenario and collect the benchmark's metrics: the main job."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from tqdm.auto import tqdm
+
+import ptc_env
+from ptc_env import metrics
+from ptc_env.trajectory import Trajectory
+
+from .registry import POLICIES, fields_for, make_policy
+
+__all__ = ["run_policy", "compare", "CompareResult"]
+
+
+def run_policy(name: str, *, seed: int = 0, gains: dict[str, Any] | None = None, **config: Any) -> Trajectory:
+    """One seeded episode of policy ``name`` on an env built from ``config`` (opt-in fields added as needed)."""
+    config.setdefault("observation_fields", fields_for([name]))
+    env = ptc_env.parallel_env(**config)
+    policy = make_policy(name, env, **(gains or {}))
+    return ptc_env.rollout(env, policy, seed=seed)
+
+
+@dataclass
+class CompareResult:
+    rows: dict[str, dict[str, float]]
+    trajectories: dict[str, Trajectory]
+    files: list[Path]
+
+
+def compare(
+    policies: Sequence[str] | None = None,
+    *,
+    scenario: str = "paper_g2",
+    disturbances: Sequence[str] = ("none", "paper"),
+    seed: int = 0,
+    tol: float = 1e-4,
+    out: Path | None = None,
+    progress: bool = True,
+    **config: Any,
+) -> CompareResult:
+    """Every policy x disturbance on ``scenario`` with the same seed; metrics per run, files under ``out``."""
+    names = list(POLICIES) if policies is None else list(policies)
+    rows: dict[str, dict[str, float]] = {}
+    trajs: dict[str, Trajectory] = {}
+    runs = [(p, d) for d in disturbances for p in names]
+    for name, dist in tqdm(runs, desc=f"compare on {scenario}", disable=not progress):
+        key = f"{name} [{dist}]"
+        traj = run_policy(name, seed=seed, scenario=scenario, disturbance=dist, **config)
+        rows[key] = metrics.summarize(traj, tol=tol)
+        trajs[key] = traj
+    files: list[Path] = []
+    if out is not None:
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        files.append(out / "summary.md")
+        files[-1].write_text(metrics.format_table(rows, index_name="policy [disturbance]") + "\n")
+        files.append(out / "summary.json")
+        files[-1].write_text(json.dumps({"scenario": scenario, "seed": seed, "tol": tol, "rows": rows}, indent=2))
+        files.append(out / "summary.csv")
+        keys = list(next(iter(rows.values())))
+        lines = ["policy,disturbance," + ",".join(keys)]
+        for k, r in rows.items():
+            p, d = k.rsplit(" [", 1)
+            lines.append(f"{p},{d.rstrip(']')}," + ",".join(repr(float(r[c])) for c in keys))
+        files[-1].write_text("\n".join(lines) + "\n")
+        try:
+            from ptc_env.render import plot_trajectory, save_figure
+        except ImportError:  # matplotlib is the plots extra
+            plot_trajectory = None
+        for key, traj in trajs.items():
+            stem = key.replace(" [", "__").rstrip("]")
+            files.append(traj.save_npz(out / "trajectories" / f"{stem}.npz"))
+            if plot_trajectory is not None:
+                files.append(save_figure(plot_trajectory(traj, title=f"{key} on {scenario}"), out / "figures" / f"{stem}.png"))
+    return CompareResult(rows, trajs, files)
