@@ -232,7 +232,7 @@ class BatchSim:
         self._V[:, ids] = 0.0
         self._U[:, ids] = 0.0
         self._clipped[:, ids] = False
-        self._any_clipped = False
+        self._any_clipped = self._clipped_dirty = bool(self._clipped.any())
         self._leader_moves = self.leader.u_l is not None or bool(self.order > 1 and self._XL[1:].any())
         self._update_coupling()
         self._E0[:, :, ids] = self._E[:, :, ids]
@@ -459,11 +459,11 @@ class BatchSim:
 
     def any_diverged(self, bound: float) -> bool:
         """Whether any environment diverged (cheaper than ``diverged(bound).any()``)."""
-        return not float(np.abs(self._S_flat).max()) <= bound
+        return not float(np.abs(self._S[:, : self.order]).max()) <= bound
 
     def diverged(self, bound: float) -> np.ndarray:
         """Environments whose state is non-finite or exceeds ``bound`` in magnitude, ``(B,)`` bool."""
         if self.n_envs == 1:
-            return np.array([not np.abs(self._S_flat).max() <= bound])
-        peak = np.abs(self._S_flat).max(axis=0).reshape(-1, self.n_envs).max(axis=0)  # S holds x, x_l, v
+            return np.array([self.any_diverged(bound)])
+        peak = np.abs(self._S[:, : self.order]).max(axis=(0, 1))  # follower and leader states, not inputs
         return ~(peak <= bound)  # NaN compares False, so it counts as diverged

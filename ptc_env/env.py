@@ -6,7 +6,7 @@ prescribed time t_f over a directed graph with a spanning tree rooted at the lea
 Vázquez, Gómez-Gutiérrez, IEEE Access 2020). Each follower is an agent; the leader is scripted.
 
 ## Action space
-``Box(-action_bound, action_bound, (1,), float64)``: the auxiliary input v_i; the env applies
+``Box(-action_bound, action_bound, (1,), float64)`` (unbounded by default): the auxiliary input v_i; the env applies
 u_i = (-f_i + v_i)/g_i (eq. CLtransformation) at the physics rate. With ``normalize_actions=True``
 the box is [-1, 1] and v_i = action_bound * a_i; with ``action_mode="u"`` the action is u_i itself.
 Out-of-box actions are clipped and counted in ``infos[agent]["n_clipped"]`` (this episode); non-finite actions or a
@@ -146,10 +146,12 @@ class PrescribedTimeConsensusEnv(ParallelEnv):
         self._steps += 1
         cfg = self.config
         diverged = sim.any_diverged(cfg.divergence_bound)
-        err2 = squared_norms(sim.e)
         if diverged:
+            with np.errstate(over="ignore", invalid="ignore"):
+                err2 = squared_norms(sim.e)
             r = np.full(N, -cfg.reward.divergence_penalty)
         else:
+            err2 = squared_norms(sim.e)
             r = compute_reward(cfg.reward, sim.e, sim.v, sim.t, cfg.t_f, cfg.dt, err2)[0]
         truncated = self._steps >= self._max_steps and not diverged
         obs = self._observe(diverged)

@@ -48,6 +48,7 @@ class ObservationLayout:
         self.fields = ("e",) + tuple(f for f in fields if f != "e")
         self.order = order
         self.t_f = t_f
+        self.inv_t_f = 1.0 / t_f  # multiplied, never divided, so every batch size rounds the same way
         self.slices: dict[str, slice] = {}
         start = 0
         for f in self.fields:
@@ -67,7 +68,7 @@ class ObservationLayout:
             "e": lambda: sim.e,
             "e0": lambda: sim.e0,
             "t": lambda: sim.t[:, None],
-            "tau": lambda: sim.t[:, None] * (1.0 / self.t_f),
+            "tau": lambda: sim.t[:, None] * self.inv_t_f,
             "neighbour_input": lambda: sim.neighbour_input,
             "leader_feedforward": lambda: sim.leader_feedforward,
             "beta": lambda: sim.beta,
@@ -110,11 +111,11 @@ class ObservationWriter:
         # (index, getter): a scalar field is written through an int index, a vector field through its slice.
         # The clock fields are the same for every agent: with one environment they are plain floats.
         if sim.n_envs == 1:
-            getters = {"t": lambda: float(sim.t[0]), "tau": lambda: float(sim.t[0]) / layout.t_f}
+            getters = {"t": lambda: float(sim.t[0]), "tau": lambda: float(sim.t[0]) * layout.inv_t_f}
         else:
             getters = {}
         self._dynamic = [
-            (sl.start if sl.stop - sl.start == 1 else sl, getters.get(name) or layout._getter(name, sim))
+            (sl.start if FIELDS[name][0] == "1" else sl, getters.get(name) or layout._getter(name, sim))
             for name, sl in layout.slices.items()
             if not layout._is_static(name, sim)
         ]

@@ -55,5 +55,9 @@ def compute_reward(
 
 
 def squared_norms(e: np.ndarray) -> np.ndarray:
-    """||e_i||^2 over the last axis."""
-    return np.einsum("...j,...j->...", e, e)
+    """||e_i||^2 over the last axis, summed component by component: the same rounding for any memory
+    layout (a reduction would vectorize differently on strided and contiguous views)."""
+    acc = e[..., 0] * e[..., 0]
+    for k in range(1, e.shape[-1]):
+        acc += e[..., k] * e[..., k]
+    return acc

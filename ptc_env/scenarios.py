@@ -86,7 +86,8 @@ class EnvConfig:
         leader_state: x_l(0), length n (default [-1, 0, ..., 0]).
         leader_input: u_l(t) as a callable of times ``(B,)``, or None for u_l = 0.
         action_mode: ``"v"`` (auxiliary input, eq. CLtransformation applied by the env) or ``"u"`` (raw input).
-        action_bound: actions are clipped to [-action_bound, action_bound].
+        action_bound: actions are clipped to [-action_bound, action_bound] (default inf: no actuator
+            saturation, as in the paper).
         normalize_actions: action space [-1, 1], scaled by action_bound (for RL).
         observation_fields: which fields the observation holds (see :mod:`ptc_env.observations`).
         obs_dtype: ``"float64"`` (default: the paper's accuracy needs it) or ``"float32"``.
@@ -115,7 +116,7 @@ class EnvConfig:
     plant: AgentModels | None = None
     graph_seed: int = 0
     action_mode: str = "v"
-    action_bound: float = 1000.0
+    action_bound: float = float("inf")
     normalize_actions: bool = False
     observation_fields: tuple[str, ...] = DEFAULT_FIELDS
     obs_dtype: str = "float64"
@@ -147,8 +148,10 @@ class EnvConfig:
             raise bad("integrator", f"one of {INTEGRATORS}", self.integrator)
         if self.action_mode not in ACTION_MODES:
             raise bad("action_mode", f"one of {ACTION_MODES}", self.action_mode)
-        if not (self.action_bound > 0 and np.isfinite(self.action_bound)):
-            raise bad("action_bound", "a finite number > 0", self.action_bound)
+        if not (self.action_bound > 0):
+            raise bad("action_bound", "a number > 0 (inf: no saturation)", self.action_bound)
+        if self.normalize_actions and not np.isfinite(self.action_bound):
+            raise bad("action_bound", "finite when normalize_actions=True (it scales [-1, 1])", self.action_bound)
         if self.obs_dtype not in ("float64", "float32"):
             raise bad("obs_dtype", "'float64' or 'float32'", self.obs_dtype)
         if self.render_mode not in (None, "rgb_array", "human"):

@@ -266,3 +266,10 @@ def test_render_rgb_array_shows_the_episode(monkeypatch):
     img = env.render()
     assert img.dtype == np.uint8 and img.ndim == 3 and img.shape[2] == 3 and len(np.unique(img.reshape(-1, 3), axis=0)) > 20
     assert env.trajectory_so_far().t[-1] == pytest.approx(0.2)
+
+
+def test_first_order_agents():
+    env = ptc_env.parallel_env(scenario="path", order=1, n_followers=3, dt=1e-2)
+    parallel_api_test(env, num_cycles=20)
+    obs, _ = env.reset(seed=0)
+    assert obs["follower_0"].shape == (2 + 5,)

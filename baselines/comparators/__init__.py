@@ -12,5 +12,18 @@ original authors' protocol; each exposes all its gains as constructor arguments.
 """
 
 from .wang_song import PrescribedTimeTVG, PrescribedTimeTVGDistributed, tvg_gains
+from .zhao import DISCRETIZATIONS, SpecifiedTimeMP, gramian, sample_times
+from .zuo import FixedTime, homogeneous_exponents, sig
 
-__all__ = ["PrescribedTimeTVG", "PrescribedTimeTVGDistributed", "tvg_gains"]
+__all__ = [
+    "DISCRETIZATIONS",
+    "FixedTime",
+    "PrescribedTimeTVG",
+    "PrescribedTimeTVGDistributed",
+    "SpecifiedTimeMP",
+    "gramian",
+    "homogeneous_exponents",
+    "sample_times",
+    "sig",
+    "tvg_gains",
+]

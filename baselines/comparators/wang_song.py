@@ -83,6 +83,7 @@ class _TVGBase(Policy):
 
     reconstruction: ClassVar[bool] = True
     citation: ClassVar[str] = CITATION
+    s_min_default: ClassVar[float] = 10.0  # in control periods
 
     def __init__(
         self,
@@ -100,9 +101,10 @@ class _TVGBase(Policy):
         self.a = tvg_gains(n, roots) if a is None else np.asarray(a, dtype=float)
         if self.a.shape != (n,):
             raise ValueError(f"a must have {n} entries (one per chain state); got shape {self.a.shape}")
-        # Default cap: 10 control periods. Measured (paper_g2, Euler): s_min below ~4 dt makes the
-        # sampled loop unstable; 10 dt keeps dt/s <= 0.1 (see tests and the benchmark notes).
-        self.s_min = 10.0 * dt if s_min is None else float(s_min)
+        # Default cap: s_min_default control periods (10 here, 20 for the buffered distributed variant).
+        # Measured (paper_g1/g2, Euler, no disturbance): ||e(t_f)|| is smallest near 6-20 dt; below ~4 dt
+        # the residual and, with a disturbance or the neighbour buffer, max|v| grow sharply.
+        self.s_min = self.s_min_default * dt if s_min is None else float(s_min)
         if not self.s_min > 0:
             raise ValueError(f"s_min must be > 0 (the gains are infinite at t = t_f); got {s_min!r}")
         self.v_max = None if v_max is None else float(v_max)
@@ -173,10 +175,11 @@ class PrescribedTimeTVGDistributed(_TVGBase):
     gains grow near t_f, the mismatch sum_j a_ij (v_j(k) - v_j(k-1)) grows there too (measured, reported).
 
     Observation fields (all local, default): ``e``, ``t``, ``neighbour_input``, ``leader_feedforward``,
-    ``beta``. Gains: ``a`` / ``roots``, ``s_min``, ``v_max`` as in :class:`PrescribedTimeTVG`.
+    ``beta``. Gains: ``a`` / ``roots``, ``s_min`` (default 20 dt), ``v_max`` as in :class:`PrescribedTimeTVG`.
     """
 
     required_fields = ("e", "t", "neighbour_input", "leader_feedforward", "beta")
+    s_min_default: ClassVar[float] = 20.0  # the one-step buffer needs a wider margin (measured)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         e = self.field(obs, "e")

@@ -1,1 +1,17 @@
-"""The paper's TBG protocols (and the sampled-data variant, and linear consensus)."""
+"""The paper's TBG protocols (and the sampled-data variant, and linear consensus).
+
+Importing this package registers: ``tbg_linear`` (Theorem 1, eq. controller_lin), ``tbg_robust``
+(Theorem 2, eq. stc_control), ``tbg_continuous`` (eq. fixed-timeAuxCont with eq. slidsurfFTC),
+``tbg_sampled`` (TBG tracking planned on the exact zero-order-hold error dynamics) and
+``linear_consensus`` (asymptotic, no prescribed time: the practitioner's baseline).
+"""
+
+from __future__ import annotations
+
+from .linear_consensus import LinearConsensus
+from .tbg_continuous import TBGContinuous
+from .tbg_linear import TBGLinear
+from .tbg_robust import TBGRobust
+from .tbg_sampled import TBGSampled
+
+__all__ = ["TBGLinear", "TBGRobust", "TBGContinuous", "TBGSampled", "LinearConsensus"]

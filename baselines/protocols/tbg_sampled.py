@@ -1,0 +1,124 @@
+"""A sampled-data TBG protocol: the TBG reference tracked on the exact discrete error dynamics.
+
+Over one control period h = dt with the input held (zero-order hold), the local error of an
+integrator chain obeys exactly e_i(k+1) = Phi e_i(k) + Gamma w_i(k) (:func:`ptc_env.chain.zoh`),
+with the virtual input w_i = -beta_i v_i + sum_j a_ij v_j + b_i u_l (eq. dot_follower_error_lin).
+The continuous protocols of Theorems 1-2 ignore this, so their error at t_f is O(dt) (xi_1 has no
+feedback). Here each agent plans w_i for the sampled chain instead:
+
+    minimize  sum_{m=k}^{K_f-1} (w(m) - w*(m))^2   subject to   e(K_f) = 0,
+
+where K_f is the sample of t_f (the first k with k dt >= t_f, as :func:`ptc_env.metrics.index_at`
+reads it) and w*(m) = K̄_m e_i(0), K̄_m = (H_{n-1,:}(t_{m+1}) - H_{n-1,:}(t_m))/h, is the TBG
+reference input averaged over the period (exact for the last component of H(t) e0, eq. formula_BKt).
+So w stays as close as possible to the TBG reference in the least-squares sense while landing
+exactly on 0 at t_f. It is re-planned at every step (receding horizon), which makes it a feedback
+on the current e_i(k); by the principle of optimality the nominal closed loop applies the same
+inputs as the open-loop plan. With R = K_f - k steps to go, G_R = [Phi^{R-1} Gamma ... Gamma] and
+W_R = G_R G_R^T, the first input is
+
+    w(k) = w*(k) - (Phi^{R-1} Gamma)^T W_R^{-1} (Phi^R e(k) + F_k e_i(0)),  F_k = sum_m Phi^{K_f-1-m} Gamma K̄_m,
+
+i.e. w(k) = P_k e_i(0) - M_k e_i(k) with row tables P, M precomputed at construction (W_R is
+Jacobi-scaled before solving: its entries span many decades at fine dt; for R < n the pseudo-inverse
+of G_R is used). After t_f, w = -K_fr e_{2:n} (what the linear protocol does there). The action is
+v_i = (b_i u_l + sum_j a_ij v_j - w_i)/beta_i, which realizes exactly this w_i when communication is
+instantaneous (``comm_delay=0``); with the paper's buffer the mismatch sum_j a_ij (v_j(k) - v_j(k-1))
+remains, and under Euler integration the model (Phi, Gamma) is wrong unless ``discretization="euler"``
+(Phi = I + h A, Gamma = h B) is chosen to match it. The plan needs the control period
+(``spec.dt``, public) and the clock; it is distributed like Theorem 1 (row i uses only row i).
+
+Measured on paper_g2, no disturbance (``measurements.sampled_table()``), ||e^f(t_f)|| at
+dt = 1e-2 / 1e-3 / 1e-4: exact + comm_delay 0 (the design case) 3.8e-16 / 5.8e-16 / 5.1e-16,
+max|v| = 4.09; exact + buffer 1.7e-2 / 1.5e-4 / 7.1e-5; Euler + comm_delay 0 2.7e-5 / 3.6e-7 /
+5.8e-10 (6.5e-16 / 4.6e-16 / 9e-24 with ``discretization="euler"``); Euler + buffer 0.15 / 2.0e-3 / 2.7e-5.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from ptc_env.chain import chain_matrices, zoh
+
+from ..registry import register
+from ._common import TBGProtocol, TBGTable
+
+__all__ = ["TBGSampled", "sampled_plan"]
+
+
+def _final_sample(t_f: float, h: float) -> int:
+    r = t_f / h
+    return int(round(r)) if abs(r - round(r)) <= 1e-9 * max(1.0, r) else int(np.ceil(r))
+
+
+def sampled_plan(order: int, t_f: float, h: float, discretization: str = "zoh") -> tuple[np.ndarray, np.ndarray, int]:
+    """Row tables ``(P, M, K_f)``: w(k) = P[k] . e(0) - M[k] . e(k) for k < K_f (see the module docstring)."""
+    n = int(order)
+    if discretization == "zoh":
+        Phi, Gamma = zoh(n, h)
+    elif discretization == "euler":
+        A, B = chain_matrices(n)
+        Phi, Gamma = np.eye(n) + h * A, h * B
+    else:
+        raise ValueError(f"discretization must be 'zoh' or 'euler'; got {discretization!r}")
+    K_f = _final_sample(t_f, h)
+    tbg = TBGTable(n, t_f)
+    last = tbg.derivatives(np.arange(K_f + 1) * h)[:, n - 1, :]  # H_{n-1,:}(t_m), m = 0..K_f
+    Kbar = np.diff(last, axis=0) / h  # (K_f, n)
+
+    g = np.empty((K_f, n))  # g[m] = Phi^m Gamma
+    Pw = np.empty((K_f + 1, n, n))  # Pw[R] = Phi^R
+    g[0], Pw[0] = Gamma, np.eye(n)
+    for m in range(1, K_f):
+        g[m] = Phi @ g[m - 1]
+    for R in range(1, K_f + 1):
+        Pw[R] = Phi @ Pw[R - 1]
+    W = np.cumsum(g[:, :, None] * g[:, None, :], axis=0)  # W[R-1] = W_R
+    outer = g[::-1, :, None] * Kbar[:, None, :]  # outer[m] = Phi^{K_f-1-m} Gamma Kbar_m
+    F = np.cumsum(outer[::-1], axis=0)[::-1]  # F[k] = sum_{m >= k} outer[m]
+
+    L = np.empty((K_f, n))  # L[k] = first row of G_R^+, R = K_f - k
+    R = K_f - np.arange(K_f)
+    big = R >= n
+    if big.any():
+        Wr, gr = W[R[big] - 1], g[R[big] - 1]
+        d = 1.0 / np.sqrt(np.einsum("rii->ri", Wr))
+        Ws = Wr * d[:, :, None] * d[:, None, :]
+        L[big] = np.linalg.solve(Ws, (gr * d)[:, :, None])[:, :, 0] * d
+    for k in np.flatnonzero(~big):
+        G = g[: R[k]][::-1].T  # n x R: columns Phi^{R-1} Gamma ... Gamma
+        L[k] = np.linalg.pinv(G)[0]
+    Mrow = np.einsum("ki,kij->kj", L, Pw[R])
+    Prow = Kbar - np.einsum("ki,kij->kj", L, F)
+    return Prow, Mrow, K_f
+
+
+@register("tbg_sampled")
+class TBGSampled(TBGProtocol):
+    """Sampled-data TBG tracking (see the module docstring). Gains: ``K_fr`` (used after t_f) and
+    ``discretization`` (``"zoh"``: the exact model, default; ``"euler"``: matches an Euler-integrated env)."""
+
+    def __init__(
+        self, spec: Any, K_fr: Sequence[float] | np.ndarray | None = None, discretization: str = "zoh"
+    ) -> None:
+        super().__init__(spec, K_fr)
+        self.discretization = discretization
+        self.h = float(self.spec.dt)
+        self.P, self.M, self.K_f = sampled_plan(self.n, self.spec.t_f, self.h, discretization)
+
+    def virtual_input(self, obs: np.ndarray) -> np.ndarray:
+        """w_i(k) for every row, ``(M,)``."""
+        e, e0 = obs[:, self._e], obs[:, self._e0]
+        k = np.rint(obs[:, self._t] / self.h).astype(np.int64)
+        before = k < self.K_f
+        kk = np.clip(k, 0, self.K_f - 1)
+        w_plan = np.einsum("mk,mk->m", self.P[kk], e0) - np.einsum("mk,mk->m", self.M[kk], e)
+        w_after = -(e[:, 1:] @ self.K_fr) if self.n > 1 else np.zeros(obs.shape[0])
+        return np.where(before, w_plan, w_after)
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        w = self.virtual_input(obs)
+        return (obs[:, self._ff] + obs[:, self._nbr] - w) / obs[:, self._beta]
