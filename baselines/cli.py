@@ -6,6 +6,7 @@ Thin: every subcommand parses its options and calls the library.
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import sys
 from pathlib import Path
@@ -14,7 +15,7 @@ import ptc_env
 from ptc_env import metrics
 
 
-def _config(args: argparse.Namespace) -> dict:
+def scenario_config(args: argparse.Namespace) -> dict:
     cfg: dict = {"scenario": args.scenario}
     for name in ("dt", "integrator", "t_f", "n_followers", "order", "comm_delay", "substeps"):
         value = getattr(args, name, None)
@@ -23,7 +24,7 @@ def _config(args: argparse.Namespace) -> dict:
     return cfg
 
 
-def _add_scenario_args(p: argparse.ArgumentParser) -> None:
+def add_scenario_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenario", default="paper_g2", choices=ptc_env.list_scenarios())
     p.add_argument("--dt", type=float, help="control period [s] (paper presets: 1e-4)")
     p.add_argument("--integrator", choices=["euler", "rk4", "exact"])
@@ -39,7 +40,7 @@ def _add_scenario_args(p: argparse.ArgumentParser) -> None:
 def cmd_simulate(args: argparse.Namespace) -> int:
     from .compare import run_policy
 
-    cfg = _config(args)
+    cfg = scenario_config(args)
     traj = run_policy(args.policy, seed=args.seed, disturbance=args.disturbance, **cfg)
     summary = metrics.summarize(traj, tol=args.tol)
     per_agent = metrics.per_agent_table(traj, tol=args.tol)
@@ -66,7 +67,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     from .compare import compare
 
     result = compare(args.policies or None, disturbances=args.disturbances, seed=args.seed, tol=args.tol,
-                     out=Path(args.out), **_config(args))
+                     out=Path(args.out), **scenario_config(args))
     print(metrics.format_table(result.rows, index_name="policy [disturbance]"))
     print(f"\nwrote {len(result.files)} files under {args.out} (summary.md, summary.csv, summary.json, figures/, trajectories/)")
     return 0
@@ -79,18 +80,27 @@ def main(argv: list[str] | None = None) -> int:
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("simulate", help="run one policy on a scenario; print metrics, write trajectory + figure")
-    _add_scenario_args(p)
+    add_scenario_args(p)
     p.add_argument("--policy", default="tbg_linear", choices=list_policies())
     p.add_argument("--disturbance", default="none", choices=["none", "paper", "constant", "sinusoid", "bounded_random"])
     p.add_argument("--out", default="results/simulate")
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser("compare", help="every scripted policy on one scenario, with and without disturbance")
-    _add_scenario_args(p)
+    add_scenario_args(p)
     p.add_argument("--policies", nargs="*", choices=list_policies(), help="default: all")
     p.add_argument("--disturbances", nargs="+", default=["none", "paper"])
     p.add_argument("--out", default="results/compare")
     p.set_defaults(func=cmd_compare)
+
+    # Subcommands that live with their code; those modules import heavy dependencies (torch, SB3)
+    # only inside their command functions, so the CLI stays fast to start.
+    for module in ("baselines.experiments.reproduce", "baselines.rl.train", "baselines.evaluate"):
+        try:
+            importlib.import_module(module).add_subcommand(sub)
+        except ModuleNotFoundError as exc:
+            if exc.name is None or not module.startswith(exc.name):
+                raise
 
     args = parser.parse_args(argv)
     return args.func(args)

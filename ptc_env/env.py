@@ -19,8 +19,8 @@ slices; the default fields are ``e`` (e_i^f(t), eq. follower_error), ``e0`` (e_i
 ``leader_feedforward`` (b_i u_l) and ``beta`` (beta_i). All of them are local to the agent.
 
 ## Rewards
-Local, see :mod:`ptc_env.reward`: -dt (w(t) ||e_i^f||^2 + w_effort v_i^2), w = w_pre before t_f and
-w_post from t_f on.
+Local, see :mod:`ptc_env.reward`: -dt (w_pre ||e_i^f||^2 before t_f, w_post ||e_i^f|| from t_f on,
+plus w_effort v_i^2); the transient is free by default (w_pre = 0).
 
 ## Episode end
 Truncation after ``max_steps`` control steps (horizon 1.2 t_f by default, or ``max_cycles``).

@@ -1,9 +1,12 @@
 """The benchmark's task as a local reward: be at consensus from t_f on, with little control effort.
 
-    r_i(k) = -dt * ( w(t) ||e_i^f(t_{k+1})||^2 + w_effort v_i(k)^2 ),   w(t) = w_pre if t < t_f else w_post.
+    r_i(k) = -dt * ( w_pre ||e_i^f||^2 [t < t_f]  +  w_post ||e_i^f|| [t >= t_f]  +  w_effort v_i(k)^2 ),
 
-w_post >> w_pre: the error is penalized mildly during the transient (any profile that gets there is
-fine) and heavily from the prescribed time on. A step that diverges earns -divergence_penalty.
+with e_i^f taken after the step (at t = t_{k+1}). The transient is free by default (w_pre = 0): the
+problem statement asks only for consensus at and after t_f, and penalizing the transient error would
+favour fast asymptotic protocols over ones that arrive exactly on time. From t_f on the error is
+penalized through its norm, not its square, so 1e-2 and 1e-4 still differ by a factor 100. Set
+w_pre > 0 to shape learning. A step that diverges earns -divergence_penalty.
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ RewardFn = Callable[[np.ndarray, np.ndarray, np.ndarray, float], np.ndarray]
 class RewardConfig:
     """Weights of the default reward, or ``fn(e (B,N,n), v (B,N), t (B,), t_f) -> (B,N)`` to replace it."""
 
-    w_pre: float = 0.1
+    w_pre: float = 0.0
     w_post: float = 10.0
     w_effort: float = 0.01
     divergence_penalty: float = 100.0
@@ -47,11 +50,13 @@ def compute_reward(
         return np.asarray(cfg.fn(e, v, t, t_f), dtype=float)
     if err2 is None:
         err2 = squared_norms(e)
-    if t.size == 1:  # the ParallelEnv's case: a scalar weight is several numpy calls cheaper
-        w = cfg.w_post if t[0] >= t_f * (1 - 1e-9) else cfg.w_pre
+    effort = cfg.w_effort * (v * v)
+    after = t >= t_f * (1 - 1e-9)
+    if t.size == 1:  # the ParallelEnv's case: one branch instead of a masked blend
+        error = cfg.w_post * np.sqrt(err2) if after[0] else cfg.w_pre * err2
     else:
-        w = np.where(t >= t_f * (1 - 1e-9), cfg.w_post, cfg.w_pre)[:, None]
-    return (-dt) * (w * err2 + cfg.w_effort * (v * v))
+        error = np.where(after[:, None], cfg.w_post * np.sqrt(err2), cfg.w_pre * err2)
+    return (-dt) * (error + effort)
 
 
 def squared_norms(e: np.ndarray) -> np.ndarray:

@@ -11,11 +11,7 @@ from __future__ import annotations
 import sys
 from typing import Any
 
-import ptc_env
 from ptc_env import metrics
-
-from ..policy import PolicySpec
-from ..registry import POLICIES
 
 __all__ = ["run", "paper_table", "dt_table", "sampled_table", "keep_linear_study", "main"]
 
@@ -26,9 +22,9 @@ def run(
     name: str, scenario: str = "paper_g2", seed: int = 0, gains: dict[str, Any] | None = None, **config: Any
 ) -> dict[str, float]:
     """``metrics.summarize`` of one episode of policy ``name`` on ``scenario`` with ``config`` overrides."""
-    env = ptc_env.parallel_env(scenario=scenario, **config)
-    policy = POLICIES[name](PolicySpec.from_env(env), **(gains or {}))
-    return metrics.summarize(ptc_env.rollout(env, policy, seed=seed))
+    from ..compare import run_policy  # the one runner; imported here because compare imports the registry
+
+    return metrics.summarize(run_policy(name, seed=seed, gains=gains, scenario=scenario, **config))
 
 
 def paper_table(protocols: tuple[str, ...] = TBG_PROTOCOLS) -> dict[str, dict[str, float]]:
