@@ -63,6 +63,26 @@ def bench_core(graph: graphs.Graph, n_envs: int, steps: int = 200) -> float:
     return steps * n_envs * graph.n_followers / elapsed
 
 
+def core_memory(graph: graphs.Graph, n_envs: int, steps: int = 20) -> dict[str, float]:
+    """Bytes the core allocates (construction, reset, steps; tracemalloc peak) relative to its state x."""
+    import tracemalloc
+
+    tracemalloc.start()
+    sim = BatchSim(graph=graph, order=3, dt=1e-3, n_envs=n_envs)
+    sim.reset()
+    v = np.zeros((n_envs, graph.n_followers))
+    tracemalloc.reset_peak()
+    before = tracemalloc.get_traced_memory()[0]
+    for _ in range(steps):
+        sim.step(v)
+    step_peak = tracemalloc.get_traced_memory()[1] - before
+    held = tracemalloc.get_traced_memory()[0]
+    tracemalloc.stop()
+    state = sim.x.nbytes
+    return {"state_MB": state / 1e6, "held_MB": held / 1e6, "held_over_state": held / state,
+            "step_peak_over_state": step_peak / state}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeats", type=int, default=5)
@@ -82,12 +102,15 @@ def main() -> None:
         runs = [bench_core(graph, B) for _ in range(args.repeats)]
         results[f"{name} (agent-steps/s)"] = {"median": statistics.median(runs), "min": min(runs), "max": max(runs)}
 
+    memory = core_memory(graphs.paper_g2(), 12_500)
     width = max(len(k) for k in results)
     for name, r in results.items():
         print(f"{name:<{width}}  median {r['median']:>14,.0f}   [{r['min']:,.0f} .. {r['max']:,.0f}]")
+    print(f"core memory, N=8 x B=12500: state x {memory['state_MB']:.1f} MB, core holds {memory['held_MB']:.1f} MB "
+          f"({memory['held_over_state']:.1f}x), transient per step {memory['step_peak_over_state']:.2f}x")
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / "bench_env.json"
-    path.write_text(json.dumps(results, indent=2))
+    path.write_text(json.dumps({"throughput": results, "core_memory": memory}, indent=2))
     print(f"wrote {path}")
 
 

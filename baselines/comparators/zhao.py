@@ -151,8 +151,8 @@ class SpecifiedTimeMP(Policy):
     ``discretization`` (``"euler"`` default, ``"zoh"`` or ``"continuous"``, module docstring) and
     ``evaluate`` (``"mid"`` default or ``"left"``, for ``"continuous"`` only).
 
-    Inputs are large (max|v| ~ 2e5 on paper_g2 with the Table 1 states): create the env with a larger
-    ``action_bound`` than the default 1000, or the clipped plan diverges.
+    Inputs are large (max|v| ~ 2e5 on paper_g2 with the Table 1 states): an env with a finite
+    ``action_bound`` below that clips the plan, and the clipped plan diverges.
     """
 
     required_fields = ("disagreement", "t", "beta")
