@@ -123,8 +123,10 @@ class TBG:
         # coef[j, p, k] (the t_f factors folded in) for one contraction with the powers of s.
         q = np.array(_factored_derivatives(n), dtype=float)  # (n+1, n, n+1): [j, k, p]
         scale = self.t_f ** (np.arange(n)[None, :] - np.arange(n + 1)[:, None])  # [j, k]
-        self._coef = np.ascontiguousarray((q * scale[:, :, None]).transpose(0, 2, 1))
-        self._mult = np.arange(n + 1, 0, -1)  # multiplicity n+1-j of the root at s = 1
+        coef = (q * scale[:, :, None]).transpose(2, 0, 1)  # [p, j, k]
+        self._coef = [np.ascontiguousarray(coef[:, : m + 1, :].reshape(n + 1, (m + 1) * n)) for m in range(n + 1)]
+        self._mult = np.arange(n + 1, 0, -1, dtype=float)[:, None]  # multiplicity n+1-j of the root at s = 1
+        self._powers = np.arange(n + 1, dtype=float)
 
     def derivatives(self, t: np.ndarray | float, m: int | None = None) -> np.ndarray:
         """``h_k^{(j)}(t)`` for j = 0..m (default m = n), shape ``t.shape + (m+1, n)``."""
@@ -132,11 +134,11 @@ class TBG:
         if not 0 <= m <= self.order:
             raise ValueError(f"m must be in [0, {self.order}]; got {m}")
         t = np.asarray(t, dtype=float)
-        s = np.clip(t / self.t_f, 0.0, 1.0)
-        vander = s[..., None] ** np.arange(self._coef.shape[1])  # (..., n+1)
-        out = np.einsum("...p,jpk->...jk", vander, self._coef[: m + 1])
-        out *= ((1.0 - s)[..., None] ** self._mult[: m + 1])[..., None]
-        out[t >= self.t_f] = 0.0
+        s = np.minimum(np.maximum(t / self.t_f, 0.0), 1.0)  # divided: t_f / t_f is exactly 1
+        # One matmul per call (cheap enough for every control step of a 60,000-step rollout). For
+        # t >= t_f, s = 1 and the factor (1 - s)^{n+1-j} >= 1 of every row is an exact zero.
+        out = ((s[..., None] ** self._powers) @ self._coef[m]).reshape(t.shape + (m + 1, self.order))
+        out *= (1.0 - s)[..., None, None] ** self._mult[: m + 1]
         return out
 
     def H(self, t: np.ndarray | float) -> np.ndarray:

@@ -19,7 +19,7 @@ import ptc_env
 from baselines import list_policies, make_policy
 from baselines.policy import PolicySpec
 from baselines.protocols import TBGContinuous, TBGLinear, TBGRobust, TBGSampled
-from baselines.protocols._common import TBGTable, binomial_chain_gains
+from baselines.protocols._common import binomial_chain_gains
 from baselines.registry import POLICIES
 from ptc_env import Graph, metrics, rollout
 from ptc_env.tbg import TBG
@@ -42,14 +42,6 @@ def tracking_error(traj, order: int, t_f: float = 5.0) -> np.ndarray:
 
 def test_registered() -> None:
     assert {"tbg_linear", "tbg_robust", "tbg_continuous", "tbg_sampled", "linear_consensus"} <= set(list_policies())
-
-
-@pytest.mark.parametrize("order", [1, 2, 3, 4])
-def test_tbg_table_matches_ptc_env(order: int) -> None:
-    t = np.concatenate([np.linspace(-0.5, 5.5, 97), [0.0, 5.0, 4.999999]])
-    np.testing.assert_allclose(
-        TBGTable(order, 5.0).derivatives(t), TBG(order, 5.0).derivatives(t), rtol=1e-12, atol=1e-12
-    )
 
 
 def test_default_gains_are_the_papers() -> None:

@@ -1,9 +1,7 @@
-"""Pieces shared by the TBG protocols: fast TBG evaluation, gain checks, the tracking error xi.
+"""Pieces shared by the TBG protocols: gain checks and the tracking error xi.
 
-Every TBG protocol needs, per control step, H(t) and K_t(t) (eq. defH, Theorem 1) and the tracking
-error xi_i = e_i - H(t) e_i(0) (eq. tracking_error_TBG_STC). :class:`TBGTable` evaluates all of them
-with one small matmul on the coefficients of :func:`ptc_env.tbg.tbg_coefficients`, because
-:meth:`ptc_env.tbg.TBG.derivatives` (an einsum per call) would dominate a 60,000-step rollout.
+Every TBG protocol needs, per control step, H(t) and K_t(t) (eq. defH, Theorem 1), evaluated by
+:class:`ptc_env.tbg.TBG`, and the tracking error xi_i = e_i - H(t) e_i(0) (eq. tracking_error_TBG_STC).
 """
 
 from __future__ import annotations
@@ -14,54 +12,16 @@ from typing import Any
 
 import numpy as np
 
-from ptc_env.tbg import tbg_coefficients
+from ptc_env.tbg import TBG
 
 from ..policy import Policy
 
 __all__ = [
-    "TBGTable",
     "binomial_chain_gains",
     "check_chain_gains",
     "TBGProtocol",
     "sig",
 ]
-
-
-def _falling(p: np.ndarray, j: int) -> np.ndarray:
-    out = np.ones_like(p, dtype=float)
-    for q in range(j):
-        out = out * (p - q)
-    return out
-
-
-class TBGTable:
-    """h_k^{(j)}(t) for j = 0..n as one product ``V(s) @ C`` with V the powers of s = t / t_f.
-
-    ``C[p, j*n + k]`` = t_f^{k-j} d^j/ds^j coefficient of s^p in phi_{k+1} (the same chain rule as
-    :class:`ptc_env.tbg.TBG`); rows with t >= t_f are exactly zero (Definition 1).
-    """
-
-    def __init__(self, order: int, t_f: float) -> None:
-        self.n = n = int(order)
-        self.t_f = float(t_f)
-        phi = tbg_coefficients(n)  # (n, P)
-        P = phi.shape[1]
-        powers = np.arange(P)
-        C = np.zeros((P, n + 1, n))
-        for j in range(n + 1):
-            fall = _falling(powers, j)
-            for k in range(n):
-                C[: P - j, j, k] = (phi[k] * fall)[j:] * self.t_f ** (k - j)
-        self._C = C.reshape(P, (n + 1) * n)
-        self._powers = powers.astype(float)
-
-    def derivatives(self, t: np.ndarray) -> np.ndarray:
-        """``D[m, j, k] = h_{k+1}^{(j)}(t_m)``, shape ``(M, n+1, n)`` for times ``t`` ``(M,)``."""
-        t = np.asarray(t, dtype=float).reshape(-1)
-        s = np.minimum(np.maximum(t, 0.0), self.t_f) / self.t_f
-        D = (s[:, None] ** self._powers) @ self._C
-        D[t >= self.t_f] = 0.0
-        return D.reshape(-1, self.n + 1, self.n)
 
 
 def binomial_chain_gains(m: int, pole: float = 1.0) -> np.ndarray:
@@ -119,7 +79,7 @@ class TBGProtocol(Policy):
             what=f"one gain per xi_2..xi_n of the order-{n} chain; the reduced error system "
             "is a chain of n-1 integrators",
         )
-        self.tbg = TBGTable(n, self.spec.t_f)
+        self.tbg = TBG(n, self.spec.t_f)
         sl = self.spec.slices
         self._e, self._e0 = sl["e"], sl["e0"]
         self._t = sl["t"].start

@@ -42,9 +42,10 @@ from typing import Any
 import numpy as np
 
 from ptc_env.chain import chain_matrices, zoh
+from ptc_env.tbg import TBG
 
 from ..registry import register
-from ._common import TBGProtocol, TBGTable
+from ._common import TBGProtocol
 
 __all__ = ["TBGSampled", "sampled_plan"]
 
@@ -65,7 +66,7 @@ def sampled_plan(order: int, t_f: float, h: float, discretization: str = "zoh") 
     else:
         raise ValueError(f"discretization must be 'zoh' or 'euler'; got {discretization!r}")
     K_f = _final_sample(t_f, h)
-    tbg = TBGTable(n, t_f)
+    tbg = TBG(n, t_f)
     last = tbg.derivatives(np.arange(K_f + 1) * h)[:, n - 1, :]  # H_{n-1,:}(t_m), m = 0..K_f
     Kbar = np.diff(last, axis=0) / h  # (K_f, n)
 
