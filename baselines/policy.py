@@ -15,6 +15,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from ptc_env.observations import FIELDS
+
 __all__ = ["PolicySpec", "Policy"]
 
 
@@ -76,7 +78,7 @@ class Policy:
     def field(self, obs: np.ndarray, name: str) -> np.ndarray:
         """A field of every row: ``(M, size)`` for vector fields, ``(M,)`` for scalars."""
         sl = self.spec.slices[name]
-        return obs[:, sl] if sl.stop - sl.start > 1 else obs[:, sl.start]
+        return obs[:, sl] if FIELDS[name][0] == "n" else obs[:, sl.start]
 
     def _to_action(self, v: np.ndarray) -> np.ndarray:
         return v / self.spec.action_bound if self.spec.normalize_actions else v

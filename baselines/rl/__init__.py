@@ -1,11 +1,34 @@
 """Reinforcement-learning adapters: ptc-env as a native Stable-Baselines3 VecEnv (needs stable-baselines3).
 
 ``PTCVecEnv(config, n_envs=B)`` exposes the N followers of B batched environments as B N slots of one
-shared (parameter-sharing) policy, without SuperSuit.
+shared (parameter-sharing) policy, without SuperSuit. ``baselines.rl.train.train(algo, ...)`` trains PPO / SAC / TD3 on it
+(:mod:`baselines.rl.train`), ``LearnedPolicy(env, run_folder)`` runs a trained model through the
+scripted policies' interface (:mod:`baselines.rl.learned`).
+
+The exports are resolved lazily (PEP 562): importing this package does not import torch or
+stable-baselines3, so ``ptc-env`` starts fast; the first access to ``PTCVecEnv`` does.
 """
 
 from __future__ import annotations
 
-from .vec_env import PTCVecEnv
+import importlib
+from typing import Any
 
-__all__ = ["PTCVecEnv"]
+__all__ = ["PTCVecEnv", "LearnedPolicy", "ResidualAction", "ResidualVecEnv"]
+
+_EXPORTS = {
+    "PTCVecEnv": ".vec_env",
+    "LearnedPolicy": ".learned",
+    "ResidualAction": ".learned",
+    "ResidualVecEnv": ".learned",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(_EXPORTS[name], __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(list(globals()) + __all__)

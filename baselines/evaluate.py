@@ -1,0 +1,393 @@
+"""Evaluate scripted, trivial and learned policies on exactly the same seeded episodes.
+
+    ptc-env evaluate --policy tbg_robust --policy runs/ppo_x --policy zero --scenario paper_g2 \\
+        --scenario ring:n_followers=200,order=3 --disturbance none --disturbance paper --episodes 20 --out DIR
+
+or ``evaluate(["tbg_linear", "runs/ppo_x", "zero"], scenario="paper_g2", episodes=20, seed=0, dt=0.1)``.
+
+Episode k of every policy is ``rollout(env, policy, seed=seed + k)`` on an env built from the same
+configuration: the same initial states, disturbance parameters and graph (the observation fields may
+differ per policy - opt-in fields a comparator needs, or a learned policy's training layout - but they
+do not touch the episode's random stream; the result records every policy's initial states so that this
+is checked, not assumed). Policy specs: a registered scripted name, ``zero`` (v = 0), ``random`` (v
+uniform in the action box, seeded with the episode's seed; [-10, 10] when the box is unbounded), or a
+run folder / model.zip written by ``ptc-env train`` (:class:`~baselines.rl.learned.LearnedPolicy`).
+
+A scenario spec is a scenario name with optional overrides: ``ring:n_followers=200,order=3,t_f=3`` (values
+parsed as YAML). Learned policies see only local observation rows, so one trained on 8 followers runs
+on 200; the order n (observation size) must match.
+
+Per policy x scenario x disturbance the table holds the mean and std of ||e^f(t_f)||, the median settling
+time to ``tol`` (inf when some episodes never settle; the fraction settled is reported next to it),
+the success rate (``metrics.consensus_reached``: below ``tol`` from t_f on), the divergence rate, max|v|,
+int v^2, total variation and the return. Files under ``out``: summary.csv / summary.md / summary.json,
+episodes.csv (one row per episode) and figures/<scenario>__<disturbance>.png (episode 0: ||e^f(t)|| and
+max_i |v_i(t)| over time, one line per policy).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import ptc_env
+from ptc_env import metrics
+from ptc_env.trajectory import Trajectory
+
+from .policy import Policy
+from .registry import POLICIES, fields_for, make_policy
+
+__all__ = ["ZeroPolicy", "RandomPolicy", "EvalResult", "evaluate", "make_eval_policy", "parse_scenario",
+           "combine_results", "add_subcommand"]
+
+_MEAN_STD = ("e_tf", "max_abs_v", "int_v2", "total_variation", "return")
+
+
+class ZeroPolicy(Policy):
+    """v = 0: the open loop, what the error does with no control at all."""
+
+    name = "zero"
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        return np.zeros(obs.shape[0])
+
+
+class RandomPolicy(Policy):
+    """v_i ~ U(-bound, bound) i.i.d. per agent and step; ``bound`` = the env's action_bound, or 10 if that is inf.
+
+    ``seed(s)`` restarts the generator (the harness calls it with the episode's seed)."""
+
+    name = "random"
+
+    def __init__(self, spec: Any, bound: float | None = None, seed: int = 0) -> None:
+        super().__init__(spec)
+        b = self.spec.action_bound if bound is None else bound
+        self.bound = float(b) if math.isfinite(b) else 10.0
+        self.rng = np.random.default_rng(seed)
+
+    def seed(self, seed: int) -> None:
+        self.rng = np.random.default_rng(seed)
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        return self.rng.uniform(-self.bound, self.bound, obs.shape[0])
+
+
+def _is_path_spec(spec: str) -> bool:
+    return spec not in POLICIES and spec not in ("zero", "random")
+
+
+def policy_fields(spec: str) -> tuple[str, ...]:
+    """The observation fields the env must have for ``spec`` (a learned run's training layout)."""
+    if spec in POLICIES:
+        return fields_for([spec])
+    if spec in ("zero", "random"):
+        return fields_for([])
+    if not Path(spec).exists():
+        raise ValueError(f"policy {spec!r} is neither a registered policy {sorted(POLICIES)}, 'zero', 'random', "
+                         f"nor an existing run folder / model path")
+    from .rl.learned import load_run_config
+
+    return tuple(load_run_config(spec)["observation"]["fields"])
+
+
+def make_eval_policy(spec: str, env: Any) -> Policy:
+    """The policy named by ``spec`` (scripted name, ``zero``, ``random``, run folder / model path) for ``env``."""
+    if spec in POLICIES:
+        return make_policy(spec, env)
+    if spec == "zero":
+        return ZeroPolicy(env)
+    if spec == "random":
+        return RandomPolicy(env)
+    if not Path(spec).exists():
+        raise ValueError(f"policy {spec!r} is neither a registered policy {sorted(POLICIES)}, 'zero', 'random', "
+                         f"nor an existing run folder / model path")
+    from .rl.learned import LearnedPolicy
+
+    return LearnedPolicy(env, spec)
+
+
+def _label(spec: str) -> str:
+    if not _is_path_spec(spec):
+        return spec
+    p = Path(spec)
+    if p.is_dir():
+        return p.name
+    return p.parent.name if p.stem == "model" else f"{p.parent.name}/{p.stem}"
+
+
+def parse_scenario(spec: str | Mapping[str, Any]) -> tuple[str, dict[str, Any]]:
+    """``"ring:n_followers=200,order=3"`` -> (label, {"scenario": "ring", "n_followers": 200, "order": 3})."""
+    import yaml
+
+    if isinstance(spec, Mapping):
+        d = dict(spec)
+        label = d.pop("label", None) or ",".join(f"{k}={v}" for k, v in d.items() if k != "scenario")
+        label = d["scenario"] + (f":{label}" if label else "")
+        return label, d
+    name, _, rest = str(spec).partition(":")
+    out: dict[str, Any] = {"scenario": name}
+    for item in filter(None, _split_top(rest)):
+        if "=" not in item:
+            raise ValueError(f"scenario spec {spec!r}: expected key=value, got {item!r}")
+        k, v = item.split("=", 1)
+        out[k.strip()] = yaml.safe_load(v)
+    return str(spec), out
+
+
+def _split_top(text: str) -> list[str]:
+    """Split on commas outside brackets: ``a=1,b=[-2,2]`` -> ``["a=1", "b=[-2,2]"]``."""
+    parts, depth, cur = [], 0, ""
+    for ch in text:
+        depth += ch in "[{("
+        depth -= ch in "]})"
+        if ch == "," and depth == 0:
+            parts.append(cur)
+            cur = ""
+        else:
+            cur += ch
+    return parts + [cur]
+
+
+@dataclass
+class EvalResult:
+    """``rows``: one aggregated row per (scenario, disturbance, policy), in run order; ``episodes``: one row
+    per episode; ``trajectories``: episode 0 of each combination; ``initial_states``: x(0) of every episode."""
+
+    rows: list[dict[str, Any]] = field(default_factory=list)
+    episodes: list[dict[str, Any]] = field(default_factory=list)
+    trajectories: dict[tuple[str, str, str], Trajectory] = field(default_factory=dict)
+    initial_states: dict[tuple[str, str, str], list[np.ndarray]] = field(default_factory=dict)
+    files: list[Path] = field(default_factory=list)
+    tol: float = 1e-2
+
+    def markdown(self) -> str:
+        head = ["scenario", "disturbance", "policy", "‖e(t_f)‖ mean ± std", "settling median", "settled",
+                "success", "diverged", "max|v|", "∫v²", "TV", "return mean ± std"]
+        lines = ["| " + " | ".join(head) + " |", "|" + "|".join(["---"] * 3 + ["---:"] * (len(head) - 3)) + "|"]
+        for r in self.rows:
+            cells = [r["scenario"], r["disturbance"], r["policy"],
+                     f"{r['e_tf_mean']:.3g} ± {r['e_tf_std']:.2g}", f"{r['settling_median']:.3g}",
+                     f"{r['settled_frac']:.2f}", f"{r['success_rate']:.2f}", f"{r['diverged_frac']:.2f}",
+                     f"{r['max_abs_v_mean']:.3g}", f"{r['int_v2_mean']:.3g}", f"{r['total_variation_mean']:.3g}",
+                     f"{r['return_mean']:.4g} ± {r['return_std']:.2g}"]
+            lines.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
+        return "\n".join(lines)
+
+    def csv(self) -> str:
+        keys = list(self.rows[0])
+        return "\n".join([",".join(keys)] + [",".join(_csv_cell(r[k]) for k in keys) for r in self.rows]) + "\n"
+
+    def write(self, out: str | Path, figures: bool = True) -> list[Path]:
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        files = [out / "summary.md", out / "summary.csv", out / "summary.json", out / "episodes.csv"]
+        files[0].write_text(f"Consensus tolerance {self.tol:g}; settling median over episodes (inf if fewer "
+                            f"than half settle); success = below tol from t_f on.\n\n" + self.markdown() + "\n")
+        files[1].write_text(self.csv())
+        files[2].write_text(json.dumps({"tol": self.tol, "rows": self.rows}, indent=2, default=_json_default))
+        keys = list(self.episodes[0])
+        files[3].write_text("\n".join([",".join(keys)] + [",".join(_csv_cell(e[k]) for k in keys)
+                                                          for e in self.episodes]) + "\n")
+        if figures:
+            files += plot_overlays(self, out / "figures")
+        self.files = files
+        return files
+
+
+def _csv_cell(v: Any) -> str:
+    if isinstance(v, float):
+        return repr(v)
+    s = str(v)
+    return f'"{s}"' if "," in s else s
+
+
+def _json_default(v: Any) -> Any:
+    if isinstance(v, (np.floating, np.integer)):
+        return v.item()
+    return str(v)
+
+
+def _aggregate(eps: list[dict[str, float]]) -> dict[str, float]:
+    agg: dict[str, float] = {}
+    for k in _MEAN_STD:
+        x = np.array([e[k] for e in eps], dtype=float)
+        with np.errstate(invalid="ignore"):
+            agg[f"{k}_mean"] = float(np.mean(x))
+            agg[f"{k}_std"] = float(np.std(x))
+    st = np.array([e["settling_time"] for e in eps], dtype=float)
+    agg["settling_median"] = float(np.median(st))  # inf once half the episodes never settle
+    agg["settled_frac"] = float(np.isfinite(st).mean())
+    agg["success_rate"] = float(np.mean([e["consensus_at_tf"] for e in eps]))
+    agg["diverged_frac"] = float(np.mean([e["diverged"] for e in eps]))
+    return agg
+
+
+def evaluate(
+    policies: Sequence[str],
+    scenario: str | Mapping[str, Any] | Sequence[str | Mapping[str, Any]] = "paper_g2",
+    episodes: int = 20,
+    seed: int = 0,
+    *,
+    disturbances: Sequence[str] | None = None,
+    tol: float = 1e-2,
+    out: str | Path | None = None,
+    figures: bool = True,
+    progress: bool = True,
+    **config: Any,
+) -> EvalResult:
+    """Run every policy on episodes ``seed + k``, k < ``episodes``, of every scenario (x disturbance).
+
+    Args:
+        policies: policy specs (see the module docstring).
+        scenario: a scenario spec or a list of them (``"ring:n_followers=200,order=3"`` or a dict).
+        disturbances: disturbance names to run each scenario under (default: ``config["disturbance"]``
+            or ``"none"``).
+        tol: consensus / settling tolerance on ||e^f||.
+        out: write the tables and figures there.
+        config: env options common to every scenario (``dt``, ``t_f``, ``action_bound``, ``integrator``, ...);
+            a scenario spec's own overrides win.
+    """
+    from tqdm.auto import tqdm
+
+    specs = [scenario] if isinstance(scenario, (str, Mapping)) else list(scenario)
+    dists = list(disturbances) if disturbances else [config.pop("disturbance", "none")]
+    config.pop("disturbance", None)
+    labels: list[str] = []
+    for p in policies:
+        lab = _label(str(p))
+        while lab in labels:
+            lab += "'"
+        labels.append(lab)
+    result = EvalResult(tol=tol)
+    total = len(specs) * len(dists) * len(policies) * episodes
+    bar = tqdm(total=total, desc="evaluate", unit="ep", disable=not progress)
+    for spec in specs:
+        s_label, s_cfg = parse_scenario(spec)
+        for dist in dists:
+            base = {**config, **s_cfg, "disturbance": dist}
+            for pspec, plabel in zip(policies, labels, strict=True):
+                env = ptc_env.parallel_env(**{**base, "observation_fields": policy_fields(str(pspec))})
+                policy = make_eval_policy(str(pspec), env)
+                eps, x0s = [], []
+                for k in range(episodes):
+                    if hasattr(policy, "seed"):
+                        policy.seed(seed + k)
+                    traj = ptc_env.rollout(env, policy, seed=seed + k)
+                    m = metrics.summarize(traj, tol=tol)
+                    eps.append(m)
+                    x0s.append(traj.x[0].copy())
+                    result.episodes.append({"scenario": s_label, "disturbance": dist, "policy": plabel,
+                                            "episode": k, "seed": seed + k, **m})
+                    if k == 0:
+                        result.trajectories[(s_label, dist, plabel)] = traj
+                    bar.update()
+                result.initial_states[(s_label, dist, plabel)] = x0s
+                result.rows.append({"scenario": s_label, "disturbance": dist, "policy": plabel,
+                                    "spec": str(pspec), "episodes": episodes, "seed": seed, **_aggregate(eps)})
+    bar.close()
+    if out is not None:
+        result.write(out, figures=figures)
+    return result
+
+
+def combine_results(*results: EvalResult) -> EvalResult:
+    """One table from several ``evaluate`` calls (e.g. one per training scenario)."""
+    out = EvalResult(tol=results[0].tol)
+    for r in results:
+        out.rows += r.rows
+        out.episodes += r.episodes
+        out.trajectories.update(r.trajectories)
+        out.initial_states.update(r.initial_states)
+    return out
+
+
+def plot_overlays(result: EvalResult, folder: Path) -> list[Path]:
+    """Episode 0 per scenario x disturbance: ||e^f(t)|| (log) and max_i |v_i(t)| (symlog), one line per policy."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        print("(matplotlib not installed: no figures; pip install 'ptc-env[plots]')")
+        return []
+    folder.mkdir(parents=True, exist_ok=True)
+    groups: dict[tuple[str, str], list[tuple[str, Trajectory]]] = {}
+    for (s, d, p), traj in result.trajectories.items():
+        groups.setdefault((s, d), []).append((p, traj))
+    files = []
+    for (s, d), items in groups.items():
+        fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True)
+        for p, traj in items:
+            err = metrics.overall_error_norm(traj)
+            ax1.semilogy(traj.t, np.maximum(err, 1e-12), label=p)
+            ax2.plot(traj.t[:-1], np.abs(traj.v).max(axis=1), label=p, drawstyle="steps-post")
+        t_f = items[0][1].t_f
+        for ax in (ax1, ax2):
+            ax.axvline(t_f, color="k", ls=":", lw=1)
+            ax.grid(True, alpha=0.3)
+        ax1.axhline(result.tol, color="gray", ls="--", lw=1)
+        ax1.set_ylabel("‖e^f(t)‖")
+        ax2.set_ylabel("max_i |v_i(t)|")
+        ax2.set_yscale("symlog", linthresh=1e-2)
+        ax2.set_ylim(bottom=0)
+        ax2.set_xlabel("t [s]")
+        ax1.legend(fontsize=8, ncol=2)
+        ax1.set_title(f"{s}, disturbance {d} (episode 0)")
+        fig.tight_layout()
+        name = f"{s}__{d}".replace("/", "_").replace(":", "_").replace(",", "_").replace("=", "-")
+        path = folder / f"{name}.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        files.append(path)
+    return files
+
+
+# ------------------------------------------------------------------ CLI
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    cfg: dict[str, Any] = {}
+    for name in ("dt", "integrator", "t_f", "n_followers", "order", "comm_delay", "substeps", "action_bound", "horizon"):
+        value = getattr(args, name, None)
+        if value is not None:
+            cfg[name] = value
+    if args.action_bound is not None:
+        cfg["normalize_actions"] = False  # scripted policies act in v; the bound is the actuator limit
+    result = evaluate(args.policy, scenario=args.scenario or ["paper_g2"], episodes=args.episodes, seed=args.seed,
+                      disturbances=args.disturbance or ["none"], tol=args.tol, out=Path(args.out),
+                      figures=not args.no_figures, **cfg)
+    print(result.markdown())
+    print(f"\nwrote {len(result.files)} files under {args.out} (summary.md, summary.csv, summary.json, episodes.csv, figures/)")
+    return 0
+
+
+def add_subcommand(subparsers: Any) -> None:
+    """``ptc-env evaluate``: see the module docstring."""
+    p = subparsers.add_parser("evaluate", help="scripted / zero / random / learned policies on the same seeded episodes")
+    p.add_argument("--policy", action="append", required=True,
+                   help="a registered policy, 'zero', 'random', or a run folder / model.zip (repeatable)")
+    p.add_argument("--scenario", action="append",
+                   help="scenario spec, e.g. paper_g2 or ring:n_followers=200,order=3 (repeatable; default paper_g2)")
+    p.add_argument("--disturbance", action="append",
+                   help="none | paper | constant | sinusoid | bounded_random (repeatable; default none)")
+    p.add_argument("--episodes", type=int, default=20)
+    p.add_argument("--seed", type=int, default=0, help="episode k uses seed + k")
+    p.add_argument("--tol", type=float, default=1e-2, help="settling / success tolerance on ||e^f||")
+    p.add_argument("--dt", type=float, help="control period [s] (paper presets: 1e-4; learned runs: see their config.yaml)")
+    p.add_argument("--integrator", choices=["euler", "rk4", "exact"])
+    p.add_argument("--t-f", dest="t_f", type=float)
+    p.add_argument("--horizon", type=float)
+    p.add_argument("--n-followers", type=int)
+    p.add_argument("--order", type=int)
+    p.add_argument("--comm-delay", type=int)
+    p.add_argument("--substeps", type=int)
+    p.add_argument("--action-bound", type=float, help="actuator bound |v| <= b for every policy")
+    p.add_argument("--no-figures", action="store_true")
+    p.add_argument("--out", default="results/evaluate")
+    p.set_defaults(func=cmd_evaluate)

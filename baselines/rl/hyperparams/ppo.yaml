@@ -1,0 +1,43 @@
+# PPO hyperparameters for ptc-env (parameter sharing: every follower of every env is one SB3 slot).
+# Resolution order: default <- scenarios[<scenario>] <- train(hyperparams=...) <- env keyword arguments.
+# Bump `version` whenever a value changes: it is recorded in every run's config.yaml.
+version: 1
+default:
+  default_scenario: paper_g2
+  timesteps: 6000000          # ~10 min at the measured ~10-12 k slot-steps/s on 2 cores
+  n_envs: 16                  # B; num_envs = B * N slots
+  torch_threads: 1            # measured faster than 2 on this 2-core machine (the simulator wants the other)
+  # Training episodes: coarse control (60 steps), finite actuator bound so actions can be normalized.
+  env:
+    dt: 0.1
+    t_f: 5.0
+    horizon: 6.0              # 1.2 t_f
+    integrator: exact         # zero-order hold of the chain: coarse dt without Euler error
+    action_bound: 10.0
+    normalize_actions: true
+    initial_state: uniform
+  normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0, clip_reward: 10.0}
+  residual_scale: 2.0         # residual mode: |learned correction| <= residual_scale (in units of v)
+  eval: {every: 250000, episodes: 16, seed: 10000}
+  checkpoint_every: 1000000
+  algo:
+    policy: MlpPolicy
+    n_steps: 120              # two 60-step episodes per rollout; 120 * 128 slots = 15360 samples
+    batch_size: 3840          # >= 1024: PPO is bound by the simulator, not by gradient steps
+    n_epochs: 10
+    learning_rate: 3.0e-4
+    gamma: 0.99
+    gae_lambda: 0.95
+    clip_range: 0.2
+    ent_coef: 0.0
+    vf_coef: 0.5
+    max_grad_norm: 0.5
+    policy_kwargs:
+      net_arch: {pi: [64, 64], vf: [64, 64]}
+      activation_fn: tanh
+      log_std_init: -1.0
+scenarios:
+  paper_g2: {}
+  paper_g1: {}
+  ring:
+    env: {initial_range: [-2.0, 2.0]}

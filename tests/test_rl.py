@@ -1,0 +1,202 @@
+"""Training, saving, loading, resuming and the residual mode on a tiny, easy configuration.
+
+The tiny task: a ring of 3 single integrators (n = 1), dt = 0.1, t_f = 1, 12 steps per episode. Measured
+with the hyperparameters below (seed 0): the deterministic evaluation return on 16 fixed episodes goes
+from -21.0 untrained to -3.6 after 3,000 slot-steps and -1.7 after 6,000; the test trains 4,000.
+"""
+
+from __future__ import annotations
+
+import pickle
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+yaml = pytest.importorskip("yaml")
+
+import ptc_env  # noqa: E402
+from baselines import make_policy  # noqa: E402
+from baselines.rl import PTCVecEnv, ResidualVecEnv  # noqa: E402
+from baselines.rl.learned import LearnedPolicy, find_run_files, load_run_config  # noqa: E402
+from baselines.rl.train import ALGOS, algo_class, env_config_from_kwargs, evaluate_model, load_hyperparams, train  # noqa: E402
+
+TINY = dict(n_followers=3, order=1, dt=0.1, t_f=1.0, horizon=1.2, integrator="exact", initial_range=(-2.0, 2.0))
+HP = {"n_envs": 8, "n_steps": 24, "batch_size": 192, "n_epochs": 5, "learning_rate": 1e-3, "eval.every": 1000,
+      "eval.episodes": 16, "checkpoint_every": 0,
+      "policy_kwargs": {"net_arch": {"pi": [32, 32], "vf": [32, 32]}}}
+
+
+def tiny_env(**kw):
+    return ptc_env.parallel_env(scenario="ring", **{**TINY, "action_bound": 10.0, **kw})
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("runs") / "ppo_tiny"
+    return train("ppo", scenario="ring", timesteps=4000, seed=0, out=out, hyperparams=HP, progress=False, verbose=0,
+                 **TINY)
+
+
+def test_training_improves_the_evaluation_return(run):
+    rows = list(__import__("csv").DictReader(open(run / "evaluations.csv")))
+    first, last = float(rows[0]["mean_return"]), float(rows[-1]["mean_return"])
+    assert int(rows[0]["timesteps"]) == 0
+    assert first < -10.0  # measured -21.0 untrained
+    assert last > 0.4 * first  # measured -3.3 at 4,000 steps: the return at least more than halved
+    for f in ("model.zip", "vecnormalize.pkl", "config.yaml", "command.txt", "eval.json", "evaluations.csv",
+              "best_model.zip", "logs/progress.csv"):
+        assert (run / f).exists(), f
+
+
+def test_run_config_records_the_resolved_setup(run):
+    cfg = load_run_config(run)
+    assert cfg["algo"] == "ppo" and cfg["seed"] == 0 and cfg["hyperparams_version"] == 1
+    assert cfg["env"]["resolved"]["max_steps"] == 12 and cfg["env"]["resolved"]["action_bound"] == 10.0
+    assert cfg["hyperparams"]["algo"]["n_steps"] == 24 and cfg["num_slots"] == 24
+    assert cfg["observation"]["slices"]["e"] == [0, 1] and cfg["observation"]["size"] == 7
+    assert set(cfg["versions"]) >= {"stable_baselines3", "torch", "ptc_env"}
+    # The saved keyword arguments rebuild the same env.
+    rebuilt = env_config_from_kwargs(cfg["env"]["kwargs"])
+    assert (rebuilt.dt, rebuilt.t_f, rebuilt.order, rebuilt.n_followers, rebuilt.normalize_actions) == (0.1, 1.0, 1, 3, True)
+    assert "train(" in (run / "command.txt").read_text()
+
+
+def test_save_load_round_trip_gives_identical_actions(run):
+    """The final evaluation in eval.json used the in-memory model and normalization; the loaded ones replay it."""
+    import json
+
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    final = json.loads((run / "eval.json").read_text())["final_eval"]
+    cfg = load_run_config(run)
+    model = algo_class("ppo").load(run / "model.zip", device="cpu")
+    raw = PTCVecEnv(env_config_from_kwargs(cfg["env"]["kwargs"]), n_envs=final["episodes"])
+    vn = VecNormalize.load(str(run / "vecnormalize.pkl"), PTCVecEnv(raw.config, n_envs=1))
+    vn.training = False
+    again = evaluate_model(model, raw, vn, final["seed"])
+    assert again["returns"] == final["returns"]
+
+    # LearnedPolicy = normalize with the saved statistics, deterministic action, times the training bound.
+    env = tiny_env()
+    pol = LearnedPolicy(env, run)
+    obs = np.random.default_rng(1).normal(size=(5, env.observation_layout.size))
+    a, _ = model.predict(vn.normalize_obs(obs).astype(np.float32), deterministic=True)
+    assert np.array_equal(pol.act(obs), np.clip(a.reshape(-1), -1, 1) * 10.0)
+    # Rows are independent: any number of agents, in any grouping (up to float32 matmul rounding, which
+    # depends on the batch size).
+    assert np.allclose(pol.act(obs), np.concatenate([pol.act(obs[i : i + 1]) for i in range(5)]), rtol=0, atol=1e-5)
+
+
+def test_learned_policy_refuses_another_observation_layout(run):
+    with pytest.raises(ValueError, match="observation layout"):
+        LearnedPolicy(tiny_env(order=2), run)
+    with pytest.raises(ValueError, match="observation layout"):
+        LearnedPolicy(tiny_env(observation_fields=("e", "e0", "t", "tau", "neighbour_input", "leader_feedforward",
+                                                   "beta", "leader_weight")), run)
+    with pytest.raises(ValueError, match="observation layout"):  # same size, other order of fields
+        LearnedPolicy(tiny_env(observation_fields=("e", "e0", "tau", "t", "neighbour_input", "leader_feedforward",
+                                                   "beta")), run)
+    LearnedPolicy(tiny_env(n_followers=11), run)  # another N is fine: the observation is local
+
+
+def test_learned_policy_runs_on_a_larger_ring_through_rollout(run):
+    env = tiny_env(n_followers=40)
+    traj = ptc_env.rollout(env, LearnedPolicy(env, run), seed=3)
+    assert traj.v.shape == (12, 40) and np.all(np.abs(traj.v) <= 10.0) and not traj.diverged
+
+
+def test_resume_from_a_checkpoint_continues_num_timesteps(tmp_path):
+    out = tmp_path / "ppo_resume"
+    hp = {**HP, "checkpoint_every": 576, "eval.every": 100000}
+    train("ppo", scenario="ring", timesteps=1152, seed=0, out=out, hyperparams=hp, progress=False, verbose=0, **TINY)
+    ckpts = sorted((out / "checkpoints").glob("rl_model_*_steps.zip"), key=lambda p: int(p.stem.split("_")[2]))
+    assert [c.name for c in ckpts] == ["rl_model_576_steps.zip", "rl_model_1152_steps.zip"]
+    assert (out / "checkpoints" / "rl_model_vecnormalize_576_steps.pkl").exists()
+    train(resume=ckpts[0], timesteps=2304, progress=False, verbose=0)
+    model = algo_class("ppo").load(out / "model.zip", device="cpu")
+    assert model.num_timesteps == 2304  # 576 from the checkpoint + 3 rollouts of 576
+    rows = list(__import__("csv").DictReader(open(out / "evaluations.csv")))
+    assert [int(r["timesteps"]) for r in rows] == [0, 576]  # the resumed run evaluates at its start
+    vn = pickle.load(open(out / "vecnormalize.pkl", "rb"))
+    vn0 = pickle.load(open(out / "checkpoints" / "rl_model_vecnormalize_576_steps.pkl", "rb"))
+    assert vn.obs_rms.count > vn0.obs_rms.count  # the normalization continued too
+    assert len((out / "command.txt").read_text().strip().splitlines()) >= 2
+
+
+@pytest.mark.parametrize("base", ["tbg_linear", "tbg_robust"])
+def test_residual_with_zero_correction_is_the_scripted_protocol(base):
+    cfg = ptc_env.make_config("paper_g2", dt=0.1, initial_state="uniform", action_bound=10.0, normalize_actions=True,
+                              disturbance="paper")
+    ref = PTCVecEnv(cfg, n_envs=3, seed=5)
+    res = ResidualVecEnv(PTCVecEnv(cfg, n_envs=3, seed=5), base, scale=2.0)
+    scripted = make_policy(base, ref)
+    o_ref, o_res = ref.reset(), res.reset()
+    for _ in range(cfg.max_steps + 3):  # through the auto-reset
+        assert np.array_equal(o_ref, o_res)
+        a, _ = scripted.predict(o_ref)
+        o_ref, r_ref, d_ref, _ = ref.step(a)
+        o_res, r_res, d_res, _ = res.step(np.zeros((res.num_envs, 1)))
+        assert np.array_equal(r_ref, r_res) and np.array_equal(d_ref, d_res)
+    # A correction moves v by scale * a (before the actuator bound).
+    res.reset()
+    v0 = res.residual.scripted(res._obs)
+    res.step(np.full((res.num_envs, 1), 0.5))
+    assert np.allclose(res.venv.sim.v.reshape(-1), np.clip(v0 + 1.0, -10, 10))
+
+
+def test_residual_learned_policy_with_zero_scale_replays_the_protocol(tmp_path):
+    out = train("ppo", scenario="ring", timesteps=200, seed=0, out=tmp_path / "res", residual="tbg_linear",
+                hyperparams={**HP, "residual_scale": 0.0, "eval.every": 10**6}, progress=False, verbose=0, **TINY)
+    assert load_run_config(out)["residual"] == {"base": "tbg_linear", "scale": 0.0, "gains": {}}
+    env = tiny_env()
+    learned = ptc_env.rollout(env, LearnedPolicy(env, out), seed=2)
+    scripted = ptc_env.rollout(env, make_policy("tbg_linear", env), seed=2)
+    assert np.array_equal(learned.v, scripted.v) and np.array_equal(learned.e, scripted.e)
+
+
+@pytest.mark.parametrize("algo", ["sac", "td3"])
+def test_off_policy_algorithms_train_save_and_load(tmp_path, algo, capsys):
+    hp = {"n_envs": 2, "learning_starts": 60, "batch_size": 32, "gradient_steps": 1, "buffer_size": 5000,
+          "eval.every": 10**6, "eval.episodes": 2, "checkpoint_every": 0, "policy_kwargs": {"net_arch": [16, 16]}}
+    out = train(algo, scenario="ring", timesteps=180, seed=0, out=tmp_path / algo, hyperparams=hp, progress=False,
+                verbose=0, tensorboard=True, **TINY)
+    try:
+        import tensorboard  # noqa: F401
+    except ImportError:
+        assert "tensorboard is not installed" in capsys.readouterr().out
+    env = tiny_env(n_followers=5)
+    v = LearnedPolicy(env, out).act(np.zeros((5, env.observation_layout.size)))
+    assert v.shape == (5,) and np.all(np.abs(v) <= 10.0)
+
+
+def test_hyperparameter_files_are_versioned_and_overridable():
+    for algo in ALGOS:
+        hp = load_hyperparams(algo)
+        assert hp["version"] >= 1 and hp["scenario"] == "paper_g2"
+        assert hp["env"]["normalize_actions"] is True and np.isfinite(hp["env"]["action_bound"])
+    hp = load_hyperparams("ppo", "ring", {"n_steps": 7, "eval.every": 5, "n_envs": 3})
+    assert hp["algo"]["n_steps"] == 7 and hp["eval"]["every"] == 5 and hp["n_envs"] == 3
+    assert hp["env"]["initial_range"] == [-2.0, 2.0]  # the ring section
+    assert hp["algo"]["batch_size"] == load_hyperparams("ppo")["algo"]["batch_size"]  # untouched
+    with pytest.raises(ValueError, match="normalize_actions"):
+        train("ppo", scenario="ring", timesteps=10, out="/nonexistent", normalize_actions=False, **TINY)
+
+
+def test_find_run_files_pairs_checkpoints_with_their_normalization(tmp_path):
+    (tmp_path / "checkpoints").mkdir()
+    for f in ("config.yaml", "checkpoints/rl_model_96_steps.zip", "checkpoints/rl_model_vecnormalize_96_steps.pkl"):
+        (tmp_path / f).write_text("")
+    m, v, c = find_run_files(tmp_path / "checkpoints" / "rl_model_96_steps.zip")
+    assert v.name == "rl_model_vecnormalize_96_steps.pkl" and c == tmp_path / "config.yaml"
+    with pytest.raises(FileNotFoundError, match="model.zip"):
+        find_run_files(tmp_path)
+
+
+def test_the_cli_does_not_import_torch():
+    code = ("import sys, baselines.cli as c, baselines.rl.train, baselines.evaluate, baselines.rl.learned; "
+            "print('torch' in sys.modules, 'stable_baselines3' in sys.modules)")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert res.stdout.split() == ["False", "False"]
