@@ -5,11 +5,12 @@
 
 from __future__ import annotations
 
+# Importing the modules registers their policies.
+from . import (
+    comparators,  # noqa: E402,F401
+    protocols,  # noqa: E402,F401
+)
 from .policy import Policy, PolicySpec
 from .registry import POLICIES, list_policies, make_policy, register
-
-# Importing the modules registers their policies.
-from . import protocols  # noqa: E402,F401
-from . import comparators  # noqa: E402,F401
 
 __all__ = ["Policy", "PolicySpec", "POLICIES", "list_policies", "make_policy", "register"]
