@@ -50,13 +50,18 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     print(metrics.format_table(rows, index_name="agent"))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    files = [traj.save_npz(out / "trajectory.npz"), traj.save_csv(out / "trajectory.csv", every=max(1, len(traj.t) // 5000))]
+    files = [
+        traj.save_npz(out / "trajectory.npz"),
+        traj.save_csv(out / "trajectory.csv", every=max(1, len(traj.t) // 5000)),
+    ]
     (out / "metrics.json").write_text(json.dumps({"overall": summary, "per_agent": rows}, indent=2))
     files.append(out / "metrics.json")
     try:
         from ptc_env.render import plot_trajectory, save_figure
 
-        files.append(save_figure(plot_trajectory(traj, title=f"{args.policy} on {args.scenario}"), out / "trajectory.png"))
+        files.append(
+            save_figure(plot_trajectory(traj, title=f"{args.policy} on {args.scenario}"), out / "trajectory.png")
+        )
     except ImportError:
         print("(matplotlib not installed: no figure; pip install 'ptc-env[plots]')")
     print("\nwrote:\n" + "\n".join(f"  {f}" for f in files))
@@ -66,10 +71,19 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 def cmd_compare(args: argparse.Namespace) -> int:
     from .compare import compare
 
-    result = compare(args.policies or None, disturbances=args.disturbances, seed=args.seed, tol=args.tol,
-                     out=Path(args.out), **scenario_config(args))
+    result = compare(
+        args.policies or None,
+        disturbances=args.disturbances,
+        seed=args.seed,
+        tol=args.tol,
+        out=Path(args.out),
+        **scenario_config(args),
+    )
     print(metrics.format_table(result.rows, index_name="policy [disturbance]"))
-    print(f"\nwrote {len(result.files)} files under {args.out} (summary.md, summary.csv, summary.json, figures/, trajectories/)")
+    print(
+        f"\nwrote {len(result.files)} files under {args.out} "
+        "(summary.md, summary.csv, summary.json, figures/, trajectories/)"
+    )
     return 0
 
 

@@ -78,5 +78,7 @@ def compare(
             stem = key.replace(" [", "__").rstrip("]")
             files.append(traj.save_npz(out / "trajectories" / f"{stem}.npz"))
             if plot_trajectory is not None:
-                files.append(save_figure(plot_trajectory(traj, title=f"{key} on {scenario}"), out / "figures" / f"{stem}.png"))
+                files.append(
+                    save_figure(plot_trajectory(traj, title=f"{key} on {scenario}"), out / "figures" / f"{stem}.png")
+                )
     return CompareResult(rows, trajs, files)

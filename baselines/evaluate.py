@@ -44,8 +44,16 @@ from ptc_env.trajectory import Trajectory
 from .policy import Policy
 from .registry import POLICIES, fields_for, make_policy
 
-__all__ = ["ZeroPolicy", "RandomPolicy", "EvalResult", "evaluate", "make_eval_policy", "parse_scenario",
-           "combine_results", "add_subcommand"]
+__all__ = [
+    "ZeroPolicy",
+    "RandomPolicy",
+    "EvalResult",
+    "evaluate",
+    "make_eval_policy",
+    "parse_scenario",
+    "combine_results",
+    "add_subcommand",
+]
 
 _MEAN_STD = ("e_tf", "max_abs_v", "int_v2", "total_variation", "return")
 
@@ -90,8 +98,10 @@ def policy_fields(spec: str) -> tuple[str, ...]:
     if spec in ("zero", "random"):
         return fields_for([])
     if not Path(spec).exists():
-        raise ValueError(f"policy {spec!r} is neither a registered policy {sorted(POLICIES)}, 'zero', 'random', "
-                         f"nor an existing run folder / model path")
+        raise ValueError(
+            f"policy {spec!r} is neither a registered policy {sorted(POLICIES)}, 'zero', 'random', "
+            f"nor an existing run folder / model path"
+        )
     from .rl.learned import load_run_config
 
     return tuple(load_run_config(spec)["observation"]["fields"])
@@ -106,8 +116,10 @@ def make_eval_policy(spec: str, env: Any) -> Policy:
     if spec == "random":
         return RandomPolicy(env)
     if not Path(spec).exists():
-        raise ValueError(f"policy {spec!r} is neither a registered policy {sorted(POLICIES)}, 'zero', 'random', "
-                         f"nor an existing run folder / model path")
+        raise ValueError(
+            f"policy {spec!r} is neither a registered policy {sorted(POLICIES)}, 'zero', 'random', "
+            f"nor an existing run folder / model path"
+        )
     from .rl.learned import LearnedPolicy
 
     return LearnedPolicy(env, spec)
@@ -168,15 +180,36 @@ class EvalResult:
     tol: float = 1e-2
 
     def markdown(self) -> str:
-        head = ["scenario", "disturbance", "policy", "‖e(t_f)‖ mean ± std", "settling median", "settled",
-                "success", "diverged", "max|v|", "∫v²", "TV", "return mean ± std"]
+        head = [
+            "scenario",
+            "disturbance",
+            "policy",
+            "‖e(t_f)‖ mean ± std",
+            "settling median",
+            "settled",
+            "success",
+            "diverged",
+            "max|v|",
+            "∫v²",
+            "TV",
+            "return mean ± std",
+        ]
         lines = ["| " + " | ".join(head) + " |", "|" + "|".join(["---"] * 3 + ["---:"] * (len(head) - 3)) + "|"]
         for r in self.rows:
-            cells = [r["scenario"], r["disturbance"], r["policy"],
-                     f"{r['e_tf_mean']:.3g} ± {r['e_tf_std']:.2g}", f"{r['settling_median']:.3g}",
-                     f"{r['settled_frac']:.2f}", f"{r['success_rate']:.2f}", f"{r['diverged_frac']:.2f}",
-                     f"{r['max_abs_v_mean']:.3g}", f"{r['int_v2_mean']:.3g}", f"{r['total_variation_mean']:.3g}",
-                     f"{r['return_mean']:.4g} ± {r['return_std']:.2g}"]
+            cells = [
+                r["scenario"],
+                r["disturbance"],
+                r["policy"],
+                f"{r['e_tf_mean']:.3g} ± {r['e_tf_std']:.2g}",
+                f"{r['settling_median']:.3g}",
+                f"{r['settled_frac']:.2f}",
+                f"{r['success_rate']:.2f}",
+                f"{r['diverged_frac']:.2f}",
+                f"{r['max_abs_v_mean']:.3g}",
+                f"{r['int_v2_mean']:.3g}",
+                f"{r['total_variation_mean']:.3g}",
+                f"{r['return_mean']:.4g} ± {r['return_std']:.2g}",
+            ]
             lines.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
         return "\n".join(lines)
 
@@ -188,13 +221,16 @@ class EvalResult:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
         files = [out / "summary.md", out / "summary.csv", out / "summary.json", out / "episodes.csv"]
-        files[0].write_text(f"Consensus tolerance {self.tol:g}; settling median over episodes (inf if fewer "
-                            f"than half settle); success = below tol from t_f on.\n\n" + self.markdown() + "\n")
+        files[0].write_text(
+            f"Consensus tolerance {self.tol:g}; settling median over episodes (inf if fewer "
+            f"than half settle); success = below tol from t_f on.\n\n" + self.markdown() + "\n"
+        )
         files[1].write_text(self.csv())
         files[2].write_text(json.dumps({"tol": self.tol, "rows": self.rows}, indent=2, default=_json_default))
         keys = list(self.episodes[0])
-        files[3].write_text("\n".join([",".join(keys)] + [",".join(_csv_cell(e[k]) for k in keys)
-                                                          for e in self.episodes]) + "\n")
+        files[3].write_text(
+            "\n".join([",".join(keys)] + [",".join(_csv_cell(e[k]) for k in keys) for e in self.episodes]) + "\n"
+        )
         if figures:
             files += plot_overlays(self, out / "figures")
         self.files = files
@@ -283,14 +319,31 @@ def evaluate(
                     m = metrics.summarize(traj, tol=tol)
                     eps.append(m)
                     x0s.append(traj.x[0].copy())
-                    result.episodes.append({"scenario": s_label, "disturbance": dist, "policy": plabel,
-                                            "episode": k, "seed": seed + k, **m})
+                    result.episodes.append(
+                        {
+                            "scenario": s_label,
+                            "disturbance": dist,
+                            "policy": plabel,
+                            "episode": k,
+                            "seed": seed + k,
+                            **m,
+                        }
+                    )
                     if k == 0:
                         result.trajectories[(s_label, dist, plabel)] = traj
                     bar.update()
                 result.initial_states[(s_label, dist, plabel)] = x0s
-                result.rows.append({"scenario": s_label, "disturbance": dist, "policy": plabel,
-                                    "spec": str(pspec), "episodes": episodes, "seed": seed, **_aggregate(eps)})
+                result.rows.append(
+                    {
+                        "scenario": s_label,
+                        "disturbance": dist,
+                        "policy": plabel,
+                        "spec": str(pspec),
+                        "episodes": episodes,
+                        "seed": seed,
+                        **_aggregate(eps),
+                    }
+                )
     bar.close()
     if out is not None:
         result.write(out, figures=figures)
@@ -353,33 +406,68 @@ def plot_overlays(result: EvalResult, folder: Path) -> list[Path]:
 # ------------------------------------------------------------------ CLI
 def cmd_evaluate(args: argparse.Namespace) -> int:
     cfg: dict[str, Any] = {}
-    for name in ("dt", "integrator", "t_f", "n_followers", "order", "comm_delay", "substeps", "action_bound", "horizon"):
+    for name in (
+        "dt",
+        "integrator",
+        "t_f",
+        "n_followers",
+        "order",
+        "comm_delay",
+        "substeps",
+        "action_bound",
+        "horizon",
+    ):
         value = getattr(args, name, None)
         if value is not None:
             cfg[name] = value
     if args.action_bound is not None:
         cfg["normalize_actions"] = False  # scripted policies act in v; the bound is the actuator limit
-    result = evaluate(args.policy, scenario=args.scenario or ["paper_g2"], episodes=args.episodes, seed=args.seed,
-                      disturbances=args.disturbance or ["none"], tol=args.tol, out=Path(args.out),
-                      figures=not args.no_figures, **cfg)
+    result = evaluate(
+        args.policy,
+        scenario=args.scenario or ["paper_g2"],
+        episodes=args.episodes,
+        seed=args.seed,
+        disturbances=args.disturbance or ["none"],
+        tol=args.tol,
+        out=Path(args.out),
+        figures=not args.no_figures,
+        **cfg,
+    )
     print(result.markdown())
-    print(f"\nwrote {len(result.files)} files under {args.out} (summary.md, summary.csv, summary.json, episodes.csv, figures/)")
+    print(
+        f"\nwrote {len(result.files)} files under {args.out} "
+        "(summary.md, summary.csv, summary.json, episodes.csv, figures/)"
+    )
     return 0
 
 
 def add_subcommand(subparsers: Any) -> None:
     """``ptc-env evaluate``: see the module docstring."""
-    p = subparsers.add_parser("evaluate", help="scripted / zero / random / learned policies on the same seeded episodes")
-    p.add_argument("--policy", action="append", required=True,
-                   help="a registered policy, 'zero', 'random', or a run folder / model.zip (repeatable)")
-    p.add_argument("--scenario", action="append",
-                   help="scenario spec, e.g. paper_g2 or ring:n_followers=200,order=3 (repeatable; default paper_g2)")
-    p.add_argument("--disturbance", action="append",
-                   help="none | paper | constant | sinusoid | bounded_random (repeatable; default none)")
+    p = subparsers.add_parser(
+        "evaluate", help="scripted / zero / random / learned policies on the same seeded episodes"
+    )
+    p.add_argument(
+        "--policy",
+        action="append",
+        required=True,
+        help="a registered policy, 'zero', 'random', or a run folder / model.zip (repeatable)",
+    )
+    p.add_argument(
+        "--scenario",
+        action="append",
+        help="scenario spec, e.g. paper_g2 or ring:n_followers=200,order=3 (repeatable; default paper_g2)",
+    )
+    p.add_argument(
+        "--disturbance",
+        action="append",
+        help="none | paper | constant | sinusoid | bounded_random (repeatable; default none)",
+    )
     p.add_argument("--episodes", type=int, default=20)
     p.add_argument("--seed", type=int, default=0, help="episode k uses seed + k")
     p.add_argument("--tol", type=float, default=1e-2, help="settling / success tolerance on ||e^f||")
-    p.add_argument("--dt", type=float, help="control period [s] (paper presets: 1e-4; learned runs: see their config.yaml)")
+    p.add_argument(
+        "--dt", type=float, help="control period [s] (paper presets: 1e-4; learned runs: see their config.yaml)"
+    )
     p.add_argument("--integrator", choices=["euler", "rk4", "exact"])
     p.add_argument("--t-f", dest="t_f", type=float)
     p.add_argument("--horizon", type=float)

@@ -79,8 +79,12 @@ def core_memory(graph: graphs.Graph, n_envs: int, steps: int = 20) -> dict[str, 
     held = tracemalloc.get_traced_memory()[0]
     tracemalloc.stop()
     state = sim.x.nbytes
-    return {"state_MB": state / 1e6, "held_MB": held / 1e6, "held_over_state": held / state,
-            "step_peak_over_state": step_peak / state}
+    return {
+        "state_MB": state / 1e6,
+        "held_MB": held / 1e6,
+        "held_over_state": held / state,
+        "step_peak_over_state": step_peak / state,
+    }
 
 
 def main() -> None:
@@ -91,7 +95,11 @@ def main() -> None:
     results: dict[str, dict[str, float]] = {}
 
     runs = [bench_parallel_env() for _ in range(args.repeats)]
-    results["parallel_env paper_g2 (env.step/s)"] = {"median": statistics.median(runs), "min": min(runs), "max": max(runs)}
+    results["parallel_env paper_g2 (env.step/s)"] = {
+        "median": statistics.median(runs),
+        "min": min(runs),
+        "max": max(runs),
+    }
 
     cases = {
         "core paper_g2 N=8 x B=12500": (graphs.paper_g2(), 12_500),
@@ -106,8 +114,10 @@ def main() -> None:
     width = max(len(k) for k in results)
     for name, r in results.items():
         print(f"{name:<{width}}  median {r['median']:>14,.0f}   [{r['min']:,.0f} .. {r['max']:,.0f}]")
-    print(f"core memory, N=8 x B=12500: state x {memory['state_MB']:.1f} MB, core holds {memory['held_MB']:.1f} MB "
-          f"({memory['held_over_state']:.1f}x), transient per step {memory['step_peak_over_state']:.2f}x")
+    print(
+        f"core memory, N=8 x B=12500: state x {memory['state_MB']:.1f} MB, core holds {memory['held_MB']:.1f} MB "
+        f"({memory['held_over_state']:.1f}x), transient per step {memory['step_peak_over_state']:.2f}x"
+    )
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / "bench_env.json"
     path.write_text(json.dumps({"throughput": results, "core_memory": memory}, indent=2))

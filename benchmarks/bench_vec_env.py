@@ -71,8 +71,10 @@ def make_supersuit(notes: list[str]):
     try:
         venv.seed(0)
     except Exception as exc:  # noqa: BLE001
-        notes.append(f"supersuit: venv.seed(0) fails ({type(exc).__name__}: {exc}); SB3's PPO(seed=...) hits the "
-                     "same call; seeded through ConcatVecEnv.reset(seed=0) instead")
+        notes.append(
+            f"supersuit: venv.seed(0) fails ({type(exc).__name__}: {exc}); SB3's PPO(seed=...) hits the "
+            "same call; seeded through ConcatVecEnv.reset(seed=0) instead"
+        )
         try:
             venv.venv.reset(seed=0)
         except Exception as exc2:  # noqa: BLE001
@@ -108,7 +110,8 @@ def bench_raw(repeats: int, native_steps: int, ss_steps: int, notes: list[str]) 
     big_actions = rng.uniform(-1.0, 1.0, (8, big.num_envs, 1))
     _time_steps(big, big_actions, 10)
     out[f"PTCVecEnv B={BIG_ENVS} ({BIG_ENVS * 8} slots) (agent-steps/s)"] = _stats(
-        [_time_steps(big, big_actions, max(1, native_steps // 8)) for _ in range(repeats)])
+        [_time_steps(big, big_actions, max(1, native_steps // 8)) for _ in range(repeats)]
+    )
     if runs_ss:
         out["SuperSuit concat_vec_envs_v1 (agent-steps/s)"] = _stats(runs_ss)
         out["speed-up (median ratio)"] = statistics.median(runs_native) / statistics.median(runs_ss)
@@ -134,7 +137,9 @@ def bench_ppo(timesteps: int, batch_sizes: tuple[int, ...], torch_threads: int, 
         model.learn(timesteps)
         elapsed = time.perf_counter() - t0
         out[f"PPO batch_size={batch_size} (fps)"] = {
-            "fps": model.num_timesteps / elapsed, "timesteps": model.num_timesteps, "seconds": elapsed,
+            "fps": model.num_timesteps / elapsed,
+            "timesteps": model.num_timesteps,
+            "seconds": elapsed,
         }
     return out
 
@@ -157,14 +162,21 @@ def main() -> None:
     parser.add_argument("--supersuit-steps", type=int, default=200, help="VecEnv steps per SuperSuit run")
     parser.add_argument("--ppo-timesteps", type=int, default=32_768)
     parser.add_argument("--no-ppo", action="store_true")
-    parser.add_argument("--torch-threads", type=int, default=1,
-                        help="torch.set_num_threads for PPO (0: keep torch's default)")
+    parser.add_argument(
+        "--torch-threads", type=int, default=1, help="torch.set_num_threads for PPO (0: keep torch's default)"
+    )
     parser.add_argument("--out", type=Path, default=Path("results/bench"))
     args = parser.parse_args()
     notes: list[str] = []
     results: dict[str, Any] = {
-        "setup": {"scenario": SCENARIO, "n_envs": N_ENVS, "slots": N_ENVS * 8, "python": platform.python_version(),
-                  "machine": platform.machine(), "numpy": np.__version__},
+        "setup": {
+            "scenario": SCENARIO,
+            "n_envs": N_ENVS,
+            "slots": N_ENVS * 8,
+            "python": platform.python_version(),
+            "machine": platform.machine(),
+            "numpy": np.__version__,
+        },
     }
     results["raw"] = bench_raw(args.repeats, args.native_steps, args.supersuit_steps, notes)
     if not args.no_ppo:

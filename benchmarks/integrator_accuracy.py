@@ -30,11 +30,21 @@ def feedback(x_rel: np.ndarray) -> np.ndarray:
 
 def run(setting: str, integrator: str, dt: float, horizon: float) -> float:
     nominal = paper_agents()
-    plant = with_mismatch(nominal, f_scale=1.3, g_scale=0.8, f_offset=0.2) if setting == "mismatch+disturbance" else None
+    plant = (
+        with_mismatch(nominal, f_scale=1.3, g_scale=0.8, f_offset=0.2) if setting == "mismatch+disturbance" else None
+    )
     dist = None if setting == "nominal" else PaperDisturbance()
     x0 = np.random.default_rng(1).uniform(-1, 1, (8, 3))
-    sim = BatchSim(graph=graphs.paper_g2(), order=3, dt=dt, integrator=integrator, agents=nominal, plant=plant,
-                   disturbance=dist, initial_state=x0)
+    sim = BatchSim(
+        graph=graphs.paper_g2(),
+        order=3,
+        dt=dt,
+        integrator=integrator,
+        agents=nominal,
+        plant=plant,
+        disturbance=dist,
+        initial_state=x0,
+    )
     sim.seed(0)
     sim.reset()
     ref = solve_ivp_reference(sim, feedback, horizon)
@@ -55,7 +65,9 @@ def main() -> None:
     for s in settings:
         for integ in integrators:
             for dt in tqdm(dts, desc=f"{s} / {integ}", leave=False):
-                rows.append({"setting": s, "integrator": integ, "dt": dt, "max_abs_error": run(s, integ, dt, args.horizon)})
+                rows.append(
+                    {"setting": s, "integrator": integ, "dt": dt, "max_abs_error": run(s, integ, dt, args.horizon)}
+                )
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / "integrator_accuracy.csv"
     with path.open("w", newline="") as f:

@@ -4,7 +4,8 @@
 
 The linear TBG protocol (Theorem 1, eq. controller_lin) needs only what each agent observes: its
 consensus error e_i, the initial error e_i(0), the clock, the neighbours' buffered inputs, the leader
-feed-forward and beta_i. The packaged version (any order, validated gains) is ``baselines.make_policy("tbg_linear", env)``.
+feed-forward and beta_i. The packaged version (any order, validated gains) is
+``baselines.make_policy("tbg_linear", env)``.
 """
 
 import numpy as np

@@ -23,14 +23,22 @@ from pathlib import Path
 from baselines.evaluate import evaluate
 from baselines.rl.train import train
 
-TRAIN_ENV = dict(dt=0.1, t_f=5.0, horizon=6.0, integrator="exact", action_bound=10.0, normalize_actions=True,
-                 initial_state="uniform", disturbance="paper")
+TRAIN_ENV = dict(
+    dt=0.1,
+    t_f=5.0,
+    horizon=6.0,
+    integrator="exact",
+    action_bound=10.0,
+    normalize_actions=True,
+    initial_state="uniform",
+    disturbance="paper",
+)
 EVAL_ENV = dict(dt=0.1, t_f=5.0, horizon=6.0, integrator="exact", action_bound=10.0)
 SCENARIOS = [
-    "paper_g2:initial_state=uniform",                       # the training graph
-    "paper_g1:initial_state=uniform",                       # unseen graph
-    "ring:order=3,n_followers=50,initial_range=[-2,2]",     # unseen graph and N
-    "ring:order=3,n_followers=200,initial_range=[-2,2]",    # N = 200
+    "paper_g2:initial_state=uniform",  # the training graph
+    "paper_g1:initial_state=uniform",  # unseen graph
+    "ring:order=3,n_followers=50,initial_range=[-2,2]",  # unseen graph and N
+    "ring:order=3,n_followers=200,initial_range=[-2,2]",  # N = 200
     "paper_g2:initial_state=uniform,t_f=3.0,horizon=3.6",  # unseen prescribed time
 ]
 
@@ -49,20 +57,47 @@ def main() -> None:
     out = Path(args.out)
 
     t0 = time.time()
-    run = Path(args.run) if args.run else train("ppo", scenario="paper_g2", timesteps=int(args.timesteps), n_envs=16,
-                                                seed=args.seed, out=out / "runs" / "ppo_paper_g2", **TRAIN_ENV)
+    run = (
+        Path(args.run)
+        if args.run
+        else train(
+            "ppo",
+            scenario="paper_g2",
+            timesteps=int(args.timesteps),
+            n_envs=16,
+            seed=args.seed,
+            out=out / "runs" / "ppo_paper_g2",
+            **TRAIN_ENV,
+        )
+    )
     policies = [str(run)]
     if args.residual_run:
         policies.append(args.residual_run)
     elif args.residual_timesteps > 0:
-        res = train("ppo", scenario="paper_g2", timesteps=int(args.residual_timesteps), n_envs=16, seed=args.seed,
-                    out=out / "runs" / f"ppo_residual_{args.residual_base}", residual=args.residual_base,
-                    hyperparams={"policy_kwargs": {"log_std_init": -2.0}}, **TRAIN_ENV)
+        res = train(
+            "ppo",
+            scenario="paper_g2",
+            timesteps=int(args.residual_timesteps),
+            n_envs=16,
+            seed=args.seed,
+            out=out / "runs" / f"ppo_residual_{args.residual_base}",
+            residual=args.residual_base,
+            hyperparams={"policy_kwargs": {"log_std_init": -2.0}},
+            **TRAIN_ENV,
+        )
         policies.append(str(res))
     t1 = time.time()
     policies += ["tbg_linear", "tbg_robust", "zero"]
-    result = evaluate(policies, scenario=SCENARIOS, episodes=args.episodes, seed=args.seed,
-                      disturbances=["none", "paper"], tol=1e-2, out=out / "comparison", **EVAL_ENV)
+    result = evaluate(
+        policies,
+        scenario=SCENARIOS,
+        episodes=args.episodes,
+        seed=args.seed,
+        disturbances=["none", "paper"],
+        tol=1e-2,
+        out=out / "comparison",
+        **EVAL_ENV,
+    )
     t2 = time.time()
     print(result.markdown())
     print(f"\ntraining {t1 - t0:.0f} s, evaluation {t2 - t1:.0f} s")

@@ -93,7 +93,9 @@ class BatchSim:
         if integrator not in INTEGRATORS:
             raise ValueError(f"integrator must be one of {INTEGRATORS}; got {integrator!r}")
         if not isinstance(comm_delay, (int, np.integer)) or comm_delay < 0:
-            raise ValueError(f"comm_delay must be an integer >= 0 (control steps; 0 = instantaneous); got {comm_delay!r}")
+            raise ValueError(
+                f"comm_delay must be an integer >= 0 (control steps; 0 = instantaneous); got {comm_delay!r}"
+            )
         if action_mode not in ACTION_MODES:
             raise ValueError(f"action_mode must be one of {ACTION_MODES}; got {action_mode!r}")
         if comm_delay == 0 and action_mode != "v":
@@ -138,7 +140,9 @@ class BatchSim:
         if graph.is_sparse:
             A = sp.csr_array(graph.adjacency, dtype=float)
             zero = sp.csr_array((N, 1))
-            self._M = sp.block_array([[A, zero], [-sp.csr_array(graph.pinned_laplacian), sp.csr_array(b_col)]], format="csr")
+            self._M = sp.block_array(
+                [[A, zero], [-sp.csr_array(graph.pinned_laplacian), sp.csr_array(b_col)]], format="csr"
+            )
         else:
             A = np.asarray(graph.adjacency, dtype=float)
             self._M = np.block([[A, np.zeros((N, 1))], [-np.asarray(graph.pinned_laplacian, dtype=float), b_col]])
@@ -178,9 +182,7 @@ class BatchSim:
         self._t = np.zeros(B)
         self._tmp = np.empty((N, max(n - 1, 1), B))
         self._tmp_w = np.empty((N, B))
-        self._params = {
-            key: np.zeros((N, B)) for key in self.disturbance.sample(np.random.default_rng(0), N)
-        }
+        self._params = {key: np.zeros((N, B)) for key in self.disturbance.sample(np.random.default_rng(0), N)}
         self._rngs = [np.random.default_rng() for _ in range(B)]
 
     # ------------------------------------------------------------------ setup
@@ -192,7 +194,9 @@ class BatchSim:
             return init
         arr = np.asarray(init, dtype=float)
         if arr.shape != (N, n) or not np.all(np.isfinite(arr)):
-            raise ValueError(f"initial_state must be a finite array of shape (N, n) = ({N}, {n}); got shape {arr.shape}")
+            raise ValueError(
+                f"initial_state must be a finite array of shape (N, n) = ({N}, {n}); got shape {arr.shape}"
+            )
         return lambda rng: arr
 
     def seed(self, seeds: int | Sequence[int] | None) -> None:
@@ -205,8 +209,13 @@ class BatchSim:
                 raise ValueError(f"seeds must have one entry per environment ({self.n_envs}); got {len(seeds)}")
             self._rngs = [np.random.default_rng(s) for s in seeds]
 
-    def reset(self, env_ids: Sequence[int] | np.ndarray | None = None, *, seeds: Sequence[int | None] | None = None,
-              x0: np.ndarray | None = None) -> None:
+    def reset(
+        self,
+        env_ids: Sequence[int] | np.ndarray | None = None,
+        *,
+        seeds: Sequence[int | None] | None = None,
+        x0: np.ndarray | None = None,
+    ) -> None:
         """Start new episodes in ``env_ids`` (default all). ``seeds[i]`` reseeds env ``env_ids[i]``;
         ``x0`` ``(len(env_ids), N, n)`` overrides the initial-state sampler."""
         ids = np.arange(self.n_envs) if env_ids is None else np.asarray(env_ids, dtype=int).reshape(-1)
@@ -361,7 +370,6 @@ class BatchSim:
         np.multiply(self._k, self.dt, out=self._t)
 
         # Buffer: neighbours see the input of comm_delay steps ago.
-        n = self.order
         if self.comm_delay > 1:  # ring buffer of the last comm_delay inputs; neighbours read the oldest
             self._vpos = (self._vpos + 1) % self.comm_delay
             self._vbuf[self._vpos] = self._V

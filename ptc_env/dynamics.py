@@ -16,7 +16,7 @@ that trailing shape (or a scalar).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -44,7 +44,9 @@ class NormalForm:
     def __post_init__(self) -> None:
         if not callable(self.g):
             if not np.isfinite(self.g) or self.g == 0:
-                raise ValueError(f"g must be a finite nonzero constant or a callable (relative degree n); got {self.g!r}")
+                raise ValueError(
+                    f"g must be a finite nonzero constant or a callable (relative degree n); got {self.g!r}"
+                )
         if self.f is not None and not callable(self.f):
             raise ValueError(f"f must be None or a callable f(x); got {self.f!r}")
 
@@ -71,7 +73,9 @@ class AgentModels:
     def __post_init__(self) -> None:
         assignment = np.asarray(self.assignment, dtype=int)
         if assignment.ndim != 1 or assignment.size == 0:
-            raise ValueError(f"assignment must be a 1-D array with one model index per follower; got shape {assignment.shape}")
+            raise ValueError(
+                f"assignment must be a 1-D array with one model index per follower; got shape {assignment.shape}"
+            )
         if assignment.min() < 0 or assignment.max() >= len(self.models):
             raise ValueError(f"assignment entries must be in [0, {len(self.models) - 1}] (indices into models)")
         object.__setattr__(self, "models", tuple(self.models))
@@ -127,7 +131,9 @@ def paper_agents(n_followers: int = 8) -> AgentModels:
     return AgentModels(models, np.arange(n_followers) % 2, name="paper")
 
 
-def with_mismatch(nominal: AgentModels, *, f_scale: float = 1.0, g_scale: float = 1.0, f_offset: float = 0.0) -> AgentModels:
+def with_mismatch(
+    nominal: AgentModels, *, f_scale: float = 1.0, g_scale: float = 1.0, f_offset: float = 0.0
+) -> AgentModels:
     """A plant that differs from ``nominal``: f_p = f_scale f + f_offset, g_p = g_scale g."""
     if g_scale == 0:
         raise ValueError("g_scale must be nonzero (the plant must keep relative degree n)")

@@ -204,9 +204,17 @@ class PrescribedTimeConsensusEnv(ParallelEnv):
         N = len(self.possible_agents)
         vs = np.array([vi for vi in v[1:]]) if len(v) > 1 else np.zeros((0, N))
         return Trajectory(
-            t=np.array(t), x=np.array(x), x_leader=np.array(xl), e=np.array(e), v=vs,
-            rho=np.zeros_like(vs), rewards=np.zeros_like(vs), t_f=self.config.t_f, dt=self.config.dt,
-            agents=tuple(self.possible_agents), diverged=bool(self.agents == [] and self._steps < self._max_steps),
+            t=np.array(t),
+            x=np.array(x),
+            x_leader=np.array(xl),
+            e=np.array(e),
+            v=vs,
+            rho=np.zeros_like(vs),
+            rewards=np.zeros_like(vs),
+            t_f=self.config.t_f,
+            dt=self.config.dt,
+            agents=tuple(self.possible_agents),
+            diverged=bool(self.agents == [] and self._steps < self._max_steps),
         )
 
     def render(self) -> np.ndarray | None:

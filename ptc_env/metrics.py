@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from typing import Union
 
 import numpy as np
 
@@ -47,7 +46,7 @@ __all__ = [
 #: Relative tolerance used when looking a time up on the sample grid (see :func:`index_at`).
 TIME_RTOL: float = 1e-9
 
-Metric = Union[float, np.ndarray]
+Metric = float | np.ndarray
 
 
 # --------------------------------------------------------------------------- errors
@@ -150,9 +149,7 @@ def _inputs_and_steps(traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
     v = np.asarray(traj.v, dtype=float)
     t = np.asarray(traj.t, dtype=float)
     if v.shape[0] != t.shape[0] - 1:
-        raise ValueError(
-            f"inconsistent trajectory: v has {v.shape[0]} steps but t has {t.shape[0]} samples"
-        )
+        raise ValueError(f"inconsistent trajectory: v has {v.shape[0]} steps but t has {t.shape[0]} samples")
     return v, np.diff(t)[:, None]
 
 
@@ -327,8 +324,6 @@ def format_table(
         "|" + "|".join(["---"] + ["---:"] * len(columns)) + "|",
     ]
     for name, metrics in rows.items():
-        cells = [_cell(str(name), floatfmt)] + [
-            _cell(metrics[c], floatfmt) if c in metrics else "" for c in columns
-        ]
+        cells = [_cell(str(name), floatfmt)] + [_cell(metrics[c], floatfmt) if c in metrics else "" for c in columns]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)

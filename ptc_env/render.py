@@ -67,8 +67,17 @@ def _agent_colors(n_agents: int) -> np.ndarray:
     return np.asarray(colormaps["turbo"](np.linspace(0.05, 0.95, n_agents)))
 
 
-def _lines(ax, t: np.ndarray, y: np.ndarray, colors: np.ndarray, *, lw: float, alpha: float = 1.0,
-           ls: str = "solid", zorder: float = 2.0):
+def _lines(
+    ax,
+    t: np.ndarray,
+    y: np.ndarray,
+    colors: np.ndarray,
+    *,
+    lw: float,
+    alpha: float = 1.0,
+    ls: str = "solid",
+    zorder: float = 2.0,
+):
     """Draw the columns of ``y`` (T, N) against ``t`` as one LineCollection (fast for many agents)."""
     from matplotlib.collections import LineCollection
 
@@ -100,7 +109,7 @@ def plot_trajectory(
     components: int | None = None,
     title: str | None = None,
     max_points: int = 2000,
-) -> "Figure":
+) -> Figure:
     """Figure of one rollout (see the module docstring for the layout).
 
     Args:
@@ -160,9 +169,16 @@ def plot_trajectory(
     height = 1.9 * n_rows + 2.6
     fig = Figure(figsize=(11.0, height), dpi=100)
     FigureCanvasAgg(fig)
-    outer = fig.add_gridspec(2, 1, height_ratios=[n_rows, 1.0], hspace=0.16 + 0.06 / n_rows,
-                             left=0.07, right=0.985, bottom=0.55 / height,
-                             top=1.0 - (1.0 if few else 0.7) / height)
+    outer = fig.add_gridspec(
+        2,
+        1,
+        height_ratios=[n_rows, 1.0],
+        hspace=0.16 + 0.06 / n_rows,
+        left=0.07,
+        right=0.985,
+        bottom=0.55 / height,
+        top=1.0 - (1.0 if few else 0.7) / height,
+    )
     gs = outer[0].subgridspec(n_rows, 2, hspace=0.12, wspace=0.18)
     axes_x = [fig.add_subplot(gs[k, 0]) for k in range(n_rows)]
     axes_e = [fig.add_subplot(gs[k, 1], sharex=axes_x[0]) for k in range(n_rows)]
@@ -180,8 +196,16 @@ def plot_trajectory(
         ax = axes_e[k]
         _lines(ax, td, ed[:, :, k], colors, lw=lw, alpha=alpha)
         if ref is not None:
-            _lines(ax, ref_t, ref[:, :, k], colors, lw=max(lw * 0.9, 0.4), alpha=min(alpha, 0.9),
-                   ls=(0, (3, 2)), zorder=2.5)
+            _lines(
+                ax,
+                ref_t,
+                ref[:, :, k],
+                colors,
+                lw=max(lw * 0.9, 0.4),
+                alpha=min(alpha, 0.9),
+                ls=(0, (3, 2)),
+                zorder=2.5,
+            )
         _autoscale(ax, 0.0, t_hi, ed[:, :, k], None if ref is None else ref[:, :, k])
         ax.axhline(0.0, color="0.6", lw=0.6, zorder=1)
         ax.set_ylabel(f"$e^f_{{i{k + 1}}}$")
@@ -216,26 +240,41 @@ def plot_trajectory(
     axes_e[-1].set_xlabel("t [s]")
     axes_x[0].set_title("states (leader: black dashed)", fontsize=10)
     axes_e[0].set_title("consensus errors" + (" (TBG reference: dashed)" if ref is not None else ""), fontsize=10)
-    axes_x[0].annotate("$t_f$", xy=(t_f, 1.0), xycoords=("data", "axes fraction"), xytext=(-3, -10),
-                       textcoords="offset points", fontsize=8, color="0.25", ha="right")
+    axes_x[0].annotate(
+        "$t_f$",
+        xy=(t_f, 1.0),
+        xycoords=("data", "axes fraction"),
+        xytext=(-3, -10),
+        textcoords="offset points",
+        fontsize=8,
+        color="0.25",
+        ha="right",
+    )
 
     if title is None:
         status = "diverged" if traj.diverged else ("running" if t_end < t_f else "finished")
-        title = (f"prescribed-time consensus: N={n_agents}, n={n}, $t_f$={t_f:g} s, "
-                 f"t={t_end:.3g} s ({status})")
+        title = f"prescribed-time consensus: N={n_agents}, n={n}, $t_f$={t_f:g} s, t={t_end:.3g} s ({status})"
     fig.suptitle(title, fontsize=11, y=1.0 - 0.08 / height)
 
     if few:
         handles = [Line2D([], [], color=colors[i], lw=1.6) for i in range(n_agents)]
         handles.append(Line2D([], [], color="black", lw=2.4, ls=(0, (4, 2))))
         labels = [str(a) for a in agents] + ["leader"]
-        fig.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, 1.0 - 0.36 / height),
-                   ncol=min(len(labels), 11), fontsize=8, frameon=False, handlelength=2.2,
-                   columnspacing=1.2)
+        fig.legend(
+            handles,
+            labels,
+            loc="upper center",
+            bbox_to_anchor=(0.5, 1.0 - 0.36 / height),
+            ncol=min(len(labels), 11),
+            fontsize=8,
+            frameon=False,
+            handlelength=2.2,
+            columnspacing=1.2,
+        )
     return fig
 
 
-def figure_to_rgb(fig: "Figure") -> np.ndarray:
+def figure_to_rgb(fig: Figure) -> np.ndarray:
     """Render ``fig`` with Agg and return an (H, W, 3) uint8 RGB array (a copy)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
@@ -245,7 +284,7 @@ def figure_to_rgb(fig: "Figure") -> np.ndarray:
     return np.ascontiguousarray(rgba[..., :3]).copy()
 
 
-def save_figure(fig: "Figure", path: str | pathlib.Path) -> pathlib.Path:
+def save_figure(fig: Figure, path: str | pathlib.Path) -> pathlib.Path:
     """Write ``fig`` as a PNG (dpi 120) at ``path``, creating parent folders; return the path."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
@@ -257,7 +296,7 @@ def save_figure(fig: "Figure", path: str | pathlib.Path) -> pathlib.Path:
     return path
 
 
-def show(fig: "Figure") -> None:
+def show(fig: Figure) -> None:
     """Display ``fig`` in a pyplot window without blocking (render_mode="human").
 
     Under a non-interactive backend (Agg, pdf, svg, ...) this does nothing. The figure is shown in a

@@ -41,7 +41,13 @@ class RewardConfig:
 
 
 def compute_reward(
-    cfg: RewardConfig, e: np.ndarray, v: np.ndarray, t: np.ndarray, t_f: float, dt: float, err2: np.ndarray | None = None
+    cfg: RewardConfig,
+    e: np.ndarray,
+    v: np.ndarray,
+    t: np.ndarray,
+    t_f: float,
+    dt: float,
+    err2: np.ndarray | None = None,
 ) -> np.ndarray:
     """Per-agent rewards ``(B, N)`` for errors ``e`` after the step, inputs ``v`` over it, times ``t`` after it.
 

@@ -57,6 +57,15 @@ def rollout(
             diverged = any(info["diverged"] for info in infos.values())
             break
     return Trajectory(
-        t=t[: k + 1], x=x[: k + 1], x_leader=xl[: k + 1], e=e[: k + 1], v=v[:k], rho=rho[:k], rewards=rewards[:k],
-        t_f=env.config.t_f, dt=env.config.dt, agents=tuple(agents), diverged=diverged,
+        t=t[: k + 1],
+        x=x[: k + 1],
+        x_leader=xl[: k + 1],
+        e=e[: k + 1],
+        v=v[:k],
+        rho=rho[:k],
+        rewards=rewards[:k],
+        t_f=env.config.t_f,
+        dt=env.config.dt,
+        agents=tuple(agents),
+        diverged=diverged,
     )

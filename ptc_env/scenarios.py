@@ -35,21 +35,59 @@ PAPER_X0 = np.array(
 ).T  # (N, n)
 
 _PAPER = dict(
-    n_followers=8, order=3, agents="paper", dt=1e-4, integrator="euler", initial_state="paper", initial_range=(-2.0, 2.0)
+    n_followers=8,
+    order=3,
+    agents="paper",
+    dt=1e-4,
+    integrator="euler",
+    initial_state="paper",
+    initial_range=(-2.0, 2.0),
 )
 SCENARIOS: dict[str, dict[str, Any]] = {
     # The paper's Section 5: Table 1 states, Euler at 0.1 ms, one-step buffer, leader [-1, 0, 0].
     "paper_g1": dict(_PAPER, graph="paper_g1"),
     "paper_g2": dict(_PAPER, graph="paper_g2"),
     # The paper's scaling test: second-order agents on an undirected ring, states U(-5, 5), leader [-1, 0].
-    "ring": dict(n_followers=10, order=2, graph="ring", agents="integrator", dt=1e-3, integrator="euler",
-                 initial_state="uniform", initial_range=(-5.0, 5.0)),
-    "path": dict(n_followers=8, order=3, graph="path", agents="integrator", dt=1e-3, integrator="euler",
-                 initial_state="uniform", initial_range=(-2.0, 2.0)),
-    "star": dict(n_followers=8, order=3, graph="star", agents="integrator", dt=1e-3, integrator="euler",
-                 initial_state="uniform", initial_range=(-2.0, 2.0)),
-    "random_tree": dict(n_followers=8, order=3, graph="random_spanning_tree", agents="integrator", dt=1e-3,
-                        integrator="euler", initial_state="uniform", initial_range=(-2.0, 2.0)),
+    "ring": dict(
+        n_followers=10,
+        order=2,
+        graph="ring",
+        agents="integrator",
+        dt=1e-3,
+        integrator="euler",
+        initial_state="uniform",
+        initial_range=(-5.0, 5.0),
+    ),
+    "path": dict(
+        n_followers=8,
+        order=3,
+        graph="path",
+        agents="integrator",
+        dt=1e-3,
+        integrator="euler",
+        initial_state="uniform",
+        initial_range=(-2.0, 2.0),
+    ),
+    "star": dict(
+        n_followers=8,
+        order=3,
+        graph="star",
+        agents="integrator",
+        dt=1e-3,
+        integrator="euler",
+        initial_state="uniform",
+        initial_range=(-2.0, 2.0),
+    ),
+    "random_tree": dict(
+        n_followers=8,
+        order=3,
+        graph="random_spanning_tree",
+        agents="integrator",
+        dt=1e-3,
+        integrator="euler",
+        initial_state="uniform",
+        initial_range=(-2.0, 2.0),
+    ),
 }
 
 
@@ -159,14 +197,22 @@ class EnvConfig:
         if not (self.divergence_bound > 0):
             raise bad("divergence_bound", "a number > 0", self.divergence_bound)
         if self.graph.n_followers != self.n_followers:
-            raise bad("graph", f"a graph of n_followers = {self.n_followers} followers", f"{self.graph.n_followers} followers")
+            raise bad(
+                "graph", f"a graph of n_followers = {self.n_followers} followers", f"{self.graph.n_followers} followers"
+            )
         lo, hi = self.initial_range
         if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
             raise bad("initial_range", "a finite (low, high) with low < high", self.initial_range)
         if isinstance(self.initial_state, str) and self.initial_state not in ("paper", "uniform"):
             raise bad("initial_state", "'paper', 'uniform', an (N, n) array or a callable", self.initial_state)
-        if isinstance(self.initial_state, str) and self.initial_state == "paper" and (self.n_followers, self.order) != (8, 3):
-            raise ValueError("initial_state='paper' (Table 1) needs n_followers=8 and order=3; use 'uniform' or an array")
+        if (
+            isinstance(self.initial_state, str)
+            and self.initial_state == "paper"
+            and (self.n_followers, self.order) != (8, 3)
+        ):
+            raise ValueError(
+                "initial_state='paper' (Table 1) needs n_followers=8 and order=3; use 'uniform' or an array"
+            )
         if not isinstance(self.reward, RewardConfig):
             raise bad("reward", "a RewardConfig", self.reward)
         ObservationLayout(self.observation_fields, self.order, self.t_f)  # validates the field names
@@ -201,7 +247,9 @@ def _resolve_graph(spec: Any, n_followers: int, seed: int) -> Graph:
         return spec
     if spec in ("paper_g1", "paper_g2"):
         if n_followers != 8:
-            raise ValueError(f"graph={spec!r} has 8 followers; n_followers={n_followers} needs another graph (e.g. 'ring')")
+            raise ValueError(
+                f"graph={spec!r} has 8 followers; n_followers={n_followers} needs another graph (e.g. 'ring')"
+            )
         return graphs_mod.make_graph(spec)
     if spec == "random_spanning_tree":
         return graphs_mod.random_spanning_tree(n_followers, extra_edges=n_followers // 2, seed=seed)
@@ -228,7 +276,9 @@ def make_config(scenario: str = "paper_g2", **overrides: Any) -> EnvConfig:
         raise ValueError(f"scenario must be one of {list(SCENARIOS)}; got {scenario!r}")
     unknown = sorted(set(overrides) - _FIELD_NAMES)
     if unknown:
-        raise ValueError(f"unknown configuration field(s) {unknown}; valid fields: {sorted(_FIELD_NAMES - {'scenario'})}")
+        raise ValueError(
+            f"unknown configuration field(s) {unknown}; valid fields: {sorted(_FIELD_NAMES - {'scenario'})}"
+        )
     values = dict(SCENARIOS[scenario])
     values.update(overrides)
     n_followers = values["n_followers"]
@@ -243,7 +293,9 @@ def make_config(scenario: str = "paper_g2", **overrides: Any) -> EnvConfig:
     if order != 3 and "agents" not in overrides and values.get("agents") == "paper":
         values["agents"] = "integrator"
     if n_followers != 8 and "graph" not in overrides and values.get("graph") in ("paper_g1", "paper_g2"):
-        raise ValueError(f"scenario {scenario!r} has the paper's 8 followers; n_followers={n_followers} needs graph=...")
+        raise ValueError(
+            f"scenario {scenario!r} has the paper's 8 followers; n_followers={n_followers} needs graph=..."
+        )
     values["graph"] = _resolve_graph(values["graph"], n_followers, values.get("graph_seed", 0))
     values["agents"] = _resolve_agents(values["agents"], n_followers, order)
     values["disturbance"] = make_disturbance(values.get("disturbance", "none"))

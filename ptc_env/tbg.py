@@ -15,7 +15,7 @@ t >= t_f, and dH/dt = A H + B K_t (eq. formula_BKt).
 from __future__ import annotations
 
 from fractions import Fraction
-from functools import lru_cache
+from functools import cache
 from math import factorial
 
 import numpy as np
@@ -47,7 +47,7 @@ def _falling(p: int, j: int) -> int:
     return out
 
 
-@lru_cache(maxsize=None)
+@cache
 def _exact_coefficients(n: int) -> tuple[tuple[Fraction, ...], ...]:
     degree = 2 * n + 1
     free = list(range(n + 1, degree + 1))
@@ -88,7 +88,7 @@ def _deflate(poly: list[Fraction], m: int) -> list[Fraction]:
     return p
 
 
-@lru_cache(maxsize=None)
+@cache
 def _factored_derivatives(n: int) -> tuple[tuple[tuple[Fraction, ...], ...], ...]:
     """q[j][k] with phi_k^{(j)}(s) = (1 - s)^{n+1-j} q_{k,j}(s), deg q = n: the factored form is well
     conditioned near s = 1, where the power basis loses digits to cancellation (about 1e-6 at n = 6)."""

@@ -55,8 +55,18 @@ class Trajectory:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         np.savez_compressed(
-            path, t=self.t, x=self.x, x_leader=self.x_leader, e=self.e, v=self.v, rho=self.rho,
-            rewards=self.rewards, t_f=self.t_f, dt=self.dt, agents=np.array(self.agents), diverged=self.diverged,
+            path,
+            t=self.t,
+            x=self.x,
+            x_leader=self.x_leader,
+            e=self.e,
+            v=self.v,
+            rho=self.rho,
+            rewards=self.rewards,
+            t_f=self.t_f,
+            dt=self.dt,
+            agents=np.array(self.agents),
+            diverged=self.diverged,
         )
         return path
 
@@ -64,8 +74,16 @@ class Trajectory:
     def load_npz(cls, path: str | Path) -> Trajectory:
         with np.load(path) as d:
             return cls(
-                t=d["t"], x=d["x"], x_leader=d["x_leader"], e=d["e"], v=d["v"], rho=d["rho"], rewards=d["rewards"],
-                t_f=float(d["t_f"]), dt=float(d["dt"]), agents=tuple(str(a) for a in d["agents"]),
+                t=d["t"],
+                x=d["x"],
+                x_leader=d["x_leader"],
+                e=d["e"],
+                v=d["v"],
+                rho=d["rho"],
+                rewards=d["rewards"],
+                t_f=float(d["t_f"]),
+                dt=float(d["dt"]),
+                agents=tuple(str(a) for a in d["agents"]),
                 diverged=bool(d["diverged"]),
             )
 

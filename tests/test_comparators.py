@@ -53,8 +53,11 @@ def test_labelled_as_reconstructions(cls):
 
 @pytest.mark.parametrize(
     ("name", "field"),
-    [("prescribed_time_tvg", "leader_relative_state"), ("fixed_time", "leader_relative_state"),
-     ("specified_time_mp", "disagreement")],
+    [
+        ("prescribed_time_tvg", "leader_relative_state"),
+        ("fixed_time", "leader_relative_state"),
+        ("specified_time_mp", "disagreement"),
+    ],
 )
 def test_opt_in_field_required(name, field):
     env = ptc_env.parallel_env(scenario="paper_g2", dt=1e-3)
@@ -90,8 +93,16 @@ def test_tvg_gains_known_values():
 def test_tvg_closed_form_single_agent():
     """Scalar n = 1, e' = -2 e / (t_f - t): e(t) = e0 (1 - t/t_f)^2; the sampled loop tracks it to O(dt)."""
     dt = 1e-3
-    env = ptc_env.parallel_env(scenario="path", n_followers=1, order=1, dt=dt, initial_state=np.array([[2.0]]),
-                               leader_state=[0.0], observation_fields=LEADER, horizon=5.0)
+    env = ptc_env.parallel_env(
+        scenario="path",
+        n_followers=1,
+        order=1,
+        dt=dt,
+        initial_state=np.array([[2.0]]),
+        leader_state=[0.0],
+        observation_fields=LEADER,
+        horizon=5.0,
+    )
     traj = ptc_env.rollout(env, make_policy("prescribed_time_tvg", env))
     k = metrics.index_at(traj, 2.5)
     assert traj.x[k, 0, 0] == pytest.approx(2.0 * 0.25, rel=2e-3)
@@ -118,16 +129,18 @@ def test_tvg_input_blows_up_as_s_min_shrinks():
     dt = 1e-3
     peaks = []
     for mult in (1, 2, 4):
-        env = ptc_env.parallel_env(scenario="paper_g2", dt=dt, disturbance="paper", observation_fields=LEADER,
-                                   max_cycles=int(5 / dt) + 1)
+        env = ptc_env.parallel_env(
+            scenario="paper_g2", dt=dt, disturbance="paper", observation_fields=LEADER, max_cycles=int(5 / dt) + 1
+        )
         traj = ptc_env.rollout(env, make_policy("prescribed_time_tvg", env, s_min=mult * dt), seed=0)
         late = (traj.t[:-1] > traj.t_f - 0.5) & (traj.t[:-1] < traj.t_f - dt / 2)
         peaks.append(float(np.abs(traj.v[late]).max()))  # the start's peak (8.0) does not depend on s_min
     # measured 12.1, 6.2, 1.7 (without a disturbance the exact loop has v -> 0 and the residual is tiny)
     assert peaks[0] > 1.5 * peaks[1] > 1.5 * peaks[2]
     # v_max caps it
-    env = ptc_env.parallel_env(scenario="paper_g2", dt=dt, disturbance="paper", observation_fields=LEADER,
-                               max_cycles=200)
+    env = ptc_env.parallel_env(
+        scenario="paper_g2", dt=dt, disturbance="paper", observation_fields=LEADER, max_cycles=200
+    )
     traj = ptc_env.rollout(env, make_policy("prescribed_time_tvg", env, v_max=0.5), seed=0)
     assert metrics.max_abs_input(traj) <= 0.5 + 1e-12
 
@@ -167,8 +180,9 @@ def test_zhao_samples_on_the_grid():
 def test_zhao_lands_on_x_star_on_paper_g2():
     """Leaderless: agreement on e^{A t_f} mean(x_1, x_3, x_7)(0) = [3.01, 1.32, 0.23] (the paper's x*)."""
     dt = 1e-3
-    env = ptc_env.parallel_env(scenario="paper_g2", dt=dt, observation_fields=LEADERLESS, action_bound=1e12,
-                               max_cycles=int(5 / dt) + 1)
+    env = ptc_env.parallel_env(
+        scenario="paper_g2", dt=dt, observation_fields=LEADERLESS, action_bound=1e12, max_cycles=int(5 / dt) + 1
+    )
     traj = ptc_env.rollout(env, make_policy("specified_time_mp", env))
     assert not traj.diverged
     x = traj.x[metrics.index_at(traj, traj.t_f)]
@@ -215,8 +229,15 @@ def _settling(lam: float, scale: float) -> float:
     dt = 1e-3
     direction = np.random.default_rng(3).normal(size=(1, 3))
     x0 = scale * direction / np.linalg.norm(direction)
-    env = ptc_env.parallel_env(scenario="path", n_followers=1, dt=dt, initial_state=x0, observation_fields=LEADER,
-                               leader_state=[0.0, 0.0, 0.0], horizon=12.0)
+    env = ptc_env.parallel_env(
+        scenario="path",
+        n_followers=1,
+        dt=dt,
+        initial_state=x0,
+        observation_fields=LEADER,
+        leader_state=[0.0, 0.0, 0.0],
+        horizon=12.0,
+    )
     return metrics.settling_time(ptc_env.rollout(env, make_policy("fixed_time", env, lam=lam)), 1e-4)
 
 

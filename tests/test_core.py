@@ -19,8 +19,18 @@ def feedback(x_rel: np.ndarray) -> np.ndarray:
 
 def make_sim(integrator, dt, *, plant=None, disturbance=None, n_envs=1, substeps=1):
     x0 = np.random.default_rng(1).uniform(-1, 1, (N_PAPER, 3))
-    sim = BatchSim(graph=graphs.paper_g2(), order=3, dt=dt, substeps=substeps, integrator=integrator,
-                   agents=paper_agents(), plant=plant, disturbance=disturbance, initial_state=x0, n_envs=n_envs)
+    sim = BatchSim(
+        graph=graphs.paper_g2(),
+        order=3,
+        dt=dt,
+        substeps=substeps,
+        integrator=integrator,
+        agents=paper_agents(),
+        plant=plant,
+        disturbance=disturbance,
+        initial_state=x0,
+        n_envs=n_envs,
+    )
     sim.seed(0)
     sim.reset()
     return sim
@@ -79,7 +89,7 @@ def test_exact_integrator_first_order_under_time_varying_disturbance():
     ],
 )
 def test_batch_equals_separate_runs_bit_for_bit(graph, disturbance, integrator, substeps):
-    B, N = 4, graph.n_followers
+    B = 4
     seeds = [11, 12, 13, 14]
     kw = dict(graph=graph, order=3, dt=1e-2, substeps=substeps, integrator=integrator, disturbance=disturbance)
     batched = BatchSim(n_envs=B, **kw)
@@ -225,10 +235,15 @@ def test_constructor_validation(kwargs, match):
 def test_user_callable_disturbance_and_leader_input():
     """A moving leader (u_l = 1) and rho(t) = t for every agent: with v = 0 and exact ZOH, both follow
     closed forms: x_l1 = t^2/2 - 1 for n = 2; x_i2(t) = x_i2(0) + t^2/2 (rho held over each step -> O(h))."""
-    sim = BatchSim(graph=graphs.path(3), order=2, dt=1e-3, integrator="exact",
-                   leader=Leader(np.array([-1.0, 0.0]), lambda t: np.ones_like(t)),
-                   disturbance=FunctionDisturbance(lambda t: t[:, None] * np.ones((1, 3))),
-                   initial_state=np.zeros((3, 2)))
+    sim = BatchSim(
+        graph=graphs.path(3),
+        order=2,
+        dt=1e-3,
+        integrator="exact",
+        leader=Leader(np.array([-1.0, 0.0]), lambda t: np.ones_like(t)),
+        disturbance=FunctionDisturbance(lambda t: t[:, None] * np.ones((1, 3))),
+        initial_state=np.zeros((3, 2)),
+    )
     sim.reset()
     for _ in range(1000):
         sim.step(np.zeros((1, 3)))

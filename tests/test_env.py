@@ -115,7 +115,9 @@ def test_observations_are_fresh_arrays():
 
 
 def test_optional_fields_and_float32():
-    env = ptc_env.parallel_env(scenario="ring", observation_fields=("e", "t", "leader_relative_state"), obs_dtype="float32")
+    env = ptc_env.parallel_env(
+        scenario="ring", observation_fields=("e", "t", "leader_relative_state"), obs_dtype="float32"
+    )
     obs, _ = env.reset(seed=0)
     assert env.observation_space("follower_0").dtype == np.float32 and obs["follower_0"].dtype == np.float32
     sl = env.observation_layout["leader_relative_state"]
@@ -264,7 +266,12 @@ def test_render_rgb_array_shows_the_episode(monkeypatch):
     for _ in range(20):
         env.step({a: np.zeros(1) for a in env.agents})
     img = env.render()
-    assert img.dtype == np.uint8 and img.ndim == 3 and img.shape[2] == 3 and len(np.unique(img.reshape(-1, 3), axis=0)) > 20
+    assert (
+        img.dtype == np.uint8
+        and img.ndim == 3
+        and img.shape[2] == 3
+        and len(np.unique(img.reshape(-1, 3), axis=0)) > 20
+    )
     assert env.trajectory_so_far().t[-1] == pytest.approx(0.2)
 
 

@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 import ptc_env
-from ptc_env import metrics
 from baselines.evaluate import RandomPolicy, ZeroPolicy, evaluate, parse_scenario
 
 # Coarse and short: 12 control steps per episode.
@@ -15,15 +14,22 @@ RING = "ring:n_followers=4,order=1"
 
 
 def test_evaluation_is_deterministic_for_a_fixed_seed(tmp_path):
-    kw = dict(scenario=[RING, "ring:n_followers=3,order=2"], episodes=3, seed=7, disturbances=["none", "paper"],
-              progress=False, **FAST)
+    kw = dict(
+        scenario=[RING, "ring:n_followers=3,order=2"],
+        episodes=3,
+        seed=7,
+        disturbances=["none", "paper"],
+        progress=False,
+        **FAST,
+    )
     a = evaluate(["tbg_linear", "zero", "random"], out=tmp_path / "a", **kw)
     b = evaluate(["tbg_linear", "zero", "random"], out=tmp_path / "b", **kw)
     for f in ("summary.csv", "summary.md", "episodes.csv"):
         assert (tmp_path / "a" / f).read_text() == (tmp_path / "b" / f).read_text()
     assert len(a.rows) == 2 * 2 * 3 and len(a.episodes) == 2 * 2 * 3 * 3
     assert sorted(p.name for p in (tmp_path / "a" / "figures").glob("*.png")) == sorted(
-        f"{s}__{d}.png" for s in ("ring_n_followers-4_order-1", "ring_n_followers-3_order-2") for d in ("none", "paper"))
+        f"{s}__{d}.png" for s in ("ring_n_followers-4_order-1", "ring_n_followers-3_order-2") for d in ("none", "paper")
+    )
     c = evaluate(["random"], **{**kw, "seed": 8, "scenario": RING, "disturbances": ["none"]})
     assert c.episodes[0]["return"] != b.episodes[[e["policy"] for e in b.episodes].index("random")]["return"]
 
@@ -31,8 +37,15 @@ def test_evaluation_is_deterministic_for_a_fixed_seed(tmp_path):
 def test_every_policy_sees_the_same_episodes_and_zero_input_drifts_as_the_open_loop():
     # fixed_time needs an opt-in field: another observation layout, the same episodes.
     ring2 = "ring:n_followers=4,order=2"
-    res = evaluate(["tbg_robust", "zero", "fixed_time"], scenario=ring2, episodes=4, seed=3, disturbances=["none"],
-                   progress=False, **FAST)
+    res = evaluate(
+        ["tbg_robust", "zero", "fixed_time"],
+        scenario=ring2,
+        episodes=4,
+        seed=3,
+        disturbances=["none"],
+        progress=False,
+        **FAST,
+    )
     x0 = list(res.initial_states.values())
     assert len(x0) == 3
     for other in x0[1:]:
@@ -53,8 +66,18 @@ def test_every_policy_sees_the_same_episodes_and_zero_input_drifts_as_the_open_l
 
 
 def test_aggregates_match_the_episodes():
-    res = evaluate(["tbg_linear"], scenario="ring:n_followers=3,order=2", episodes=5, seed=0, progress=False,
-                   tol=0.5, dt=0.05, t_f=2.0, horizon=2.4, integrator="exact")
+    res = evaluate(
+        ["tbg_linear"],
+        scenario="ring:n_followers=3,order=2",
+        episodes=5,
+        seed=0,
+        progress=False,
+        tol=0.5,
+        dt=0.05,
+        t_f=2.0,
+        horizon=2.4,
+        integrator="exact",
+    )
     row, eps = res.rows[0], res.episodes
     for k in ("e_tf", "return", "int_v2", "max_abs_v", "total_variation"):
         x = np.array([e[k] for e in eps])
@@ -69,7 +92,8 @@ def test_aggregates_match_the_episodes():
 def test_scenario_specs_and_policy_specs():
     assert parse_scenario("ring:n_followers=200,order=3,initial_range=[-2,2]") == (
         "ring:n_followers=200,order=3,initial_range=[-2,2]",
-        {"scenario": "ring", "n_followers": 200, "order": 3, "initial_range": [-2, 2]})
+        {"scenario": "ring", "n_followers": 200, "order": 3, "initial_range": [-2, 2]},
+    )
     assert parse_scenario("paper_g1") == ("paper_g1", {"scenario": "paper_g1"})
     with pytest.raises(ValueError, match="neither a registered policy"):
         evaluate(["no_such_policy"], scenario=RING, episodes=1, progress=False, **FAST)
@@ -92,12 +116,35 @@ def test_learned_policy_runs_in_the_harness_on_the_same_episodes_and_on_another_
     from baselines.rl.train import train
 
     tiny = dict(n_followers=3, order=1, dt=0.1, t_f=1.0, horizon=1.2, integrator="exact")
-    hp = {"n_envs": 4, "n_steps": 12, "batch_size": 144, "n_epochs": 1, "eval.every": 10**6, "eval.episodes": 2,
-          "checkpoint_every": 0}
-    run = train("ppo", scenario="ring", timesteps=200, seed=0, out=tmp_path / "ppo", hyperparams=hp, progress=False,
-                verbose=0, **tiny)
-    res = evaluate(["tbg_linear", "zero", str(run)], scenario=[RING, "ring:n_followers=200,order=1"], episodes=2,
-                   seed=1, progress=False, out=tmp_path / "eval", **FAST)
+    hp = {
+        "n_envs": 4,
+        "n_steps": 12,
+        "batch_size": 144,
+        "n_epochs": 1,
+        "eval.every": 10**6,
+        "eval.episodes": 2,
+        "checkpoint_every": 0,
+    }
+    run = train(
+        "ppo",
+        scenario="ring",
+        timesteps=200,
+        seed=0,
+        out=tmp_path / "ppo",
+        hyperparams=hp,
+        progress=False,
+        verbose=0,
+        **tiny,
+    )
+    res = evaluate(
+        ["tbg_linear", "zero", str(run)],
+        scenario=[RING, "ring:n_followers=200,order=1"],
+        episodes=2,
+        seed=1,
+        progress=False,
+        out=tmp_path / "eval",
+        **FAST,
+    )
     assert [r["policy"] for r in res.rows] == ["tbg_linear", "zero", "ppo"] * 2
     for s in (RING, "ring:n_followers=200,order=1"):
         x = [res.initial_states[(s, "none", p)] for p in ("tbg_linear", "zero", "ppo")]
@@ -111,9 +158,35 @@ def test_learned_policy_runs_in_the_harness_on_the_same_episodes_and_on_another_
 def test_cli_evaluate_writes_the_tables(tmp_path, capsys):
     from baselines.cli import main
 
-    assert main(["evaluate", "--policy", "tbg_linear", "--policy", "zero", "--scenario", RING, "--episodes", "2",
-                 "--dt", "0.1", "--t-f", "1", "--horizon", "1.2", "--disturbance", "none", "--disturbance", "constant",
-                 "--no-figures", "--out", str(tmp_path)]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "--policy",
+                "tbg_linear",
+                "--policy",
+                "zero",
+                "--scenario",
+                RING,
+                "--episodes",
+                "2",
+                "--dt",
+                "0.1",
+                "--t-f",
+                "1",
+                "--horizon",
+                "1.2",
+                "--disturbance",
+                "none",
+                "--disturbance",
+                "constant",
+                "--no-figures",
+                "--out",
+                str(tmp_path),
+            ]
+        )
+        == 0
+    )
     text = capsys.readouterr().out
     assert "| ring:n_followers=4,order=1 | constant | zero |" in text
     assert (tmp_path / "summary.csv").read_text().count("\n") == 1 + 4

@@ -20,8 +20,9 @@ pytest.importorskip("matplotlib")
 
 from baselines.experiments import reproduce as R  # noqa: E402
 
-NUM = R.Numerics(dt_paper=1e-3, dt_sweep=1e-3, dt_ring=1e-3, x0_norms=(1.0, 10.0), t_fs=(4.0, 6.0),
-                 ring_sizes=(10, 50), quick=True)
+NUM = R.Numerics(
+    dt_paper=1e-3, dt_sweep=1e-3, dt_ring=1e-3, x0_norms=(1.0, 10.0), t_fs=(4.0, 6.0), ring_sizes=(10, 50), quick=True
+)
 
 
 @pytest.fixture(scope="module")
@@ -42,11 +43,28 @@ def pick(rs: list[dict[str, str]], **match: str) -> list[dict[str, str]]:
 
 def test_files_and_columns(out: tuple[Path, list[Path]]) -> None:
     d, files = out
-    expected = ["README.md", "numerics.json", "a_trajectories.csv", "b_comparators.csv", "c_max_v_vs_x0.csv",
-                "c_initial_states.csv", "d_max_v_vs_tf.csv", "e_max_v_vs_N.csv", "f_summary.csv", "f_summary.md",
-                "c_max_v_vs_x0.png", "d_max_v_vs_tf.png", "e_max_v_vs_N.png", "b_specified_time_mp_paper_g2.png"]
-    expected += [f"a_{p}_{g}_{k}" for p in ("tbg_robust", "tbg_continuous") for g in ("paper_g1", "paper_g2")
-                 for k in ("trajectory.png", "surfaces.png", "surfaces.csv")]
+    expected = [
+        "README.md",
+        "numerics.json",
+        "a_trajectories.csv",
+        "b_comparators.csv",
+        "c_max_v_vs_x0.csv",
+        "c_initial_states.csv",
+        "d_max_v_vs_tf.csv",
+        "e_max_v_vs_N.csv",
+        "f_summary.csv",
+        "f_summary.md",
+        "c_max_v_vs_x0.png",
+        "d_max_v_vs_tf.png",
+        "e_max_v_vs_N.png",
+        "b_specified_time_mp_paper_g2.png",
+    ]
+    expected += [
+        f"a_{p}_{g}_{k}"
+        for p in ("tbg_robust", "tbg_continuous")
+        for g in ("paper_g1", "paper_g2")
+        for k in ("trajectory.png", "surfaces.png", "surfaces.csv")
+    ]
     for name in expected:
         assert (d / name).is_file() and (d / name).stat().st_size > 0, name
         assert d / name in files
@@ -54,8 +72,22 @@ def test_files_and_columns(out: tuple[Path, list[Path]]) -> None:
         f = d / "docs_figures" / name
         assert f.is_file() and f.stat().st_size < 250_000, name
     header = rows(d, "f_summary.csv")[0].keys()
-    for col in ("policy", "scenario", "disturbance", "dt", "integrator", "comm_delay", "e_tf", "objective_err_tf",
-                "settling_time", "max_abs_v", "int_v2", "total_variation", "consensus_at_tf", "objective"):
+    for col in (
+        "policy",
+        "scenario",
+        "disturbance",
+        "dt",
+        "integrator",
+        "comm_delay",
+        "e_tf",
+        "objective_err_tf",
+        "settling_time",
+        "max_abs_v",
+        "int_v2",
+        "total_variation",
+        "consensus_at_tf",
+        "objective",
+    ):
         assert col in header, col
     f = rows(d, "f_summary.csv")
     # the paper's protocols with and without disturbance, the comparators without, on both graphs

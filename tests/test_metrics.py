@@ -86,9 +86,7 @@ def test_overall_norm_is_stacked_vector_norm():
     tr = make_traj(np.arange(7.0), e)
     expected = np.array([np.linalg.norm(e[k].ravel()) for k in range(7)])
     np.testing.assert_allclose(M.overall_error_norm(tr), expected, rtol=1e-12)
-    np.testing.assert_allclose(
-        M.overall_error_norm(tr), np.sqrt((M.error_norms(tr) ** 2).sum(axis=1)), rtol=1e-12
-    )
+    np.testing.assert_allclose(M.overall_error_norm(tr), np.sqrt((M.error_norms(tr) ** 2).sum(axis=1)), rtol=1e-12)
 
 
 # ----------------------------------------------------------------- index_at
@@ -307,8 +305,15 @@ def test_summarize_keys_and_values():
     tr = _decaying(v=None)
     s = M.summarize(tr)
     assert list(s) == [
-        "e_tf", "settling_time", "max_abs_v", "int_v2", "int_abs_v",
-        "total_variation", "return", "consensus_at_tf", "diverged",
+        "e_tf",
+        "settling_time",
+        "max_abs_v",
+        "int_v2",
+        "int_abs_v",
+        "total_variation",
+        "return",
+        "consensus_at_tf",
+        "diverged",
     ]
     assert all(isinstance(x, float) for x in s.values())
     assert s["e_tf"] == 0.0
@@ -341,12 +346,14 @@ def test_format_table_exact():
         "zero": {"max_abs_v": 0.0, "settling_time": math.inf, "e_tf": math.nan},
     }
     out = M.format_table(rows)
-    assert out == "\n".join([
-        "|  | e_tf | max_abs_v | settling_time |",
-        "|---|---:|---:|---:|",
-        "| tbg | 1.23e-05 | 12 |  |",
-        "| zero | nan | 0 | inf |",
-    ])
+    assert out == "\n".join(
+        [
+            "|  | e_tf | max_abs_v | settling_time |",
+            "|---|---:|---:|---:|",
+            "| tbg | 1.23e-05 | 12 |  |",
+            "| zero | nan | 0 | inf |",
+        ]
+    )
     out2 = M.format_table({"a|b": {"x": 1.0}}, floatfmt=".2f", index_name="policy")
     assert out2.splitlines()[0] == "| policy | x |"
     assert out2.splitlines()[2] == "| a\\|b | 1.00 |"
@@ -390,16 +397,13 @@ def test_energy_nonnegative_and_quadratic(tr, c):
 def test_max_abs_input_sign_flip_invariant(tr):
     flipped = make_traj(tr.t, v=-tr.v, dt=tr.dt)
     assert M.max_abs_input(flipped) == M.max_abs_input(tr)
-    np.testing.assert_array_equal(
-        M.max_abs_input(flipped, per_agent=True), M.max_abs_input(tr, per_agent=True)
-    )
+    np.testing.assert_array_equal(M.max_abs_input(flipped, per_agent=True), M.max_abs_input(tr, per_agent=True))
     assert M.max_abs_input(tr) == np.abs(tr.v).max()
 
 
 @settings(max_examples=60, deadline=None)
 @given(
-    hnp.arrays(float, st.tuples(st.integers(1, 30), st.integers(1, 3)),
-               elements=st.floats(0, 10, allow_nan=False)),
+    hnp.arrays(float, st.tuples(st.integers(1, 30), st.integers(1, 3)), elements=st.floats(0, 10, allow_nan=False)),
     st.floats(1e-3, 5),
     st.floats(1e-3, 5),
 )

@@ -13,8 +13,9 @@ from ptc_env import metrics
 def test_every_policy_runs_through_the_interface(name, order):
     if name == "tbg_continuous" and order == 1:
         pytest.skip("tbg_continuous needs user gains for n = 1 (documented)")
-    env = ptc_env.parallel_env(scenario="path", order=order, n_followers=4, dt=1e-2,
-                               observation_fields=baselines.registry.fields_for([name]))
+    env = ptc_env.parallel_env(
+        scenario="path", order=order, n_followers=4, dt=1e-2, observation_fields=baselines.registry.fields_for([name])
+    )
     policy = baselines.make_policy(name, env)
     obs, _ = env.reset(seed=0)
     actions = policy(obs)

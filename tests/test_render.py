@@ -36,9 +36,17 @@ def synth(
     x = e + xl[:, None, :]
     v = np.sin(3.0 * t[:-1, None] + np.arange(N)) * np.exp(-t[:-1, None])
     return Trajectory(
-        t=t, x=x, x_leader=xl, e=e, v=v, rho=np.zeros_like(v), rewards=np.zeros_like(v),
-        t_f=t_f, dt=float(t[1] - t[0]) if steps else 0.01,
-        agents=tuple(f"follower_{i}" for i in range(N)), diverged=diverged,
+        t=t,
+        x=x,
+        x_leader=xl,
+        e=e,
+        v=v,
+        rho=np.zeros_like(v),
+        rewards=np.zeros_like(v),
+        t_f=t_f,
+        dt=float(t[1] - t[0]) if steps else 0.01,
+        agents=tuple(f"follower_{i}" for i in range(N)),
+        diverged=diverged,
     )
 
 

@@ -24,9 +24,17 @@ from baselines.rl.learned import LearnedPolicy, find_run_files, load_run_config 
 from baselines.rl.train import ALGOS, algo_class, env_config_from_kwargs, evaluate_model, load_hyperparams, train  # noqa: E402
 
 TINY = dict(n_followers=3, order=1, dt=0.1, t_f=1.0, horizon=1.2, integrator="exact", initial_range=(-2.0, 2.0))
-HP = {"n_envs": 8, "n_steps": 24, "batch_size": 192, "n_epochs": 5, "learning_rate": 1e-3, "eval.every": 1000,
-      "eval.episodes": 16, "checkpoint_every": 0,
-      "policy_kwargs": {"net_arch": {"pi": [32, 32], "vf": [32, 32]}}}
+HP = {
+    "n_envs": 8,
+    "n_steps": 24,
+    "batch_size": 192,
+    "n_epochs": 5,
+    "learning_rate": 1e-3,
+    "eval.every": 1000,
+    "eval.episodes": 16,
+    "checkpoint_every": 0,
+    "policy_kwargs": {"net_arch": {"pi": [32, 32], "vf": [32, 32]}},
+}
 
 
 def tiny_env(**kw):
@@ -36,8 +44,9 @@ def tiny_env(**kw):
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     out = tmp_path_factory.mktemp("runs") / "ppo_tiny"
-    return train("ppo", scenario="ring", timesteps=4000, seed=0, out=out, hyperparams=HP, progress=False, verbose=0,
-                 **TINY)
+    return train(
+        "ppo", scenario="ring", timesteps=4000, seed=0, out=out, hyperparams=HP, progress=False, verbose=0, **TINY
+    )
 
 
 def test_training_improves_the_evaluation_return(run):
@@ -46,8 +55,16 @@ def test_training_improves_the_evaluation_return(run):
     assert int(rows[0]["timesteps"]) == 0
     assert first < -10.0  # measured -21.0 untrained
     assert last > 0.4 * first  # measured -3.3 at 4,000 steps: the return at least more than halved
-    for f in ("model.zip", "vecnormalize.pkl", "config.yaml", "command.txt", "eval.json", "evaluations.csv",
-              "best_model.zip", "logs/progress.csv"):
+    for f in (
+        "model.zip",
+        "vecnormalize.pkl",
+        "config.yaml",
+        "command.txt",
+        "eval.json",
+        "evaluations.csv",
+        "best_model.zip",
+        "logs/progress.csv",
+    ):
         assert (run / f).exists(), f
 
 
@@ -60,7 +77,13 @@ def test_run_config_records_the_resolved_setup(run):
     assert set(cfg["versions"]) >= {"stable_baselines3", "torch", "ptc_env"}
     # The saved keyword arguments rebuild the same env.
     rebuilt = env_config_from_kwargs(cfg["env"]["kwargs"])
-    assert (rebuilt.dt, rebuilt.t_f, rebuilt.order, rebuilt.n_followers, rebuilt.normalize_actions) == (0.1, 1.0, 1, 3, True)
+    assert (rebuilt.dt, rebuilt.t_f, rebuilt.order, rebuilt.n_followers, rebuilt.normalize_actions) == (
+        0.1,
+        1.0,
+        1,
+        3,
+        True,
+    )
     assert "train(" in (run / "command.txt").read_text()
 
 
@@ -94,11 +117,25 @@ def test_learned_policy_refuses_another_observation_layout(run):
     with pytest.raises(ValueError, match="observation layout"):
         LearnedPolicy(tiny_env(order=2), run)
     with pytest.raises(ValueError, match="observation layout"):
-        LearnedPolicy(tiny_env(observation_fields=("e", "e0", "t", "tau", "neighbour_input", "leader_feedforward",
-                                                   "beta", "leader_weight")), run)
+        LearnedPolicy(
+            tiny_env(
+                observation_fields=(
+                    "e",
+                    "e0",
+                    "t",
+                    "tau",
+                    "neighbour_input",
+                    "leader_feedforward",
+                    "beta",
+                    "leader_weight",
+                )
+            ),
+            run,
+        )
     with pytest.raises(ValueError, match="observation layout"):  # same size, other order of fields
-        LearnedPolicy(tiny_env(observation_fields=("e", "e0", "tau", "t", "neighbour_input", "leader_feedforward",
-                                                   "beta")), run)
+        LearnedPolicy(
+            tiny_env(observation_fields=("e", "e0", "tau", "t", "neighbour_input", "leader_feedforward", "beta")), run
+        )
     LearnedPolicy(tiny_env(n_followers=11), run)  # another N is fine: the observation is local
 
 
@@ -128,8 +165,9 @@ def test_resume_from_a_checkpoint_continues_num_timesteps(tmp_path):
 
 @pytest.mark.parametrize("base", ["tbg_linear", "tbg_robust"])
 def test_residual_with_zero_correction_is_the_scripted_protocol(base):
-    cfg = ptc_env.make_config("paper_g2", dt=0.1, initial_state="uniform", action_bound=10.0, normalize_actions=True,
-                              disturbance="paper")
+    cfg = ptc_env.make_config(
+        "paper_g2", dt=0.1, initial_state="uniform", action_bound=10.0, normalize_actions=True, disturbance="paper"
+    )
     ref = PTCVecEnv(cfg, n_envs=3, seed=5)
     res = ResidualVecEnv(PTCVecEnv(cfg, n_envs=3, seed=5), base, scale=2.0)
     scripted = make_policy(base, ref)
@@ -148,8 +186,18 @@ def test_residual_with_zero_correction_is_the_scripted_protocol(base):
 
 
 def test_residual_learned_policy_with_zero_scale_replays_the_protocol(tmp_path):
-    out = train("ppo", scenario="ring", timesteps=200, seed=0, out=tmp_path / "res", residual="tbg_linear",
-                hyperparams={**HP, "residual_scale": 0.0, "eval.every": 10**6}, progress=False, verbose=0, **TINY)
+    out = train(
+        "ppo",
+        scenario="ring",
+        timesteps=200,
+        seed=0,
+        out=tmp_path / "res",
+        residual="tbg_linear",
+        hyperparams={**HP, "residual_scale": 0.0, "eval.every": 10**6},
+        progress=False,
+        verbose=0,
+        **TINY,
+    )
     assert load_run_config(out)["residual"] == {"base": "tbg_linear", "scale": 0.0, "gains": {}}
     env = tiny_env()
     learned = ptc_env.rollout(env, LearnedPolicy(env, out), seed=2)
@@ -159,10 +207,29 @@ def test_residual_learned_policy_with_zero_scale_replays_the_protocol(tmp_path):
 
 @pytest.mark.parametrize("algo", ["sac", "td3"])
 def test_off_policy_algorithms_train_save_and_load(tmp_path, algo, capsys):
-    hp = {"n_envs": 2, "learning_starts": 60, "batch_size": 32, "gradient_steps": 1, "buffer_size": 5000,
-          "eval.every": 10**6, "eval.episodes": 2, "checkpoint_every": 0, "policy_kwargs": {"net_arch": [16, 16]}}
-    out = train(algo, scenario="ring", timesteps=180, seed=0, out=tmp_path / algo, hyperparams=hp, progress=False,
-                verbose=0, tensorboard=True, **TINY)
+    hp = {
+        "n_envs": 2,
+        "learning_starts": 60,
+        "batch_size": 32,
+        "gradient_steps": 1,
+        "buffer_size": 5000,
+        "eval.every": 10**6,
+        "eval.episodes": 2,
+        "checkpoint_every": 0,
+        "policy_kwargs": {"net_arch": [16, 16]},
+    }
+    out = train(
+        algo,
+        scenario="ring",
+        timesteps=180,
+        seed=0,
+        out=tmp_path / algo,
+        hyperparams=hp,
+        progress=False,
+        verbose=0,
+        tensorboard=True,
+        **TINY,
+    )
     try:
         import tensorboard  # noqa: F401
     except ImportError:
@@ -196,7 +263,9 @@ def test_find_run_files_pairs_checkpoints_with_their_normalization(tmp_path):
 
 
 def test_the_cli_does_not_import_torch():
-    code = ("import sys, baselines.cli as c, baselines.rl.train, baselines.evaluate, baselines.rl.learned; "
-            "print('torch' in sys.modules, 'stable_baselines3' in sys.modules)")
+    code = (
+        "import sys, baselines.cli as c, baselines.rl.train, baselines.evaluate, baselines.rl.learned; "
+        "print('torch' in sys.modules, 'stable_baselines3' in sys.modules)"
+    )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert res.stdout.split() == ["False", "False"]

@@ -25,8 +25,13 @@ def pz_step(env, a: np.ndarray):
     """One ParallelEnv step with actions ``a`` (N,); returns arrays in agent order."""
     agents = list(env.agents)
     obs, rew, term, trunc, infos = env.step({ag: a[i : i + 1] for i, ag in enumerate(agents)})
-    return (np.array([obs[ag] for ag in agents]), np.array([rew[ag] for ag in agents]),
-            np.array([term[ag] for ag in agents]), np.array([trunc[ag] for ag in agents]), [infos[ag] for ag in agents])
+    return (
+        np.array([obs[ag] for ag in agents]),
+        np.array([rew[ag] for ag in agents]),
+        np.array([term[ag] for ag in agents]),
+        np.array([trunc[ag] for ag in agents]),
+        [infos[ag] for ag in agents],
+    )
 
 
 def pz_obs(obs: dict, env) -> np.ndarray:
@@ -88,15 +93,26 @@ def test_lockstep_b3_seeded_normalized_clipped():
     ParallelEnv reset with seed s + b; normalized actions, some outside [-1, 1] (clipping counted)."""
     rng = np.random.default_rng(1)
     seq = rng.normal(0.0, 0.8, (1600, 24))
-    kw = dict(scenario="paper_g2", dt=1e-3, t_f=1.25, initial_state="uniform", disturbance="bounded_random",
-              normalize_actions=True, action_bound=20.0)
+    kw = dict(
+        scenario="paper_g2",
+        dt=1e-3,
+        t_f=1.25,
+        initial_state="uniform",
+        disturbance="bounded_random",
+        normalize_actions=True,
+        action_bound=20.0,
+    )
     assert run_lockstep(kw, B=3, seed=11, actions_fn=lambda k, obs: seq[k]) == 1500
 
 
 def test_spaces_match_parallel_env_and_slot_layout():
     for dtype in ("float64", "float32"):
-        vec = PTCVecEnv(n_envs=2, scenario="ring", n_followers=5, normalize_actions=True, action_bound=10.0, obs_dtype=dtype)
-        env = ptc_env.parallel_env(scenario="ring", n_followers=5, normalize_actions=True, action_bound=10.0, obs_dtype=dtype)
+        vec = PTCVecEnv(
+            n_envs=2, scenario="ring", n_followers=5, normalize_actions=True, action_bound=10.0, obs_dtype=dtype
+        )
+        env = ptc_env.parallel_env(
+            scenario="ring", n_followers=5, normalize_actions=True, action_bound=10.0, obs_dtype=dtype
+        )
         assert vec.num_envs == 10
         assert vec.observation_space == env.observation_space("follower_0")
         assert vec.action_space == env.action_space("follower_0")
@@ -126,8 +142,9 @@ def test_step_before_reset_raises():
 def test_sb3_wrappers_monitor_returns_and_nan_check():
     """VecCheckNan sees no NaN; VecMonitor's episode returns equal the per-slot sums of the rewards;
     VecNormalize runs on top (and normalizes terminal observations too)."""
-    venv = PTCVecEnv(n_envs=2, seed=0, scenario="ring", n_followers=4, max_cycles=20, normalize_actions=True,
-                     action_bound=10.0)
+    venv = PTCVecEnv(
+        n_envs=2, seed=0, scenario="ring", n_followers=4, max_cycles=20, normalize_actions=True, action_bound=10.0
+    )
     mon = VecMonitor(VecCheckNan(venv, raise_exception=True))
     norm = VecNormalize(mon, norm_obs=True, norm_reward=True)
     assert is_vecenv_wrapped(norm, VecMonitor) and norm.unwrapped is venv
@@ -167,8 +184,9 @@ def test_evaluate_policy_matches_parallel_env_returns():
 
 
 def test_ppo_smoke_run_and_spaces_check():
-    venv = PTCVecEnv(n_envs=2, seed=0, scenario="paper_g2", dt=1e-3, max_cycles=10, normalize_actions=True,
-                     action_bound=10.0)
+    venv = PTCVecEnv(
+        n_envs=2, seed=0, scenario="paper_g2", dt=1e-3, max_cycles=10, normalize_actions=True, action_bound=10.0
+    )
     model = PPO("MlpPolicy", VecMonitor(venv), n_steps=16, batch_size=64, n_epochs=1, seed=0, device="cpu")
     check_for_correct_spaces(venv, model.observation_space, model.action_space)
     model.learn(256)
@@ -218,8 +236,12 @@ def test_truncation_at_horizon_terminal_observation():
     assert all(trunc.all() for _, _, _, trunc, _ in last)
     assert np.array_equal(vec.sim.steps, [0, 0]) and not np.array_equal(obs, terminal)
     assert np.array_equal(obs, np.concatenate([pz_obs(env.reset()[0], env) for env in envs]))
-    assert vec.reset_infos[0] == {"t": 0.0, "error_norm": pytest.approx(np.linalg.norm(obs[0, :3])), "n_clipped": 0,
-                                  "diverged": False}
+    assert vec.reset_infos[0] == {
+        "t": 0.0,
+        "error_norm": pytest.approx(np.linalg.norm(obs[0, :3])),
+        "n_clipped": 0,
+        "diverged": False,
+    }
 
 
 @pytest.mark.parametrize("obs_dtype", ["float64", "float32"])

@@ -69,7 +69,7 @@ def gramian(order: int, h: float) -> np.ndarray:
     i = np.arange(1, n + 1)
     p = 2 * n - i[:, None] - i[None, :] + 1
     fact = np.array([factorial(n - k) for k in i], dtype=float)
-    return h ** p / (fact[:, None] * fact[None, :] * p)
+    return h**p / (fact[:, None] * fact[None, :] * p)
 
 
 def _expA(order: int, h: float) -> np.ndarray:
@@ -106,6 +106,7 @@ def sample_times(
     """
     if isinstance(kind, str):
         if kind == "harmonic":
+
             def f(k: int) -> float:
                 return t_f * k / (k + 1)
         elif kind == "geometric":

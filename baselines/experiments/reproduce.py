@@ -37,8 +37,13 @@ __all__ = ["Numerics", "X_STAR", "KEY_FIGURES", "reproduce", "add_subcommand"]
 X_STAR: tuple[float, float, float] = (3.01, 1.32, 0.23)
 
 PAPER_PROTOCOLS = ("tbg_linear", "tbg_robust", "tbg_continuous", "tbg_sampled")
-COMPARATORS = ("prescribed_time_tvg", "prescribed_time_tvg_distributed", "specified_time_mp", "fixed_time",
-               "linear_consensus")
+COMPARATORS = (
+    "prescribed_time_tvg",
+    "prescribed_time_tvg_distributed",
+    "specified_time_mp",
+    "fixed_time",
+    "linear_consensus",
+)
 SWEEP_C = ("tbg_linear", "tbg_robust", "tbg_continuous", "prescribed_time_tvg", "specified_time_mp", "fixed_time")
 SWEEP_DE = ("tbg_linear", "prescribed_time_tvg", "specified_time_mp")
 B_RUNS = (("prescribed_time_tvg", "paper_g1"), ("specified_time_mp", "paper_g2"), ("fixed_time", "paper_g1"))
@@ -84,8 +89,15 @@ class Numerics:
     @classmethod
     def quick_numerics(cls) -> Numerics:
         """For tests and smoke runs: dt = 1e-3 everywhere, three points per sweep."""
-        return cls(dt_paper=1e-3, dt_sweep=1e-3, dt_ring=1e-3, x0_norms=(1, 5.5, 10), t_fs=(4, 5, 6),
-                   ring_sizes=(10, 20, 50), quick=True)
+        return cls(
+            dt_paper=1e-3,
+            dt_sweep=1e-3,
+            dt_ring=1e-3,
+            x0_norms=(1, 5.5, 10),
+            t_fs=(4, 5, 6),
+            ring_sizes=(10, 20, 50),
+            quick=True,
+        )
 
 
 # ----------------------------------------------------------------------------------------------- helpers
@@ -107,8 +119,15 @@ def _gains(policy: str, scenario: str, overrides: dict[str, Any]) -> dict[str, A
     return {} if 0.45 * deg < 1 else {"c": round(0.9 / deg, 6)}
 
 
-def _run(policy: str, scenario: str, overrides: dict[str, Any], *, num: Numerics, tol: float = 1e-4,
-         tags: dict[str, Any] | None = None):
+def _run(
+    policy: str,
+    scenario: str,
+    overrides: dict[str, Any],
+    *,
+    num: Numerics,
+    tol: float = 1e-4,
+    tags: dict[str, Any] | None = None,
+):
     import baselines  # noqa: F401 -- registers the policies (fields_for needs them)
     from baselines.registry import fields_for
 
@@ -172,8 +191,11 @@ def _timeseries_rows(traj: Any, s: Any, every: int) -> list[dict[str, Any]]:
 
 
 def plan_a(num: Numerics) -> list:
-    return [_run(p, g, _paper(num, num.dt_paper, initial_state="paper", disturbance="paper"), num=num)
-            for g in ("paper_g1", "paper_g2") for p in ("tbg_robust", "tbg_continuous")]
+    return [
+        _run(p, g, _paper(num, num.dt_paper, initial_state="paper", disturbance="paper"), num=num)
+        for g in ("paper_g1", "paper_g2")
+        for p in ("tbg_robust", "tbg_continuous")
+    ]
 
 
 def exp_a(runner: Any, num: Numerics, out: _Out) -> list[dict[str, Any]]:
@@ -207,8 +229,9 @@ def exp_a(runner: Any, num: Numerics, out: _Out) -> list[dict[str, Any]]:
 
 
 def plan_b(num: Numerics) -> list:
-    return [_run(p, g, _paper(num, num.dt_paper, initial_state="paper", disturbance="none"), num=num)
-            for p, g in B_RUNS]
+    return [
+        _run(p, g, _paper(num, num.dt_paper, initial_state="paper", disturbance="none"), num=num) for p, g in B_RUNS
+    ]
 
 
 def exp_b(runner: Any, num: Numerics, out: _Out) -> list[dict[str, Any]]:
@@ -244,9 +267,17 @@ def _x0_states(num: Numerics) -> list[tuple[float, Any]]:
 
 
 def plan_c(num: Numerics) -> list:
-    return [_run(p, "paper_g1", _paper(num, num.dt_sweep, initial_state=x0, disturbance="none"), num=num,
-                 tags={"x0_norm": norm, "x0_index": k})
-            for k, (norm, x0) in enumerate(_x0_states(num)) for p in SWEEP_C]
+    return [
+        _run(
+            p,
+            "paper_g1",
+            _paper(num, num.dt_sweep, initial_state=x0, disturbance="none"),
+            num=num,
+            tags={"x0_norm": norm, "x0_index": k},
+        )
+        for k, (norm, x0) in enumerate(_x0_states(num))
+        for p in SWEEP_C
+    ]
 
 
 def exp_c(runner: Any, num: Numerics, out: _Out) -> list[dict[str, Any]]:
@@ -254,24 +285,43 @@ def exp_c(runner: Any, num: Numerics, out: _Out) -> list[dict[str, Any]]:
     from .figures import plot_sweep
 
     rows = [runner.get(r)[0] for r in plan_c(num)]
-    states = [{"x0_index": k, "x0_norm": n, "agent": i, **{f"x{j + 1}": float(x0[i, j]) for j in range(3)}}
-              for k, (n, x0) in enumerate(_x0_states(num)) for i in range(8)]
+    states = [
+        {"x0_index": k, "x0_norm": n, "agent": i, **{f"x{j + 1}": float(x0[i, j]) for j in range(3)}}
+        for k, (n, x0) in enumerate(_x0_states(num))
+        for i in range(8)
+    ]
     out.csv("c_initial_states.csv", states)
     out.csv("c_max_v_vs_x0.csv", rows)
     settle = _series(rows, "x0_norm", "settling_time_1e-2", SWEEP_C)
     settle = {f"{p} (tol 1e-2)": xy for p, xy in settle.items()}
     settle["fixed_time (tol 1e-4)"] = _series(rows, "x0_norm", "settling_time", ["fixed_time"])["fixed_time"]
     dt = num.dt_sweep
-    out.figure(plot_sweep(_series(rows, "x0_norm", "max_abs_v", SWEEP_C), xlabel="||x(0)||", ylabel="max |v|",
-                          title=f"(c) max|v| and settling time vs ||x(0)||, G1, no disturbance, Euler dt={dt:g}",
-                          second=settle, second_ylabel="settling time [s]"), "c_max_v_vs_x0.png")
+    out.figure(
+        plot_sweep(
+            _series(rows, "x0_norm", "max_abs_v", SWEEP_C),
+            xlabel="||x(0)||",
+            ylabel="max |v|",
+            title=f"(c) max|v| and settling time vs ||x(0)||, G1, no disturbance, Euler dt={dt:g}",
+            second=settle,
+            second_ylabel="settling time [s]",
+        ),
+        "c_max_v_vs_x0.png",
+    )
     return rows
 
 
 def plan_d(num: Numerics) -> list:
-    return [_run(p, "paper_g1", _paper(num, num.dt_sweep, initial_state="paper", disturbance="none", t_f=float(tf)),
-                 num=num, tags={"t_f_swept": float(tf)})
-            for tf in num.t_fs for p in SWEEP_DE]
+    return [
+        _run(
+            p,
+            "paper_g1",
+            _paper(num, num.dt_sweep, initial_state="paper", disturbance="none", t_f=float(tf)),
+            num=num,
+            tags={"t_f_swept": float(tf)},
+        )
+        for tf in num.t_fs
+        for p in SWEEP_DE
+    ]
 
 
 def exp_d(runner: Any, num: Numerics, out: _Out) -> list[dict[str, Any]]:
@@ -280,18 +330,43 @@ def exp_d(runner: Any, num: Numerics, out: _Out) -> list[dict[str, Any]]:
 
     rows = [runner.get(r)[0] for r in plan_d(num)]
     out.csv("d_max_v_vs_tf.csv", rows)
-    out.figure(plot_sweep(_series(rows, "t_f", "max_abs_v", SWEEP_DE), xlabel="t_f [s]", ylabel="max |v|",
-                          title=f"(d) max|v| vs t_f, G1, Table 1 states, Euler dt={num.dt_sweep:g}",
-                          second=_series(rows, "t_f", "objective_err_tf", SWEEP_DE),
-                          second_ylabel="objective error at t_f", second_logy=True), "d_max_v_vs_tf.png")
+    out.figure(
+        plot_sweep(
+            _series(rows, "t_f", "max_abs_v", SWEEP_DE),
+            xlabel="t_f [s]",
+            ylabel="max |v|",
+            title=f"(d) max|v| vs t_f, G1, Table 1 states, Euler dt={num.dt_sweep:g}",
+            second=_series(rows, "t_f", "objective_err_tf", SWEEP_DE),
+            second_ylabel="objective error at t_f",
+            second_logy=True,
+        ),
+        "d_max_v_vs_tf.png",
+    )
     return rows
 
 
 def plan_e(num: Numerics) -> list:
-    return [_run(p, "ring", _paper(num, num.dt_ring, n_followers=int(N), order=2, initial_state="uniform",
-                                   initial_range=(-5.0, 5.0), leader_state=[-1.0, 0.0], disturbance="none"),
-                 num=num, tol=1e-2 if p == "specified_time_mp" else 1e-4, tags={"N_swept": int(N)})
-            for N in num.ring_sizes for p in SWEEP_DE]
+    return [
+        _run(
+            p,
+            "ring",
+            _paper(
+                num,
+                num.dt_ring,
+                n_followers=int(N),
+                order=2,
+                initial_state="uniform",
+                initial_range=(-5.0, 5.0),
+                leader_state=[-1.0, 0.0],
+                disturbance="none",
+            ),
+            num=num,
+            tol=1e-2 if p == "specified_time_mp" else 1e-4,
+            tags={"N_swept": int(N)},
+        )
+        for N in num.ring_sizes
+        for p in SWEEP_DE
+    ]
 
 
 def exp_e(runner: Any, num: Numerics, out: _Out) -> list[dict[str, Any]]:
@@ -300,11 +375,19 @@ def exp_e(runner: Any, num: Numerics, out: _Out) -> list[dict[str, Any]]:
 
     rows = [runner.get(r)[0] for r in plan_e(num)]
     out.csv("e_max_v_vs_N.csv", rows)
-    out.figure(plot_sweep(_series(rows, "N", "max_abs_v", SWEEP_DE), xlabel="N (followers, order 2, ring)",
-                          ylabel="max |v|", logx=True,
-                          title=f"(e) max|v| vs N, ring, x(0) ~ U(-5, 5), Euler dt={num.dt_ring:g}",
-                          second=_series(rows, "N", "objective_err_tf", SWEEP_DE),
-                          second_ylabel="objective error at t_f", second_logy=True), "e_max_v_vs_N.png")
+    out.figure(
+        plot_sweep(
+            _series(rows, "N", "max_abs_v", SWEEP_DE),
+            xlabel="N (followers, order 2, ring)",
+            ylabel="max |v|",
+            logx=True,
+            title=f"(e) max|v| vs N, ring, x(0) ~ U(-5, 5), Euler dt={num.dt_ring:g}",
+            second=_series(rows, "N", "objective_err_tf", SWEEP_DE),
+            second_ylabel="objective error at t_f",
+            second_logy=True,
+        ),
+        "e_max_v_vs_N.png",
+    )
     return rows
 
 
@@ -319,8 +402,16 @@ def plan_f(num: Numerics) -> list:
     return runs
 
 
-SUMMARY_COLUMNS = ("objective_err_tf", "settling_time", "max_abs_v", "int_v2", "total_variation", "abs_v0",
-                   "consensus_at_tf", "dt")
+SUMMARY_COLUMNS = (
+    "objective_err_tf",
+    "settling_time",
+    "max_abs_v",
+    "int_v2",
+    "total_variation",
+    "abs_v0",
+    "consensus_at_tf",
+    "dt",
+)
 
 
 def exp_f(runner: Any, num: Numerics, out: _Out) -> list[dict[str, Any]]:
@@ -329,19 +420,29 @@ def exp_f(runner: Any, num: Numerics, out: _Out) -> list[dict[str, Any]]:
 
     rows = [runner.get(r)[0] for r in plan_f(num)]
     out.csv("f_summary.csv", rows)
-    table = {f"{r['policy']} / {r['scenario']} [{r['disturbance']}]":
-             {**{c: r[c] for c in SUMMARY_COLUMNS}, "consensus_at_tf": "yes" if r["consensus_at_tf"] else "no"}
-             for r in rows}
-    note = (f"Euler, dt = {num.dt_paper:g}, one-step buffer, Table 1 states, t_f = 5, seed {num.seed}. "
-            "objective_err_tf = ||e^f(t_f)|| (leader) or the leaderless disagreement (specified_time_mp); "
-            "settling_time to 1e-4 (inf: not reached); consensus_at_tf: objective error < 1e-4 from t_f on.\n\n")
+    table = {
+        f"{r['policy']} / {r['scenario']} [{r['disturbance']}]": {
+            **{c: r[c] for c in SUMMARY_COLUMNS},
+            "consensus_at_tf": "yes" if r["consensus_at_tf"] else "no",
+        }
+        for r in rows
+    }
+    note = (
+        f"Euler, dt = {num.dt_paper:g}, one-step buffer, Table 1 states, t_f = 5, seed {num.seed}. "
+        "objective_err_tf = ||e^f(t_f)|| (leader) or the leaderless disagreement (specified_time_mp); "
+        "settling_time to 1e-4 (inf: not reached); consensus_at_tf: objective error < 1e-4 from t_f on.\n\n"
+    )
     out.text("f_summary.md", note + metrics.format_table(table, index_name="policy / graph [disturbance]") + "\n")
     return rows
 
 
 EXPERIMENTS: tuple[tuple[str, Callable, Callable], ...] = (
-    ("a", plan_a, exp_a), ("b", plan_b, exp_b), ("c", plan_c, exp_c),
-    ("d", plan_d, exp_d), ("e", plan_e, exp_e), ("f", plan_f, exp_f),
+    ("a", plan_a, exp_a),
+    ("b", plan_b, exp_b),
+    ("c", plan_c, exp_c),
+    ("d", plan_d, exp_d),
+    ("e", plan_e, exp_e),
+    ("f", plan_f, exp_f),
 )
 
 
@@ -386,19 +487,32 @@ def reproduce(
     wall = time.perf_counter() - t0
     info = {
         "numerics": asdict(num),
-        "experiments": {"a": f"dt={num.dt_paper:g}", "b": f"dt={num.dt_paper:g}", "c": f"dt={num.dt_sweep:g}",
-                        "d": f"dt={num.dt_sweep:g}", "e": f"dt={num.dt_ring:g}", "f": f"dt={num.dt_paper:g}"},
-        "integrator": num.integrator, "comm_delay": num.comm_delay,
-        "runs": total, "wall_s": round(wall, 1), "simulation_s": round(runner.seconds, 1),
+        "experiments": {
+            "a": f"dt={num.dt_paper:g}",
+            "b": f"dt={num.dt_paper:g}",
+            "c": f"dt={num.dt_sweep:g}",
+            "d": f"dt={num.dt_sweep:g}",
+            "e": f"dt={num.dt_ring:g}",
+            "f": f"dt={num.dt_paper:g}",
+        },
+        "integrator": num.integrator,
+        "comm_delay": num.comm_delay,
+        "runs": total,
+        "wall_s": round(wall, 1),
+        "simulation_s": round(runner.seconds, 1),
         "wall_s_per_experiment": timings,
-        "loadavg_start": load0, "loadavg_end": os.getloadavg() if hasattr(os, "getloadavg") else None,
-        "cpus": os.cpu_count(), "python": platform.python_version(),
+        "loadavg_start": load0,
+        "loadavg_end": os.getloadavg() if hasattr(os, "getloadavg") else None,
+        "cpus": os.cpu_count(),
+        "python": platform.python_version(),
     }
     sink.text("numerics.json", json.dumps(info, indent=2, default=str) + "\n")
     sink.text("README.md", _readme(num, info))
     if progress:
-        print(f"reproduce: {total} runs in {wall:.0f} s; wrote {len(sink.files)} files under {out}/"
-              + (f" (key figures also in {figures_dir}/)" if figures_dir else ""))
+        print(
+            f"reproduce: {total} runs in {wall:.0f} s; wrote {len(sink.files)} files under {out}/"
+            + (f" (key figures also in {figures_dir}/)" if figures_dir else "")
+        )
         for f in sink.files:
             if f.suffix in (".md", ".json") or f.name.endswith(("summary.csv", "vs_x0.csv", "vs_tf.csv", "vs_N.csv")):
                 print(f"  {f}")
@@ -425,15 +539,21 @@ def _readme(num: Numerics, info: dict[str, Any]) -> str:
 
 
 def _cmd(args: argparse.Namespace) -> int:
-    reproduce(Path(args.out), quick=args.quick, progress=not args.no_progress, only=args.only,
-              figures_dir=None if args.figures_dir is None else Path(args.figures_dir))
+    reproduce(
+        Path(args.out),
+        quick=args.quick,
+        progress=not args.no_progress,
+        only=args.only,
+        figures_dir=None if args.figures_dir is None else Path(args.figures_dir),
+    )
     return 0
 
 
 def add_subcommand(subparsers: Any) -> argparse.ArgumentParser:
     """Register ``ptc-env reproduce --out DIR [--quick] [--only a b ...] [--figures-dir DIR] [--no-progress]``."""
-    p = subparsers.add_parser("reproduce", help="reproduce the paper's simulation section (CSV + PNG)",
-                              description=__doc__.split("\n\n")[0])
+    p = subparsers.add_parser(
+        "reproduce", help="reproduce the paper's simulation section (CSV + PNG)", description=__doc__.split("\n\n")[0]
+    )
     p.add_argument("--out", default="results/reproduce", help="output folder (created)")
     p.add_argument("--quick", action="store_true", help="dt = 1e-3 and three points per sweep (smoke test, ~1 min)")
     p.add_argument("--only", nargs="+", choices=[e[0] for e in EXPERIMENTS], help="run only these experiments")

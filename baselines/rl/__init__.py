@@ -1,7 +1,8 @@
 """Reinforcement-learning adapters: ptc-env as a native Stable-Baselines3 VecEnv (needs stable-baselines3).
 
 ``PTCVecEnv(config, n_envs=B)`` exposes the N followers of B batched environments as B N slots of one
-shared (parameter-sharing) policy, without SuperSuit. ``baselines.rl.train.train(algo, ...)`` trains PPO / SAC / TD3 on it
+shared (parameter-sharing) policy, without SuperSuit. ``baselines.rl.train.train(algo, ...)`` trains
+PPO / SAC / TD3 on it
 (:mod:`baselines.rl.train`), ``LearnedPolicy(env, run_folder)`` runs a trained model through the
 scripted policies' interface (:mod:`baselines.rl.learned`).
 

@@ -31,7 +31,7 @@ import numpy as np
 from ..policy import Policy, PolicySpec
 from ..registry import make_policy
 
-__all__ = ["LearnedPolicy", "ResidualAction", "ResidualVecEnv", "load_run_config", "find_run_files"]
+__all__ = ["LearnedPolicy", "ResidualAction", "ResidualVecEnv", "load_run_config", "find_run_files"]  # noqa: F822
 
 
 def find_run_files(path: str | Path) -> tuple[Path, Path, Path]:
@@ -81,8 +81,14 @@ class ResidualAction:
         gains: the scripted policy's gains.
     """
 
-    def __init__(self, base: str, spec: PolicySpec, scale: float, bound: float = float("inf"),
-                 gains: dict[str, Any] | None = None) -> None:
+    def __init__(
+        self,
+        base: str,
+        spec: PolicySpec,
+        scale: float,
+        bound: float = float("inf"),
+        gains: dict[str, Any] | None = None,
+    ) -> None:
         if not (np.isfinite(scale) and scale >= 0):
             raise ValueError(f"residual_scale must be a finite number >= 0; got {scale!r}")
         self.base_name = base
@@ -188,7 +194,10 @@ class LearnedPolicy(Policy):
         self.run_config = load_run_config(config_path)
         trained = _layout(self.run_config["observation"]["slices"])
         here = _layout(dict(self.spec.slices))
-        if list(trained.items()) != list(here.items()) or self.run_config["env"]["resolved"]["order"] != self.spec.order:
+        if (
+            list(trained.items()) != list(here.items())
+            or self.run_config["env"]["resolved"]["order"] != self.spec.order
+        ):
             raise ValueError(
                 f"learned policy {str(path)!r} was trained on observation layout {trained} (order "
                 f"{self.run_config['env']['resolved']['order']}); this env has {here} (order {self.spec.order}). "
@@ -206,8 +215,9 @@ class LearnedPolicy(Policy):
         res = self.run_config.get("residual")
         self.residual: ResidualAction | None = None
         if res:
-            self.residual = ResidualAction(res["base"], self.spec, float(res["scale"]), self.train_bound,
-                                           res.get("gains") or None)
+            self.residual = ResidualAction(
+                res["base"], self.spec, float(res["scale"]), self.train_bound, res.get("gains") or None
+            )
         if self.run_config["env"]["resolved"]["dt"] != self.spec.dt:
             # Not an error (a learned policy is a map of observations), but it was tuned to one control period.
             self.dt_mismatch = True

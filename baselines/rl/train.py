@@ -51,8 +51,18 @@ __all__ = [
 
 ALGOS = ("ppo", "sac", "td3")
 HYPERPARAMS_DIR = Path(__file__).with_name("hyperparams")
-_SECTIONS = ("default_scenario", "timesteps", "n_envs", "torch_threads", "env", "normalize", "residual_scale",
-             "eval", "checkpoint_every", "algo")
+_SECTIONS = (
+    "default_scenario",
+    "timesteps",
+    "n_envs",
+    "torch_threads",
+    "env",
+    "normalize",
+    "residual_scale",
+    "eval",
+    "checkpoint_every",
+    "algo",
+)
 
 
 # ------------------------------------------------------------------ hyperparameters
@@ -84,8 +94,9 @@ def _nest(flat: Mapping[str, Any]) -> dict:
     return out
 
 
-def load_hyperparams(algo: str, scenario: str | None = None, overrides: Mapping[str, Any] | None = None,
-                     path: str | Path | None = None) -> dict[str, Any]:
+def load_hyperparams(
+    algo: str, scenario: str | None = None, overrides: Mapping[str, Any] | None = None, path: str | Path | None = None
+) -> dict[str, Any]:
     """Resolved hyperparameters: ``default`` <- ``scenarios[scenario]`` <- ``overrides`` (see :func:`_nest`).
 
     The result holds ``version`` and ``file`` besides the sections, and ``scenario`` (the given one or the
@@ -206,18 +217,31 @@ def env_config_from_kwargs(kwargs: Mapping[str, Any]):
 
 def _resolved(cfg) -> dict[str, Any]:
     """What the env actually is (informational; the rebuild uses the keyword arguments)."""
-    return _plain({
-        "scenario": cfg.scenario, "n_followers": cfg.n_followers, "order": cfg.order, "t_f": cfg.t_f,
-        "dt": cfg.dt, "substeps": cfg.substeps, "integrator": cfg.integrator, "horizon": cfg.horizon,
-        "max_steps": cfg.max_steps, "comm_delay": cfg.comm_delay, "disturbance": cfg.disturbance.name,
-        "initial_state": cfg.initial_state if isinstance(cfg.initial_state, str) else "array/callable",
-        "initial_range": list(cfg.initial_range), "action_mode": cfg.action_mode,
-        "action_bound": cfg.action_bound, "normalize_actions": cfg.normalize_actions,
-        "observation_fields": list(cfg.observation_fields), "obs_dtype": cfg.obs_dtype,
-        "reward": {f.name: getattr(cfg.reward, f.name) for f in fields(cfg.reward) if f.name != "fn"},
-        "graph": {"adjacency": cfg.graph.adjacency, "leader_weights": cfg.graph.leader_weights},
-        "divergence_bound": cfg.divergence_bound,
-    })
+    return _plain(
+        {
+            "scenario": cfg.scenario,
+            "n_followers": cfg.n_followers,
+            "order": cfg.order,
+            "t_f": cfg.t_f,
+            "dt": cfg.dt,
+            "substeps": cfg.substeps,
+            "integrator": cfg.integrator,
+            "horizon": cfg.horizon,
+            "max_steps": cfg.max_steps,
+            "comm_delay": cfg.comm_delay,
+            "disturbance": cfg.disturbance.name,
+            "initial_state": cfg.initial_state if isinstance(cfg.initial_state, str) else "array/callable",
+            "initial_range": list(cfg.initial_range),
+            "action_mode": cfg.action_mode,
+            "action_bound": cfg.action_bound,
+            "normalize_actions": cfg.normalize_actions,
+            "observation_fields": list(cfg.observation_fields),
+            "obs_dtype": cfg.obs_dtype,
+            "reward": {f.name: getattr(cfg.reward, f.name) for f in fields(cfg.reward) if f.name != "fn"},
+            "graph": {"adjacency": cfg.graph.adjacency, "leader_weights": cfg.graph.leader_weights},
+            "divergence_bound": cfg.divergence_bound,
+        }
+    )
 
 
 def _versions() -> dict[str, str]:
@@ -227,9 +251,14 @@ def _versions() -> dict[str, str]:
 
     import ptc_env
 
-    return {"ptc_env": ptc_env.__version__, "stable_baselines3": stable_baselines3.__version__,
-            "torch": str(torch.__version__), "numpy": np.__version__, "gymnasium": gymnasium.__version__,
-            "python": sys.version.split()[0]}
+    return {
+        "ptc_env": ptc_env.__version__,
+        "stable_baselines3": stable_baselines3.__version__,
+        "torch": str(torch.__version__),
+        "numpy": np.__version__,
+        "gymnasium": gymnasium.__version__,
+        "python": sys.version.split()[0],
+    }
 
 
 # ------------------------------------------------------------------ envs
@@ -272,9 +301,17 @@ def evaluate_model(model: Any, raw_env: Any, vecnorm: Any | None, seed: int) -> 
         alive &= ~(done_env & (k + 1 < cfg.max_steps))  # done before the horizon: diverged
     diverged = ~alive
     e_tf[diverged] = np.inf
-    return {"episodes": B, "seed": seed, "mean_return": float(ret.mean()), "std_return": float(ret.std()),
-            "mean_e_tf": float(np.mean(e_tf)), "median_e_tf": float(np.median(e_tf)),
-            "diverged": float(diverged.mean()), "returns": ret.tolist(), "e_tf": e_tf.tolist()}
+    return {
+        "episodes": B,
+        "seed": seed,
+        "mean_return": float(ret.mean()),
+        "std_return": float(ret.std()),
+        "mean_e_tf": float(np.mean(e_tf)),
+        "median_e_tf": float(np.median(e_tf)),
+        "diverged": float(diverged.mean()),
+        "returns": ret.tolist(),
+        "e_tf": e_tf.tolist(),
+    }
 
 
 def _callbacks():
@@ -292,8 +329,14 @@ def _callbacks():
         def _on_training_start(self) -> None:
             from tqdm.auto import tqdm
 
-            self.bar = tqdm(total=self.total, initial=self.num_timesteps, unit="step", unit_scale=True,
-                            dynamic_ncols=True, desc="train")
+            self.bar = tqdm(
+                total=self.total,
+                initial=self.num_timesteps,
+                unit="step",
+                unit_scale=True,
+                dynamic_ncols=True,
+                desc="train",
+            )
             self._last = self.num_timesteps
 
         def _on_step(self) -> bool:
@@ -318,8 +361,11 @@ def _callbacks():
         def _evaluate(self) -> None:
             vecnorm = self.model.get_vec_normalize_env()
             res = evaluate_model(self.model, self.raw_env, vecnorm, self.seed)
-            row = {"timesteps": int(self.num_timesteps), "wall_s": round(time.time() - self._t0, 2),
-                   **{k: res[k] for k in ("mean_return", "std_return", "mean_e_tf", "median_e_tf", "diverged")}}
+            row = {
+                "timesteps": int(self.num_timesteps),
+                "wall_s": round(time.time() - self._t0, 2),
+                **{k: res[k] for k in ("mean_return", "std_return", "mean_e_tf", "median_e_tf", "diverged")},
+            }
             self.history.append(row)
             csv = self.out / "evaluations.csv"
             new = not csv.exists()
@@ -337,9 +383,11 @@ def _callbacks():
             if self.verbose:
                 from tqdm.auto import tqdm
 
-                tqdm.write(f"[eval] t={row['timesteps']:>9d}  return {row['mean_return']:10.3f} +- "
-                           f"{row['std_return']:.3f}   ||e(t_f)|| median {row['median_e_tf']:.3g}   "
-                           f"diverged {row['diverged']:.2f}")
+                tqdm.write(
+                    f"[eval] t={row['timesteps']:>9d}  return {row['mean_return']:10.3f} +- "
+                    f"{row['std_return']:.3f}   ||e(t_f)|| median {row['median_e_tf']:.3g}   "
+                    f"diverged {row['diverged']:.2f}"
+                )
 
         def _on_training_start(self) -> None:
             self._t0 = time.time()
@@ -422,7 +470,9 @@ def train(
         hp = saved["hyperparams"]
         if hyperparams:
             hp = _deep_merge(hp, _nest(hyperparams))
-        env_kwargs = _deep_merge(saved["env"]["kwargs"], _kwargs_for_yaml(env_config)) if env_config else saved["env"]["kwargs"]
+        env_kwargs = (
+            _deep_merge(saved["env"]["kwargs"], _kwargs_for_yaml(env_config)) if env_config else saved["env"]["kwargs"]
+        )
         res_cfg = saved.get("residual")
         seed = saved["seed"] if seed == 0 else seed
         n_envs = n_envs or saved["n_envs"]
@@ -430,12 +480,18 @@ def train(
         out = Path(out) if out is not None else run_dir
     else:
         hp = load_hyperparams(algo, scenario, hyperparams)
-        env_kwargs = {"scenario": hp["scenario"], **_kwargs_for_yaml(hp.get("env") or {}),
-                      **_kwargs_for_yaml(env_config)}
+        env_kwargs = {
+            "scenario": hp["scenario"],
+            **_kwargs_for_yaml(hp.get("env") or {}),
+            **_kwargs_for_yaml(env_config),
+        }
         res_cfg = None
         if residual:
-            res_cfg = {"base": residual, "scale": float(hp.get("residual_scale", 2.0)),
-                       "gains": _plain(dict(residual_gains or {}))}
+            res_cfg = {
+                "base": residual,
+                "scale": float(hp.get("residual_scale", 2.0)),
+                "gains": _plain(dict(residual_gains or {})),
+            }
         out = Path(out) if out is not None else Path("runs") / f"{algo}_{hp['scenario']}"
     if res_cfg:
         from ..registry import fields_for
@@ -462,11 +518,22 @@ def train(
         venv.training = True
         model = cls.load(str(resume_files[0]), env=venv, device="cpu")
     else:
-        venv = VecNormalize(venv, norm_obs=norm.get("norm_obs", True), norm_reward=norm.get("norm_reward", True),
-                            clip_obs=float(norm.get("clip_obs", 10.0)), clip_reward=float(norm.get("clip_reward", 10.0)),
-                            gamma=float(algo_hp.get("gamma", 0.99)))
-        model = cls(algo_hp.get("policy", "MlpPolicy"), venv, seed=seed, device="cpu", verbose=0,
-                    **_algo_kwargs(algo_hp, venv.num_envs))
+        venv = VecNormalize(
+            venv,
+            norm_obs=norm.get("norm_obs", True),
+            norm_reward=norm.get("norm_reward", True),
+            clip_obs=float(norm.get("clip_obs", 10.0)),
+            clip_reward=float(norm.get("clip_reward", 10.0)),
+            gamma=float(algo_hp.get("gamma", 0.99)),
+        )
+        model = cls(
+            algo_hp.get("policy", "MlpPolicy"),
+            venv,
+            seed=seed,
+            device="cpu",
+            verbose=0,
+            **_algo_kwargs(algo_hp, venv.num_envs),
+        )
     formats = ["csv"]
     if tensorboard:
         try:
@@ -479,21 +546,38 @@ def train(
 
     layout = raw.observation_layout if hasattr(raw, "observation_layout") else raw.venv.observation_layout
     run_config = {
-        "algo": algo, "seed": seed, "timesteps": timesteps, "n_envs": n_envs, "num_slots": venv.num_envs,
+        "algo": algo,
+        "seed": seed,
+        "timesteps": timesteps,
+        "n_envs": n_envs,
+        "num_slots": venv.num_envs,
         "residual": res_cfg,
         "env": {"kwargs": env_kwargs, "resolved": _resolved(cfg)},
-        "observation": {"fields": list(layout.fields), "size": layout.size,
-                        "slices": {k: [s.start, s.stop] for k, s in layout.slices.items()}},
-        "hyperparams": hp, "hyperparams_file": hp.get("file"), "hyperparams_version": hp.get("version"),
+        "observation": {
+            "fields": list(layout.fields),
+            "size": layout.size,
+            "slices": {k: [s.start, s.stop] for k, s in layout.slices.items()},
+        },
+        "hyperparams": hp,
+        "hyperparams_file": hp.get("file"),
+        "hyperparams_version": hp.get("version"),
         "versions": _versions(),
         "resumed_from": str(resume) if resume is not None else None,
     }
     (out / "config.yaml").write_text(yaml.safe_dump(_plain(run_config), sort_keys=False))
     if command is None:
-        command = shlex.join(sys.argv) if Path(sys.argv[0]).name in ("ptc-env", "cli.py") else (
-            f"# python API ({shlex.join(sys.argv)})\ntrain({algo!r}, scenario={cfg.scenario!r}, timesteps={timesteps}, "
-            f"n_envs={n_envs}, seed={seed}, out={str(out)!r}, residual={residual!r}, hyperparams={dict(hyperparams or {})!r}"
-            + "".join(f", {k}={v!r}" for k, v in env_config.items()) + ")")
+        command = (
+            shlex.join(sys.argv)
+            if Path(sys.argv[0]).name in ("ptc-env", "cli.py")
+            else (
+                f"# python API ({shlex.join(sys.argv)})\n"
+                f"train({algo!r}, scenario={cfg.scenario!r}, timesteps={timesteps}, "
+                f"n_envs={n_envs}, seed={seed}, out={str(out)!r}, residual={residual!r}, "
+                f"hyperparams={dict(hyperparams or {})!r}"
+                + "".join(f", {k}={v!r}" for k, v in env_config.items())
+                + ")"
+            )
+        )
     with open(out / "command.txt", "a" if resume is not None else "w") as fh:
         fh.write(command + "\n")
 
@@ -506,8 +590,14 @@ def train(
     if ckpt_every > 0:
         from stable_baselines3.common.callbacks import CheckpointCallback
 
-        callbacks.append(CheckpointCallback(max(ckpt_every // venv.num_envs, 1), str(out / "checkpoints"),
-                                            name_prefix="rl_model", save_vecnormalize=True))
+        callbacks.append(
+            CheckpointCallback(
+                max(ckpt_every // venv.num_envs, 1),
+                str(out / "checkpoints"),
+                name_prefix="rl_model",
+                save_vecnormalize=True,
+            )
+        )
     remaining = timesteps - model.num_timesteps if resume_files is not None else timesteps
     if progress:
         callbacks.append(ProgressBar(timesteps))
@@ -519,13 +609,21 @@ def train(
     model.save(out / "model.zip")
     venv.save(str(out / "vecnormalize.pkl"))
     final = evaluate_model(model, eval_raw, venv, int(ev.get("seed", 10_000)))
-    summary = {"final_eval": final, "history": evaluator.history, "num_timesteps": int(model.num_timesteps),
-               "train_seconds": round(train_s, 2), "total_seconds": round(time.time() - t_start, 2),
-               "fps": round((model.num_timesteps - start_steps) / max(train_s, 1e-9), 1)}
+    summary = {
+        "final_eval": final,
+        "history": evaluator.history,
+        "num_timesteps": int(model.num_timesteps),
+        "train_seconds": round(train_s, 2),
+        "total_seconds": round(time.time() - t_start, 2),
+        "fps": round((model.num_timesteps - start_steps) / max(train_s, 1e-9), 1),
+    }
     (out / "eval.json").write_text(json.dumps(summary, indent=2))
     if verbose:
-        print(f"trained {algo} for {model.num_timesteps} timesteps in {train_s:.0f} s ({summary['fps']:.0f} steps/s); "
-              f"final eval return {final['mean_return']:.3f}, median ||e(t_f)|| {final['median_e_tf']:.3g}\nrun folder: {out}")
+        print(
+            f"trained {algo} for {model.num_timesteps} timesteps in {train_s:.0f} s ({summary['fps']:.0f} steps/s); "
+            f"final eval return {final['mean_return']:.3f}, median ||e(t_f)|| {final['median_e_tf']:.3g}\n"
+            f"run folder: {out}"
+        )
     venv.close()
     return out
 
@@ -555,10 +653,21 @@ def cmd_train(args: argparse.Namespace) -> int:
     if args.horizon is not None:
         env["horizon"] = args.horizon
     hp = _parse_hp(args.hp)
-    train(args.algo, scenario=scenario, timesteps=None if args.timesteps is None else int(float(args.timesteps)),
-          n_envs=args.n_envs, seed=args.seed, out=args.out, residual=args.residual, hyperparams=hp,
-          resume=args.resume, tensorboard=args.tensorboard, progress=not args.no_progress,
-          command=shlex.join(["ptc-env"] + sys.argv[1:]), **env)
+    train(
+        args.algo,
+        scenario=scenario,
+        timesteps=None if args.timesteps is None else int(float(args.timesteps)),
+        n_envs=args.n_envs,
+        seed=args.seed,
+        out=args.out,
+        residual=args.residual,
+        hyperparams=hp,
+        resume=args.resume,
+        tensorboard=args.tensorboard,
+        progress=not args.no_progress,
+        command=shlex.join(["ptc-env"] + sys.argv[1:]),
+        **env,
+    )
     return 0
 
 
@@ -566,18 +675,26 @@ def add_subcommand(subparsers: Any) -> None:
     """``ptc-env train``: see the module docstring."""
     from ..cli import add_scenario_args
 
-    p = subparsers.add_parser("train", help="train PPO / SAC / TD3 (shared policy over all followers); writes a run folder")
+    p = subparsers.add_parser(
+        "train", help="train PPO / SAC / TD3 (shared policy over all followers); writes a run folder"
+    )
     add_scenario_args(p)
     p.add_argument("--algo", default="ppo", choices=ALGOS)
     p.add_argument("--timesteps", help="total slot-steps (default from the hyperparameter file); accepts 6e6")
     p.add_argument("--n-envs", type=int, help="B simultaneous environments (num_envs = B * N slots)")
     p.add_argument("--out", help="run folder (default runs/<algo>_<scenario>)")
     p.add_argument("--residual", help="learn a correction to this scripted policy (e.g. tbg_robust, tbg_linear)")
-    p.add_argument("--action-bound", type=float, help="actuator bound |v| <= b of the training env (default from the file: 10)")
+    p.add_argument(
+        "--action-bound", type=float, help="actuator bound |v| <= b of the training env (default from the file: 10)"
+    )
     p.add_argument("--disturbance", choices=["none", "paper", "constant", "sinusoid", "bounded_random"])
     p.add_argument("--horizon", type=float, help="episode length [s] (default 1.2 t_f)")
-    p.add_argument("--hp", action="append", metavar="KEY=VALUE",
-                   help="hyperparameter override, e.g. --hp n_steps=64 --hp eval.every=1e5 (repeatable)")
+    p.add_argument(
+        "--hp",
+        action="append",
+        metavar="KEY=VALUE",
+        help="hyperparameter override, e.g. --hp n_steps=64 --hp eval.every=1e5 (repeatable)",
+    )
     p.add_argument("--tensorboard", action="store_true", help="TensorBoard logs under OUT/logs (needs tensorboard)")
     p.add_argument("--resume", help="continue from a checkpoint .zip (its vecnormalize .pkl and the run's config.yaml)")
     p.add_argument("--no-progress", action="store_true")

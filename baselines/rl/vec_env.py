@@ -56,8 +56,9 @@ class PTCVecEnv(VecEnv):
         seed: if given, ``seed(seed)`` before the first ``reset()`` (environment b gets seed + b).
     """
 
-    def __init__(self, config: EnvConfig | None = None, n_envs: int = 1, seed: int | None = None,
-                 **config_overrides: Any) -> None:
+    def __init__(
+        self, config: EnvConfig | None = None, n_envs: int = 1, seed: int | None = None, **config_overrides: Any
+    ) -> None:
         if config is None:
             config = ptc_env.make_config(**config_overrides)
         elif config_overrides:
@@ -65,8 +66,10 @@ class PTCVecEnv(VecEnv):
         if not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
             raise ValueError(f"n_envs must be an integer >= 1; got {n_envs!r}")
         if config.render_mode is not None:
-            warnings.warn("PTCVecEnv does not render; render_mode is ignored (render a ptc_env.parallel_env instead)",
-                          stacklevel=2)
+            warnings.warn(
+                "PTCVecEnv does not render; render_mode is ignored (render a ptc_env.parallel_env instead)",
+                stacklevel=2,
+            )
         self.config = config
         self.render_mode = None
         self.n_envs = B = int(n_envs)
@@ -138,8 +141,9 @@ class PTCVecEnv(VecEnv):
         B, N = self.n_envs, self.n_followers
         a = np.asarray(actions, dtype=float)
         if a.size != B * N:
-            raise ValueError(f"actions must hold one value per slot (num_envs = {B * N}, shape ({B * N}, 1)); "
-                             f"got shape {a.shape}")
+            raise ValueError(
+                f"actions must hold one value per slot (num_envs = {B * N}, shape ({B * N}, 1)); got shape {a.shape}"
+            )
         a = a.reshape(B, N)
         if self._scale != 1.0:
             a = a * self._scale  # the core clips to action_bound, i.e. to [-1, 1] before scaling
