@@ -36,6 +36,11 @@ from .disturbances import Disturbance, NoDisturbance
 from .dynamics import AgentModels, Leader, default_leader, integrator_chain
 from .graphs import Graph
 
+try:  # scipy's CSR kernel Y += A X; the public ``A @ X`` allocates a result that would then be copied
+    from scipy.sparse._sparsetools import csr_matvecs as _csr_matvecs
+except ImportError:  # pragma: no cover - a scipy without the private module falls back to A @ X
+    _csr_matvecs = None
+
 __all__ = ["BatchSim", "INTEGRATORS", "ACTION_MODES"]
 
 INTEGRATORS = ("euler", "rk4", "exact")
@@ -250,10 +255,15 @@ class BatchSim:
     # --------------------------------------------------------------- physics
     def _update_coupling(self) -> None:
         """Consensus errors e_i^f (eq. follower_error) and neighbour input sums: one product M S."""
-        if isinstance(self._M, np.ndarray):
-            np.matmul(self._M, self._S_flat, out=self._MS_flat)
+        M = self._M
+        if isinstance(M, np.ndarray):
+            np.matmul(M, self._S_flat, out=self._MS_flat)
+        elif _csr_matvecs is not None:  # sparse, straight into the output: no temporary, no copy
+            self._MS_flat.fill(0.0)
+            _csr_matvecs(M.shape[0], M.shape[1], self._S_flat.shape[1], M.indptr, M.indices, M.data,
+                         self._S_flat.reshape(-1), self._MS_flat.reshape(-1))  # fmt: skip
         else:
-            self._MS_flat[...] = self._M @ self._S_flat
+            self._MS_flat[...] = M @ self._S_flat
 
     def _disturbance_at(self, t: np.ndarray) -> np.ndarray:
         if self.disturbance.is_zero:

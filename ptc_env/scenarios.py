@@ -43,51 +43,20 @@ _PAPER = dict(
     initial_state="paper",
     initial_range=(-2.0, 2.0),
 )
+# Integrator chains on the other graphs, at a coarser step.
+_GENERIC = dict(
+    n_followers=8, order=3, agents="integrator", dt=1e-3, integrator="euler", initial_state="uniform",
+    initial_range=(-2.0, 2.0),
+)  # fmt: skip
 SCENARIOS: dict[str, dict[str, Any]] = {
     # The paper's Section 5: Table 1 states, Euler at 0.1 ms, one-step buffer, leader [-1, 0, 0].
     "paper_g1": dict(_PAPER, graph="paper_g1"),
     "paper_g2": dict(_PAPER, graph="paper_g2"),
     # The paper's scaling test: second-order agents on an undirected ring, states U(-5, 5), leader [-1, 0].
-    "ring": dict(
-        n_followers=10,
-        order=2,
-        graph="ring",
-        agents="integrator",
-        dt=1e-3,
-        integrator="euler",
-        initial_state="uniform",
-        initial_range=(-5.0, 5.0),
-    ),
-    "path": dict(
-        n_followers=8,
-        order=3,
-        graph="path",
-        agents="integrator",
-        dt=1e-3,
-        integrator="euler",
-        initial_state="uniform",
-        initial_range=(-2.0, 2.0),
-    ),
-    "star": dict(
-        n_followers=8,
-        order=3,
-        graph="star",
-        agents="integrator",
-        dt=1e-3,
-        integrator="euler",
-        initial_state="uniform",
-        initial_range=(-2.0, 2.0),
-    ),
-    "random_tree": dict(
-        n_followers=8,
-        order=3,
-        graph="random_spanning_tree",
-        agents="integrator",
-        dt=1e-3,
-        integrator="euler",
-        initial_state="uniform",
-        initial_range=(-2.0, 2.0),
-    ),
+    "ring": dict(_GENERIC, n_followers=10, order=2, graph="ring", initial_range=(-5.0, 5.0)),
+    "path": dict(_GENERIC, graph="path"),
+    "star": dict(_GENERIC, graph="star"),
+    "random_tree": dict(_GENERIC, graph="random_spanning_tree"),
 }
 
 
