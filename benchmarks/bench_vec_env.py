@@ -131,7 +131,7 @@ def bench_ppo(timesteps: int, batch_sizes: tuple[int, ...], torch_threads: int, 
         torch.set_num_threads(torch_threads)
     out: dict[str, Any] = {"torch_threads": torch.get_num_threads()}
     for batch_size in batch_sizes:
-        venv = PTCVecEnv(n_envs=N_ENVS, **SCENARIO, normalize_actions=True)
+        venv = PTCVecEnv(n_envs=N_ENVS, **SCENARIO, normalize_actions=True, action_bound=10.0)
         model = PPO("MlpPolicy", venv, n_steps=16, batch_size=batch_size, seed=0, device="cpu", verbose=0)
         t0 = time.perf_counter()
         model.learn(timesteps)
