@@ -539,13 +539,15 @@ def _readme(num: Numerics, info: dict[str, Any]) -> str:
 
 
 def _cmd(args: argparse.Namespace) -> int:
-    reproduce(
+    files = reproduce(
         Path(args.out),
         quick=args.quick,
         progress=not args.no_progress,
         only=args.only,
         figures_dir=None if args.figures_dir is None else Path(args.figures_dir),
     )
+    if args.no_progress:  # with progress on, reproduce() has already listed the files
+        print(f"wrote {len(files)} files under {args.out}/ (f_summary.md, numerics.json, README.md, *.csv, *.png)")
     return 0
 
 
