@@ -30,6 +30,10 @@ terminated with ``infos[agent]["diverged"] = True`` and reward ``-divergence_pen
 ## State
 ``state()`` is [x_1, ..., x_N, x_l] flattened (N n + n values): followers first, then the leader.
 
+## Rendering
+``render_mode="rgb_array"``: ``render()`` returns the figure of states, consensus errors (TBG
+references dashed) and inputs so far. ``"human"`` shows it, redrawn every 5% of the episode.
+
 ## Seeding
 ``reset(seed=s)`` seeds the episode's generator (initial states when random, disturbance
 parameters); later resets without a seed continue that generator.
@@ -164,7 +168,8 @@ class PrescribedTimeConsensusEnv(ParallelEnv):
         infos = self._infos(diverged, err2[0])
         if diverged or truncated:
             self.agents = []
-        if self.render_mode == "human":
+        # A figure per step would dominate a 60,000-step episode: redraw every 5% of it and at its end.
+        if self.render_mode == "human" and (self._steps % max(1, self._max_steps // 20) == 0 or not self.agents):
             self.render()
         return obs, rewards, terminations, truncations, infos
 
