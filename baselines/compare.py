@@ -27,6 +27,19 @@ def run_policy(name: str, *, seed: int = 0, gains: dict[str, Any] | None = None,
     return ptc_env.rollout(env, policy, seed=seed)
 
 
+def _summary(name: str, traj: Trajectory, tol: float, scenario: str, config: dict[str, Any]) -> dict[str, float]:
+    """The benchmark's metrics; a leaderless policy's error, settling and verdict are on its own objective
+    (the followers' disagreement), since it is not designed to reach the leader."""
+    row = {"objective": "agreement" if POLICIES[name].leaderless else "leader"}
+    summary = metrics.summarize(traj, tol=tol)
+    if POLICIES[name].leaderless:
+        adjacency = ptc_env.make_config(scenario, **config).graph.adjacency
+        own = metrics.summarize(metrics.as_agreement(traj, adjacency), tol=tol)
+        summary.update({k: own[k] for k in ("e_tf", "settling_time", "consensus_at_tf")})
+    row.update(summary)
+    return row
+
+
 @dataclass
 class CompareResult:
     rows: dict[str, dict[str, float]]
@@ -53,7 +66,7 @@ def compare(
     for name, dist in tqdm(runs, desc=f"compare on {scenario}", disable=not progress):
         key = f"{name} [{dist}]"
         traj = run_policy(name, seed=seed, scenario=scenario, disturbance=dist, **config)
-        rows[key] = metrics.summarize(traj, tol=tol)
+        rows[key] = _summary(name, traj, tol, scenario, config)
         trajs[key] = traj
     files: list[Path] = []
     if out is not None:
@@ -68,7 +81,9 @@ def compare(
         lines = ["policy,disturbance," + ",".join(keys)]
         for k, r in rows.items():
             p, d = k.rsplit(" [", 1)
-            lines.append(f"{p},{d.rstrip(']')}," + ",".join(repr(float(r[c])) for c in keys))
+            lines.append(
+                f"{p},{d.rstrip(']')}," + ",".join(r[c] if isinstance(r[c], str) else repr(float(r[c])) for c in keys)
+            )
         files[-1].write_text("\n".join(lines) + "\n")
         try:
             from ptc_env.render import plot_trajectory, save_figure

@@ -55,6 +55,8 @@ class Policy:
 
     name: ClassVar[str] = "policy"
     required_fields: ClassVar[tuple[str, ...]] = ("e",)
+    # A leaderless protocol agrees on some x*, not on the leader: judge it on metrics.disagreement.
+    leaderless: ClassVar[bool] = False
 
     def __init__(self, spec: PolicySpec | Any) -> None:
         self.spec = spec if isinstance(spec, PolicySpec) else PolicySpec.from_env(spec)

@@ -17,6 +17,7 @@ of shape ``(N,)`` (one entry per follower, in ``traj.agents`` order) when ``per_
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping
 
@@ -38,6 +39,8 @@ __all__ = [
     "total_variation",
     "episode_return",
     "consensus_reached",
+    "disagreement",
+    "as_agreement",
     "summarize",
     "per_agent_table",
     "format_table",
@@ -198,6 +201,24 @@ def episode_return(traj: Trajectory, per_agent: bool = False) -> Metric:
 
 
 # --------------------------------------------------------------------------- verdicts
+
+
+def disagreement(traj: Trajectory, adjacency: np.ndarray) -> np.ndarray:
+    """The leaderless error d_i(t_k) = sum_j a_ij (x_j - x_i), shape ``(T+1, N, n)`` (leader edge excluded).
+
+    What a leaderless protocol (agreement on some x*, not on the leader) drives to zero; ``adjacency``
+    is the graph's a_ij, dense or sparse.
+    """
+    x = np.asarray(traj.x, dtype=float)
+    T1, N, n = x.shape
+    A = adjacency
+    Ax = (A @ x.transpose(1, 0, 2).reshape(N, T1 * n)).reshape(N, T1, n).transpose(1, 0, 2)
+    return Ax - np.asarray(A.sum(axis=1), dtype=float).reshape(1, N, 1) * x
+
+
+def as_agreement(traj: Trajectory, adjacency: np.ndarray) -> Trajectory:
+    """``traj`` with ``e`` replaced by :func:`disagreement`: judge a leaderless protocol on its own objective."""
+    return dataclasses.replace(traj, e=disagreement(traj, adjacency))
 
 
 def consensus_reached(traj: Trajectory, tol: float = 1e-4) -> bool:

@@ -422,3 +422,26 @@ def test_settling_time_definition_and_monotone_in_tol(norms, tol_a, tol_b):
                 assert norms[k - 1, i] >= lo
         else:
             assert norms[-1, i] >= lo
+
+
+def test_disagreement_matches_the_leaderless_sum_dense_and_sparse():
+    import scipy.sparse as sp
+
+    from ptc_env import graphs
+
+    g = graphs.paper_g1()
+    rng = np.random.default_rng(4)
+    T, N, n = 5, 8, 3
+    x = rng.normal(size=(T + 1, N, n))
+    tr = Trajectory(t=np.arange(T + 1) * 0.1, x=x, x_leader=np.zeros((T + 1, n)), e=np.zeros_like(x),
+                    v=np.zeros((T, N)), rho=np.zeros((T, N)), rewards=np.zeros((T, N)), t_f=0.3, dt=0.1,
+                    agents=tuple(f"follower_{i}" for i in range(N)))  # fmt: skip
+    A = g.adjacency
+    expected = np.array(
+        [[sum(A[i, j] * (x[k, j] - x[k, i]) for j in range(N)) for i in range(N)] for k in range(T + 1)]
+    )
+    np.testing.assert_allclose(M.disagreement(tr, A), expected, atol=1e-12)
+    np.testing.assert_allclose(M.disagreement(tr, sp.csr_array(A)), expected, atol=1e-12)
+    agree = M.as_agreement(tr, A)
+    np.testing.assert_allclose(agree.e, expected, atol=1e-12)
+    assert agree.x is tr.x

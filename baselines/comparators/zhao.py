@@ -157,6 +157,7 @@ class SpecifiedTimeMP(Policy):
     """
 
     required_fields = ("disagreement", "t", "beta")
+    leaderless: ClassVar[bool] = True
     reconstruction: ClassVar[bool] = True
     citation: ClassVar[str] = CITATION
 

@@ -15,7 +15,6 @@ replaced by ``d``), so settling time and "consensus at t_f" mean the same thing 
 from __future__ import annotations
 
 import csv
-import dataclasses
 import json
 import time
 from collections.abc import Iterable
@@ -30,10 +29,12 @@ from ptc_env import metrics
 from ptc_env.scenarios import make_config
 from ptc_env.trajectory import Trajectory
 
+from ..registry import POLICIES
+
 __all__ = ["LEADERLESS", "Run", "Runner", "objective_error", "run_metrics", "write_csv"]
 
 #: Policies whose goal is leaderless agreement (judged on the disagreement, module docstring).
-LEADERLESS: frozenset[str] = frozenset({"specified_time_mp"})
+LEADERLESS: frozenset[str] = frozenset(name for name, cls in POLICIES.items() if getattr(cls, "leaderless", False))
 
 
 def _jsonable(value: Any) -> Any:
@@ -71,17 +72,10 @@ class Run:
         return {"scenario": self.scenario, **self.overrides}
 
 
-def disagreement(traj: Trajectory, adjacency: np.ndarray) -> np.ndarray:
-    """d_i(t_k) = sum_j a_ij (x_j - x_i), shape ``(T+1, N, n)`` (the leaderless error, leader edge excluded)."""
-    A = np.asarray(adjacency, dtype=float)
-    x = np.asarray(traj.x, dtype=float)
-    return np.einsum("ij,tjk->tik", A, x) - A.sum(axis=1)[None, :, None] * x
-
-
 def objective_error(traj: Trajectory, policy: str, adjacency: np.ndarray) -> Trajectory:
     """The trajectory with ``e`` replaced by the error the policy is designed to null (module docstring)."""
     if policy in LEADERLESS:
-        return dataclasses.replace(traj, e=disagreement(traj, adjacency))
+        return metrics.as_agreement(traj, adjacency)
     return traj
 
 
@@ -93,7 +87,7 @@ def run_metrics(traj: Trajectory, run: Run, adjacency: np.ndarray) -> dict[str, 
     obj = objective_error(traj, run.policy, adjacency)
     own = metrics.summarize(obj, tol=run.tol)
     own_loose = metrics.summarize(obj, tol=1e-2)
-    d_norm = metrics.overall_error_norm(dataclasses.replace(traj, e=disagreement(traj, adjacency)))
+    d_norm = metrics.overall_error_norm(metrics.as_agreement(traj, adjacency))
     try:
         k_f = metrics.index_at(traj, traj.t_f)
         mean_tf = np.asarray(traj.x[k_f], dtype=float).mean(axis=0)
