@@ -90,8 +90,6 @@ class PrescribedTimeConsensusEnv(ParallelEnv):
         self._n_clipped = np.zeros(N, dtype=np.int64)
         self._history: list[tuple] | None = None
         self._stride = max(1, config.max_steps // 2000)
-        self._np_random_seed: int | None = None
-        self._reset_called = False
 
     # ----------------------------------------------------------------- spaces
     def observation_space(self, agent: str) -> spaces.Box:
@@ -120,7 +118,6 @@ class PrescribedTimeConsensusEnv(ParallelEnv):
         self.agents = self.possible_agents[:]
         self._n_clipped[:] = 0
         self._steps = 0
-        self._reset_called = True
         if self.render_mode is not None:
             self._history = []
             self._record(None)
@@ -207,7 +204,7 @@ class PrescribedTimeConsensusEnv(ParallelEnv):
             raise RuntimeError("no history: create the env with render_mode='rgb_array' or 'human' and reset() it")
         t, x, xl, e, v = zip(*self._history)
         N = len(self.possible_agents)
-        vs = np.array([vi for vi in v[1:]]) if len(v) > 1 else np.zeros((0, N))
+        vs = np.array(v[1:]) if len(v) > 1 else np.zeros((0, N))
         return Trajectory(
             t=np.array(t),
             x=np.array(x),
