@@ -2,8 +2,9 @@
 
 Knows nothing about PettingZoo or policies. Public arrays put the batch axis first
 (``x`` is ``(B, N, n)``); internally the batch axis is innermost, ``(N, n, B)``, so that every
-elementwise update runs over contiguous memory and the graph coupling of all environments is a
-single product ``A @ S`` with ``S`` the ``(N, (n+1) B)`` stack of states and buffered inputs.
+elementwise update runs over contiguous memory and the graph coupling of all environments is two
+products: ``M_e @ S`` (consensus errors, S the ``(N+1, n B)`` stack of follower and leader states)
+and ``A @ V`` (neighbours' buffered inputs).
 
 One control step of length ``dt`` holds the action and splits into ``substeps`` physics steps of
 ``h = dt / substeps``, each advanced by forward Euler (the paper's scheme), classical RK4, or the
@@ -42,6 +43,18 @@ except ImportError:  # pragma: no cover - a scipy without the private module fal
     _csr_matvecs = None
 
 __all__ = ["BatchSim", "INTEGRATORS", "ACTION_MODES"]
+
+
+def _product(M: np.ndarray | sp.csr_array, X: np.ndarray, out: np.ndarray) -> None:
+    """out = M X into a preallocated buffer; sparse products accumulate row by row in a fixed order."""
+    if isinstance(M, np.ndarray):
+        np.matmul(M, X, out=out)
+    elif _csr_matvecs is not None:  # no temporary, no copy
+        out.fill(0.0)
+        _csr_matvecs(M.shape[0], M.shape[1], X.shape[1], M.indptr, M.indices, M.data, X.reshape(-1), out.reshape(-1))
+    else:
+        out[...] = M @ X
+
 
 INTEGRATORS = ("euler", "rk4", "exact")
 ACTION_MODES = ("v", "u")
@@ -135,33 +148,34 @@ class BatchSim:
         self._linear = self.action_mode == "v" and self.plant is self.agents
         self._Phi, self._Gamma = zoh(n, self.h)
 
-        # One product gives both coupling terms of every environment. S stacks, per follower row and the
-        # leader's row N, the states (n slots) and the buffered input neighbours see (last slot);
-        # M = [[A, 0], [-(L + M_b), b]] (2N x (N+1)), so rows 0..N-1 of M S hold sum_j a_ij v_j in the
-        # input slot and rows N..2N-1 hold e^f = -((L + M_b) (x) I_n) x + (b (x) I_n) x_l (eq. eq-aux).
-        # The product always has >= 2 columns: a one-column product would switch BLAS kernels and
-        # break bit-for-bit independence of the batch size.
+        # Two sparse-or-dense products give the coupling of every environment at once. S stacks the
+        # follower states and the leader's (row N), so e^f = -((L + M_b) (x) I_n) x + (b (x) I_n) x_l
+        # (eq. eq-aux) is M_e S with M_e = [-(L + M_b), b] (N x (N+1)); the inputs the neighbours read
+        # sit in their own buffer and sum_j a_ij v_j is A V. Every product has >= 2 columns (a one-column
+        # product would switch BLAS kernels and break bit-for-bit independence of the batch size), so
+        # a single environment pads its buffers with one unused column.
         b_col = graph.leader_weights.astype(float)[:, None]
         if graph.is_sparse:
-            A = sp.csr_array(graph.adjacency, dtype=float)
-            zero = sp.csr_array((N, 1))
-            self._M = sp.block_array(
-                [[A, zero], [-sp.csr_array(graph.pinned_laplacian), sp.csr_array(b_col)]], format="csr"
-            )
+            self._A = sp.csr_array(graph.adjacency, dtype=float)
+            self._M = sp.hstack([-sp.csr_array(graph.pinned_laplacian, dtype=float), sp.csr_array(b_col)], format="csr")
+            self._M.sort_indices()
+            self._A.sort_indices()
         else:
-            A = np.asarray(graph.adjacency, dtype=float)
-            self._M = np.block([[A, np.zeros((N, 1))], [-np.asarray(graph.pinned_laplacian, dtype=float), b_col]])
+            self._A = np.ascontiguousarray(graph.adjacency, dtype=float)
+            self._M = np.hstack([-np.asarray(graph.pinned_laplacian, dtype=float), b_col])
         self._beta = graph.beta.astype(float)
         self._b = b_col
-        self._S = np.zeros((N + 1, n + 1, B))
-        self._S_flat = self._S.reshape(N + 1, (n + 1) * B)
-        self._X = self._S[:N, :n, :]
-        self._XL = self._S[N, :n, :]
-        self._MS = np.zeros((2 * N, n + 1, B))
-        self._MS_flat = self._MS.reshape(2 * N, (n + 1) * B)
-        self._E = self._MS[N:, :n, :]
-        self._nbr = self._MS[:N, n, :]
-        self._slot = self._S[:N, n, :]  # the buffered inputs the neighbours read
+        cols = max(n * B, 2)
+        self._S_buf = np.zeros((N + 1, cols))
+        self._S = self._S_buf[:, : n * B].reshape(N + 1, n, B)
+        self._X = self._S[:N]
+        self._XL = self._S[N]
+        self._E_buf = np.zeros((N, cols))
+        self._E = self._E_buf[:, : n * B].reshape(N, n, B)
+        self._slot_buf = np.zeros((N, max(B, 2)))
+        self._slot = self._slot_buf[:, :B]  # the buffered inputs the neighbours read
+        self._nbr_buf = np.zeros((N, max(B, 2)))
+        self._nbr = self._nbr_buf[:, :B]
         self._X_lo, self._X_hi, self._X_last = self._X[:, : n - 1], self._X[:, 1:n], self._X[:, n - 1]
         self._leader_moves = False
         self._E0 = np.zeros((N, n, B))
@@ -254,16 +268,9 @@ class BatchSim:
 
     # --------------------------------------------------------------- physics
     def _update_coupling(self) -> None:
-        """Consensus errors e_i^f (eq. follower_error) and neighbour input sums: one product M S."""
-        M = self._M
-        if isinstance(M, np.ndarray):
-            np.matmul(M, self._S_flat, out=self._MS_flat)
-        elif _csr_matvecs is not None:  # sparse, straight into the output: no temporary, no copy
-            self._MS_flat.fill(0.0)
-            _csr_matvecs(M.shape[0], M.shape[1], self._S_flat.shape[1], M.indptr, M.indices, M.data,
-                         self._S_flat.reshape(-1), self._MS_flat.reshape(-1))  # fmt: skip
-        else:
-            self._MS_flat[...] = M @ self._S_flat
+        """Consensus errors e_i^f (eq. follower_error) and neighbour input sums: M_e S and A V."""
+        _product(self._M, self._S_buf, self._E_buf)
+        _product(self._A, self._slot_buf, self._nbr_buf)
 
     def _disturbance_at(self, t: np.ndarray) -> np.ndarray:
         if self.disturbance.is_zero:
@@ -477,11 +484,11 @@ class BatchSim:
 
     def any_diverged(self, bound: float) -> bool:
         """Whether any environment diverged (cheaper than ``diverged(bound).any()``)."""
-        return not float(np.abs(self._S[:, : self.order]).max()) <= bound
+        return not float(np.abs(self._S).max()) <= bound
 
     def diverged(self, bound: float) -> np.ndarray:
         """Environments whose state is non-finite or exceeds ``bound`` in magnitude, ``(B,)`` bool."""
         if self.n_envs == 1:
             return np.array([self.any_diverged(bound)])
-        peak = np.abs(self._S[:, : self.order]).max(axis=(0, 1))  # follower and leader states, not inputs
+        peak = np.abs(self._S).max(axis=(0, 1))  # follower and leader states, not inputs
         return ~(peak <= bound)  # NaN compares False, so it counts as diverged
