@@ -22,10 +22,11 @@ cleared by :meth:`reset` and automatically for rows observed at t = 0.
 keep_linear_feedback: whether mu_i keeps K_fr xi_{2:n} next to this nu_i (the paper does not say).
 Measured with the paper's numerics (Euler, dt = 1e-4, buffer, Table 1 states, paper disturbance
 seed 0; ``measurements.keep_linear_study()``), ||e^f(t_f)|| without / with disturbance:
-paper_g1: False 4.7e-5 / 3.0e-5, True 2.3e-5 / 1.1e-5; paper_g2: False 5.1e-6 / 9.0e-6,
-True 5.3e-6 / 7.4e-6; max|v| identical to 3 digits (4.29 / 5.1 on G1, 4.25 / 4.89 on G2).
-Keeping it is as good or better in 3 of 4 cases, so the default is ``True`` (data in
-:data:`MEASURED_KEEP_LINEAR`). At coarser steps the picture is mixed: paper_g2, dt = 1e-3,
+paper_g1: False 4.7e-5 / 4.8e-5, True 2.5e-5 / 1.1e-5; paper_g2: False 6.8e-6 / 9.0e-6,
+True 4.9e-6 / 8.2e-6; max|v| identical to 3 digits (4.29 / 5.1 on G1, 4.25 / 4.89 on G2).
+Keeping it is better in all 4 cases, so the default is ``True``. (The sign term makes these
+errors sensitive to rounding: a last-bit change in the TBG evaluation moves them by up to ~30%.)
+At coarser steps the picture is mixed: paper_g2, dt = 1e-3,
 2e-3: True 2.8e-4, 1.1e-3 vs False 6.5e-4, 3.1e-3 (no disturbance); on the undirected ring (n = 2,
 buffer) at dt = 2e-3 True diverges (max|v| 961) where False stays bounded (4.5e-2).
 
@@ -51,20 +52,13 @@ import numpy as np
 from ..registry import register
 from ._common import TBGProtocol
 
-__all__ = ["TBGContinuous", "DEFAULT_GAINS", "MEASURED_KEEP_LINEAR"]
+__all__ = ["TBGContinuous", "DEFAULT_GAINS"]
 
 # order -> (c, b, alpha, beta) for (xi_1, ..., xi_n)
 DEFAULT_GAINS: dict[int, tuple[tuple[float, ...], ...]] = {
     3: ((80.0, 66.0, 15.0), (80.0, 66.0, 15.0), (7 / 16, 7 / 13, 7 / 10), (21 / 18, 21 / 19, 21 / 20)),
     2: ((10.0, 7.0), (10.0, 7.0), (7 / 13, 7 / 10), (21 / 19, 21 / 20)),
 }
-
-# ||e^f(t_f)|| measured for both settings, (no disturbance, paper disturbance), from measurements.keep_linear_study().
-MEASURED_KEEP_LINEAR: dict[str, dict[str, tuple[float, float]]] = {
-    "paper_g1": {"False": (4.72e-05, 3.04e-05), "True": (2.33e-05, 1.08e-05)},
-    "paper_g2": {"False": (5.10e-06, 8.95e-06), "True": (5.31e-06, 7.36e-06)},
-}
-
 
 def _positive(name: str, value: Any, n: int) -> np.ndarray:
     arr = np.asarray(value, dtype=float).reshape(-1)
