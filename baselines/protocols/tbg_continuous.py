@@ -60,6 +60,7 @@ DEFAULT_GAINS: dict[int, tuple[tuple[float, ...], ...]] = {
     2: ((10.0, 7.0), (10.0, 7.0), (7 / 13, 7 / 10), (21 / 19, 21 / 20)),
 }
 
+
 def _positive(name: str, value: Any, n: int) -> np.ndarray:
     arr = np.asarray(value, dtype=float).reshape(-1)
     if arr.shape != (n,):
