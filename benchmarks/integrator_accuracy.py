@@ -21,11 +21,8 @@ from ptc_env import graphs
 from ptc_env.core import BatchSim
 from ptc_env.disturbances import PaperDisturbance
 from ptc_env.dynamics import paper_agents, with_mismatch
+from ptc_env.reference import chain_feedback as feedback
 from ptc_env.reference import solve_ivp_reference
-
-
-def feedback(x_rel: np.ndarray) -> np.ndarray:
-    return -(x_rel[..., 0] + 3 * x_rel[..., 1] + 3 * x_rel[..., 2])
 
 
 def run(setting: str, integrator: str, dt: float, horizon: float) -> float:

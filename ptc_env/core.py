@@ -187,7 +187,7 @@ class BatchSim:
         self._rho = np.zeros((N, B))
         self._clipped = np.zeros((N, B), dtype=bool)
         self._any_clipped = self._clipped_dirty = False
-        self._vbuf = np.zeros((max(self.comm_delay, 1), N, B))
+        self._vbuf = np.zeros((self.comm_delay, N, B)) if self.comm_delay > 1 else None
         if self.comm_delay == 0:
             self._V = np.zeros((N, B))
             if graph.is_sparse:
@@ -256,7 +256,8 @@ class BatchSim:
         self._k[ids] = 0
         self._t[ids] = 0.0
         self._slot[:, ids] = 0.0
-        self._vbuf[:, :, ids] = 0.0
+        if self._vbuf is not None:
+            self._vbuf[:, :, ids] = 0.0
         self._V[:, ids] = 0.0
         self._U[:, ids] = 0.0
         self._clipped[:, ids] = False

@@ -13,7 +13,13 @@ from scipy.integrate import solve_ivp
 
 from .core import BatchSim
 
-__all__ = ["solve_ivp_reference"]
+__all__ = ["solve_ivp_reference", "chain_feedback"]
+
+
+def chain_feedback(x_rel: np.ndarray) -> np.ndarray:
+    """v = -(x1 + 3 x2 + 3 x3) on x_i - x_l: places the third-order chain's poles at -1 ((s + 1)^3),
+    shape ``(..., N, 3) -> (..., N)``; the closed loop the accuracy checks integrate."""
+    return -(x_rel[..., 0] + 3 * x_rel[..., 1] + 3 * x_rel[..., 2])
 
 
 def solve_ivp_reference(

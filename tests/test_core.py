@@ -7,14 +7,10 @@ from ptc_env import graphs
 from ptc_env.core import BatchSim
 from ptc_env.disturbances import BoundedRandom, FunctionDisturbance, PaperDisturbance, Sinusoid
 from ptc_env.dynamics import Leader, paper_agents, with_mismatch
+from ptc_env.reference import chain_feedback as feedback
 from ptc_env.reference import solve_ivp_reference
 
 N_PAPER = 8
-
-
-def feedback(x_rel: np.ndarray) -> np.ndarray:
-    """A stabilizing state feedback on x_i - x_l (poles at -1), shape (..., N, 3) -> (..., N)."""
-    return -(x_rel[..., 0] + 3 * x_rel[..., 1] + 3 * x_rel[..., 2])
 
 
 def make_sim(integrator, dt, *, plant=None, disturbance=None, n_envs=1, substeps=1):

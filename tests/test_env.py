@@ -280,3 +280,28 @@ def test_first_order_agents():
     parallel_api_test(env, num_cycles=20)
     obs, _ = env.reset(seed=0)
     assert obs["follower_0"].shape == (2 + 5,)
+
+
+def test_trajectory_files_round_trip(tmp_path):
+    env = ptc_env.parallel_env(scenario="ring", n_followers=3, dt=1e-2, horizon=0.3)
+    traj = ptc_env.rollout(env, lambda obs: {a: np.ones(1) for a in obs}, seed=0)
+    back = ptc_env.Trajectory.load_npz(traj.save_npz(tmp_path / "t.npz"))
+    for name in ("t", "x", "x_leader", "e", "v", "rho", "rewards"):
+        assert np.array_equal(getattr(back, name), getattr(traj, name))
+    assert (back.t_f, back.dt, back.agents, back.diverged) == (traj.t_f, traj.dt, traj.agents, traj.diverged)
+    table = np.genfromtxt(traj.save_csv(tmp_path / "t.csv"), delimiter=",", names=True)
+    np.testing.assert_allclose(table["follower_2x2"], traj.x[:, 2, 1], rtol=1e-9)
+    np.testing.assert_allclose(table["t"], traj.t, rtol=1e-9)
+
+
+def test_physical_input_is_the_input_transformation():
+    """u_i = (-f_i + v_i) / g_i (eq. CLtransformation) with the paper's agents, at the step's end state."""
+    env = ptc_env.parallel_env(scenario="paper_g2", dt=1e-3)
+    env.reset(seed=0)
+    v = np.linspace(-1, 1, 8)
+    env.step({a: v[i : i + 1] for i, a in enumerate(env.agents)})
+    x = env.sim.x[0]
+    f = np.where(np.arange(8) % 2 == 0, x[:, 0] * x[:, 1] * np.sin(x[:, 2]) + 0.1 * x[:, 0] * x[:, 2], 0.0)
+    g = np.where(np.arange(8) % 2 == 0, -2.0, 1.0)
+    np.testing.assert_allclose(env.sim.physical_input()[0], (-f + v) / g, rtol=1e-12)
+    np.testing.assert_array_equal(env.sim.applied_action[0], v)

@@ -324,25 +324,30 @@ def plan_d(num: Numerics) -> list:
     ]
 
 
-def exp_d(runner: Any, num: Numerics, out: _Out) -> list[dict[str, Any]]:
-    """max|v| versus the prescribed time t_f."""
+def _max_v_sweep(rows: list[dict[str, Any]], out: _Out, stem: str, x: str, **labels: Any) -> list[dict[str, Any]]:
+    """The sweeps (d) and (e): one CSV and one figure of max|v| (and the objective error) against ``x``."""
     from .figures import plot_sweep
 
-    rows = [runner.get(r)[0] for r in plan_d(num)]
-    out.csv("d_max_v_vs_tf.csv", rows)
+    out.csv(f"{stem}.csv", rows)
     out.figure(
         plot_sweep(
-            _series(rows, "t_f", "max_abs_v", SWEEP_DE),
-            xlabel="t_f [s]",
+            _series(rows, x, "max_abs_v", SWEEP_DE),
             ylabel="max |v|",
-            title=f"(d) max|v| vs t_f, G1, Table 1 states, Euler dt={num.dt_sweep:g}",
-            second=_series(rows, "t_f", "objective_err_tf", SWEEP_DE),
+            second=_series(rows, x, "objective_err_tf", SWEEP_DE),
             second_ylabel="objective error at t_f",
             second_logy=True,
+            **labels,
         ),
-        "d_max_v_vs_tf.png",
+        f"{stem}.png",
     )
     return rows
+
+
+def exp_d(runner: Any, num: Numerics, out: _Out) -> list[dict[str, Any]]:
+    """max|v| versus the prescribed time t_f."""
+    rows = [runner.get(r)[0] for r in plan_d(num)]
+    title = f"(d) max|v| vs t_f, G1, Table 1 states, Euler dt={num.dt_sweep:g}"
+    return _max_v_sweep(rows, out, "d_max_v_vs_tf", "t_f", xlabel="t_f [s]", title=title)
 
 
 def plan_e(num: Numerics) -> list:
@@ -371,24 +376,9 @@ def plan_e(num: Numerics) -> list:
 
 def exp_e(runner: Any, num: Numerics, out: _Out) -> list[dict[str, Any]]:
     """max|v| versus the number of second-order agents on the undirected ring."""
-    from .figures import plot_sweep
-
     rows = [runner.get(r)[0] for r in plan_e(num)]
-    out.csv("e_max_v_vs_N.csv", rows)
-    out.figure(
-        plot_sweep(
-            _series(rows, "N", "max_abs_v", SWEEP_DE),
-            xlabel="N (followers, order 2, ring)",
-            ylabel="max |v|",
-            logx=True,
-            title=f"(e) max|v| vs N, ring, x(0) ~ U(-5, 5), Euler dt={num.dt_ring:g}",
-            second=_series(rows, "N", "objective_err_tf", SWEEP_DE),
-            second_ylabel="objective error at t_f",
-            second_logy=True,
-        ),
-        "e_max_v_vs_N.png",
-    )
-    return rows
+    title = f"(e) max|v| vs N, ring, x(0) ~ U(-5, 5), Euler dt={num.dt_ring:g}"
+    return _max_v_sweep(rows, out, "e_max_v_vs_N", "N", xlabel="N (followers, order 2, ring)", logx=True, title=title)
 
 
 def plan_f(num: Numerics) -> list:
