@@ -2,7 +2,9 @@
 
 ``parallel_env(**config)`` builds the ParallelEnv (``scenario="paper_g2"`` by default; any
 :class:`EnvConfig` field can be overridden), ``env(**config)`` the AEC version, and
-``rollout(env, policy)`` runs a policy into a :class:`Trajectory` for :mod:`ptc_env.metrics`.
+``rollout(env, policy)`` runs a policy into a :class:`Trajectory` for :mod:`ptc_env.metrics`, and
+``rollouts(env, policy, seeds)`` runs one episode per seed as one batch. :class:`BatchEnv` is the
+batched episode layer (observations, actions, reward, divergence, truncation) that both build on.
 """
 
 from __future__ import annotations
@@ -10,10 +12,11 @@ from __future__ import annotations
 from typing import Any
 
 from . import metrics
+from .batch_env import BatchEnv
 from .core import BatchSim
 from .env import ENV_NAME, PrescribedTimeConsensusEnv
 from .graphs import Graph
-from .rollout import rollout
+from .rollout import rollout, rollouts
 from .scenarios import EnvConfig, list_scenarios, make_config
 from .tbg import TBG
 from .trajectory import Trajectory
@@ -21,6 +24,7 @@ from .trajectory import Trajectory
 __version__ = "0.1.0"
 
 __all__ = [
+    "BatchEnv",
     "BatchSim",
     "ENV_NAME",
     "EnvConfig",
@@ -35,6 +39,7 @@ __all__ = [
     "parallel_env",
     "raw_env",
     "rollout",
+    "rollouts",
 ]
 
 
@@ -45,16 +50,16 @@ def parallel_env(**config: Any) -> PrescribedTimeConsensusEnv:
 
 def raw_env(**config: Any):
     """The AEC version without wrappers (agents act in turn; the step happens once all have acted)."""
-    from pettingzoo.utils.conversions import parallel_to_aec
+    from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 
-    return parallel_to_aec(parallel_env(**config))
+    return parallel_to_aec_wrapper(parallel_env(**config))
 
 
 def env(**config: Any):
-    """The AEC version with PettingZoo's order-enforcing wrapper."""
-    from pettingzoo.utils import wrappers
+    """The AEC version with PettingZoo's order-enforcing wrapper (once: ``parallel_to_aec`` adds it)."""
+    from pettingzoo.utils.conversions import parallel_to_aec
 
-    return wrappers.OrderEnforcingWrapper(raw_env(**config))
+    return parallel_to_aec(parallel_env(**config))
 
 
 def _register() -> None:

@@ -42,7 +42,7 @@ try:  # scipy's CSR kernel Y += A X; the public ``A @ X`` allocates a result tha
 except ImportError:  # pragma: no cover - a scipy without the private module falls back to A @ X
     _csr_matvecs = None
 
-__all__ = ["BatchSim", "INTEGRATORS", "ACTION_MODES"]
+__all__ = ["BatchSim", "INTEGRATORS", "ACTION_MODES", "UniformState", "FixedState"]
 
 
 def _product(M: np.ndarray | sp.csr_array, X: np.ndarray, out: np.ndarray) -> None:
@@ -60,6 +60,34 @@ INTEGRATORS = ("euler", "rk4", "exact")
 ACTION_MODES = ("v", "u")
 
 InitialState = Callable[[np.random.Generator], np.ndarray]
+
+
+class UniformState:
+    """x_i(0) ~ U(low, high) elementwise, drawn from the episode's generator (a class, not a closure:
+    it pickles)."""
+
+    def __init__(self, low: float, high: float, shape: tuple[int, int]) -> None:
+        self.low, self.high, self.shape = float(low), float(high), tuple(shape)
+
+    def __call__(self, rng: np.random.Generator) -> np.ndarray:
+        return rng.uniform(self.low, self.high, self.shape)
+
+    def __repr__(self) -> str:
+        return f"UniformState({self.low!r}, {self.high!r}, {self.shape!r})"
+
+
+class FixedState:
+    """The same x(0) every episode."""
+
+    def __init__(self, x0: np.ndarray) -> None:
+        self.x0 = np.array(x0, dtype=float)
+        self.x0.setflags(write=False)
+
+    def __call__(self, rng: np.random.Generator) -> np.ndarray:
+        return self.x0
+
+    def __repr__(self) -> str:
+        return f"FixedState({self.x0.tolist()!r})"
 
 
 class BatchSim:
@@ -167,35 +195,30 @@ class BatchSim:
         self._b = b_col
         cols = max(n * B, 2)
         self._S_buf = np.zeros((N + 1, cols))
-        self._S = self._S_buf[:, : n * B].reshape(N + 1, n, B)
-        self._X = self._S[:N]
-        self._XL = self._S[N]
         self._E_buf = np.zeros((N, cols))
-        self._E = self._E_buf[:, : n * B].reshape(N, n, B)
-        self._slot_buf = np.zeros((N, max(B, 2)))
-        self._slot = self._slot_buf[:, :B]  # the buffered inputs the neighbours read
+        self._slot_buf = np.zeros((N, max(B, 2)))  # the buffered inputs the neighbours read
         self._nbr_buf = np.zeros((N, max(B, 2)))
-        self._nbr = self._nbr_buf[:, :B]
-        self._X_lo, self._X_hi, self._X_last = self._X[:, : n - 1], self._X[:, 1:n], self._X[:, n - 1]
         self._leader_moves = False
         self._E0 = np.zeros((N, n, B))
         # The action as given (v or u, after clipping) and the auxiliary input v it amounts to. With the
         # default v actions and a one-step buffer all three are one array: the buffer slot of S.
         self._v_is_slot = action_mode == "v" and comm_delay == 1
-        self._U = self._slot if self._v_is_slot else np.zeros((N, B))
-        self._V = self._U if action_mode == "v" else np.zeros((N, B))
+        self._U_own = None if self._v_is_slot else np.zeros((N, B))
+        self._V_own = None if (action_mode == "v" and comm_delay != 0) else np.zeros((N, B))
+        self._make_views()
         self._rho = np.zeros((N, B))
         self._clipped = np.zeros((N, B), dtype=bool)
         self._any_clipped = self._clipped_dirty = False
         self._vbuf = np.zeros((self.comm_delay, N, B)) if self.comm_delay > 1 else None
+        self._lu = None
         if self.comm_delay == 0:
-            self._V = np.zeros((N, B))
+            # The right-hand side is padded to >= 2 columns, as the products are: a one-column solve takes
+            # another LAPACK path and would break bit-for-bit independence of the batch size.
+            self._rhs_buf = np.zeros((N, max(B, 2)))
             if graph.is_sparse:
-                lu = spla.splu(sp.csc_matrix(graph.pinned_laplacian))
-                self._solve_loop = lu.solve
+                self._lu = spla.splu(sp.csc_matrix(graph.pinned_laplacian))
             else:
-                factor = sla.lu_factor(np.asarray(graph.pinned_laplacian, dtype=float))
-                self._solve_loop = lambda rhs: sla.lu_solve(factor, rhs)
+                self._lu = sla.lu_factor(np.asarray(graph.pinned_laplacian, dtype=float))
         self._vpos = 0
         self._k = np.zeros(B, dtype=np.int64)
         self._t = np.zeros(B)
@@ -204,11 +227,50 @@ class BatchSim:
         self._params = {key: np.zeros((N, B)) for key in self.disturbance.sample(np.random.default_rng(0), N)}
         self._rngs = [np.random.default_rng() for _ in range(B)]
 
+    # Views into the buffers. A copy (deepcopy, pickle) would turn every view into an array of its own
+    # and the simulator would silently step arrays its read-outs never see, so views are never copied:
+    # they are dropped from the state and rebuilt from the buffers.
+    _VIEWS = ("_S", "_X", "_XL", "_E", "_slot", "_nbr", "_X_lo", "_X_hi", "_X_last", "_U", "_V")
+
+    def _make_views(self) -> None:
+        N, n, B = self.n_followers, self.order, self.n_envs
+        self._S = self._S_buf[:, : n * B].reshape(N + 1, n, B)
+        self._X = self._S[:N]
+        self._XL = self._S[N]
+        self._E = self._E_buf[:, : n * B].reshape(N, n, B)
+        self._slot = self._slot_buf[:, :B]
+        self._nbr = self._nbr_buf[:, :B]
+        self._X_lo, self._X_hi, self._X_last = self._X[:, : n - 1], self._X[:, 1:n], self._X[:, n - 1]
+        self._U = self._slot if self._U_own is None else self._U_own
+        self._V = self._U if self._V_own is None else self._V_own
+
+    def __getstate__(self) -> dict:
+        state = {k: v for k, v in self.__dict__.items() if k not in self._VIEWS}
+        if self._lu is not None and not isinstance(self._lu, tuple):  # scipy's SuperLU does not pickle
+            state["_lu"] = "sparse"
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        if isinstance(self._lu, str):
+            self._lu = spla.splu(sp.csc_matrix(self.graph.pinned_laplacian))
+        self._make_views()
+
+    def _solve_loop(self, rhs: np.ndarray) -> np.ndarray:
+        """(L + M)^{-1} rhs for ``rhs`` ``(N, B)``, through the padded buffer (never a one-column solve)."""
+        B = self.n_envs
+        self._rhs_buf[:, :B] = rhs
+        if isinstance(self._lu, tuple):
+            out = sla.lu_solve(self._lu, self._rhs_buf, check_finite=False)  # inf must diverge, not raise
+        else:
+            out = self._lu.solve(self._rhs_buf)
+        return out[:, :B]
+
     # ------------------------------------------------------------------ setup
-    def _check_initial_state(self, init: np.ndarray | InitialState | None) -> np.ndarray | InitialState:
+    def _check_initial_state(self, init: np.ndarray | InitialState | None) -> InitialState:
         N, n = self.n_followers, self.order
         if init is None:
-            return lambda rng: rng.uniform(-2.0, 2.0, (N, n))
+            return UniformState(-2.0, 2.0, (N, n))
         if callable(init):
             return init
         arr = np.asarray(init, dtype=float)
@@ -216,7 +278,7 @@ class BatchSim:
             raise ValueError(
                 f"initial_state must be a finite array of shape (N, n) = ({N}, {n}); got shape {arr.shape}"
             )
-        return lambda rng: arr
+        return FixedState(arr)
 
     def seed(self, seeds: int | Sequence[int] | None) -> None:
         """Per-environment generators: an int s seeds environment b with s + b; a sequence gives each its own."""
@@ -338,7 +400,7 @@ class BatchSim:
                 raise ValueError(f"action must have shape (n_envs, n_followers) = ({B}, {N}); got {U.shape}")
         if U.size <= 32:  # small batches: plain Python beats numpy's reduction overhead
             vals = U.ravel().tolist()
-            peak = max(map(abs, vals)) if math.isfinite(sum(vals)) else math.nan
+            peak = max(map(abs, vals)) if all(map(math.isfinite, vals)) else math.nan
         else:
             peak = float(np.abs(U).max())
         if not math.isfinite(peak):

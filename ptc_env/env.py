@@ -9,8 +9,9 @@ Vázquez, Gómez-Gutiérrez, IEEE Access 2020). Each follower is an agent; the l
 ``Box(-action_bound, action_bound, (1,), float64)`` (unbounded by default): the auxiliary input v_i; the env applies
 u_i = (-f_i + v_i)/g_i (eq. CLtransformation) at the physics rate. With ``normalize_actions=True``
 the box is [-1, 1] and v_i = action_bound * a_i; with ``action_mode="u"`` the action is u_i itself.
-Out-of-box actions are clipped and counted in ``infos[agent]["n_clipped"]`` (this episode); non-finite actions or a
-wrong shape raise ``ValueError``.
+Out-of-box actions are clipped and counted in ``infos[agent]["n_clipped"]`` (this episode). An action must be
+one real number per live agent (shape ``(1,)`` or a scalar); a non-finite, complex, string or boolean action,
+a wrong shape, a missing or an unknown agent raise ``ValueError`` naming the agent.
 
 ## Observation space
 A flat float64 Box (``obs_dtype`` may be float32). ``env.observation_layout`` maps field names to
@@ -24,8 +25,10 @@ plus w_effort v_i^2); the transient is free by default (w_pre = 0).
 
 ## Episode end
 Truncation after ``max_steps`` control steps (horizon 1.2 t_f by default, or ``max_cycles``).
-Termination when the state diverges (non-finite or beyond ``divergence_bound``): every agent is
-terminated with ``infos[agent]["diverged"] = True`` and reward ``-divergence_penalty``.
+Termination when the state diverges (non-finite or beyond ``divergence_bound``) or an observation or
+reward would be non-finite: every agent is terminated with ``infos[agent]["diverged"] = True``, reward
+``-divergence_penalty`` and saturated (finite) observations; the next ``reset()`` starts clean. The
+episode rules live in :class:`ptc_env.batch_env.BatchEnv`; this class converts them to dicts.
 
 ## State
 ``state()`` is [x_1, ..., x_N, x_l] flattened (N n + n values): followers first, then the leader.
@@ -35,28 +38,33 @@ terminated with ``infos[agent]["diverged"] = True`` and reward ``-divergence_pen
 references dashed) and inputs so far. ``"human"`` shows it, redrawn every 5% of the episode.
 
 ## Seeding
-``reset(seed=s)`` seeds the episode's generator (initial states when random, disturbance
-parameters); later resets without a seed continue that generator.
+``reset(seed=s)`` (an integer >= 0) seeds the episode's generator (initial states when random,
+disturbance parameters); later resets without a seed continue that generator.
+
+## Copies
+``copy.deepcopy``, ``pickle`` and ``cloudpickle`` round trips give an independent env that continues
+exactly as the original would.
 """
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
+from .batch_env import BatchEnv
 from .core import BatchSim
 from .graphs import Graph
-from .observations import ObservationLayout
-from .reward import compute_reward, squared_norms
-from .scenarios import EnvConfig, build_sim, make_config
+from .scenarios import EnvConfig, make_config
 from .trajectory import Trajectory
 
 __all__ = ["PrescribedTimeConsensusEnv", "ENV_NAME"]
 
 ENV_NAME = "ptc_consensus_v0"
+_OPTIONS = ("initial_state",)
 
 
 class PrescribedTimeConsensusEnv(ParallelEnv):
@@ -71,25 +79,22 @@ class PrescribedTimeConsensusEnv(ParallelEnv):
             config = config.replace(**overrides)
         self.config = config
         self.render_mode = config.render_mode
-        self.sim: BatchSim = build_sim(config, n_envs=1)
-        self.observation_layout = ObservationLayout(config.observation_fields, config.order, config.t_f)
-        self._writer = self.observation_layout.writer(self.sim)
+        self.batch = BatchEnv(config, n_envs=1)
+        self.observation_layout = self.batch.layout
         self._max_steps = config.max_steps
         N = config.n_followers
         self.possible_agents = [f"follower_{i}" for i in range(N)]
         self.agents: list[str] = []
-        self._dtype = np.dtype(config.obs_dtype)
         d = self.observation_layout.size
-        obs_space = spaces.Box(-np.inf, np.inf, (d,), self._dtype)
+        obs_space = spaces.Box(-np.inf, np.inf, (d,), self.batch.obs_dtype)
         high = 1.0 if config.normalize_actions else config.action_bound
         act_space = spaces.Box(-high, high, (1,), np.float64)
         self.observation_spaces = {a: obs_space for a in self.possible_agents}
         self.action_spaces = {a: act_space for a in self.possible_agents}
         self.state_space = spaces.Box(-np.inf, np.inf, ((N + 1) * config.order,), np.float64)
-        self._scale = config.action_bound if config.normalize_actions else 1.0
-        self._n_clipped = np.zeros(N, dtype=np.int64)
         self._history: list[tuple] | None = None
         self._stride = max(1, config.max_steps // 2000)
+        self._steps = 0
 
     # ----------------------------------------------------------------- spaces
     def observation_space(self, agent: str) -> spaces.Box:
@@ -97,6 +102,11 @@ class PrescribedTimeConsensusEnv(ParallelEnv):
 
     def action_space(self, agent: str) -> spaces.Box:
         return self.action_spaces[agent]
+
+    @property
+    def sim(self) -> BatchSim:
+        """The simulator (B = 1): its read-outs are global state, for metrics and figures, never for policies."""
+        return self.batch.sim
 
     @property
     def graph(self) -> Graph:
@@ -110,83 +120,75 @@ class PrescribedTimeConsensusEnv(ParallelEnv):
     # --------------------------------------------------------------- episode
     def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
         """Start an episode. ``options={"initial_state": (N, n) array}`` fixes this episode's states."""
+        if seed is not None and (
+            isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or seed < 0
+        ):
+            raise ValueError(f"seed must be None or an integer >= 0; got {seed!r}")
         x0 = None
-        if options and "initial_state" in options:
-            x0 = np.asarray(options["initial_state"], dtype=float)[None]
-        self.sim.reset(seeds=None if seed is None else [seed], x0=x0)
-        self._writer.refresh()
+        if options:
+            if not isinstance(options, dict):
+                raise ValueError(f"options must be a dict (keys {list(_OPTIONS)}); got {options!r}")
+            unknown = sorted(map(str, set(options) - set(_OPTIONS)))
+            if unknown:  # PettingZoo's API test passes arbitrary options, so these warn rather than raise
+                warnings.warn(f"reset(options=...): ignoring unknown key(s) {unknown}; known: {list(_OPTIONS)}")
+            if "initial_state" in options:
+                x0 = np.asarray(options["initial_state"], dtype=float)[None]
+        obs = self.batch.reset(seeds=None if seed is None else [int(seed)], x0=x0)
         self.agents = self.possible_agents[:]
-        self._n_clipped[:] = 0
         self._steps = 0
         if self.render_mode is not None:
             self._history = []
             self._record(None)
-        obs = self._observe()
-        return obs, self._infos(False, squared_norms(self.sim.e)[0])
+        return dict(zip(self.possible_agents, obs[0])), self._infos(False)
+
+    def _actions_array(self, actions: Any) -> np.ndarray:
+        """The live agents' actions as a ``(1, N)`` float array; every malformed entry is named."""
+        if not isinstance(actions, dict):
+            raise ValueError(f"actions must be a dict {{agent: action}}; got {type(actions).__name__}")
+        agents = self.agents
+        try:
+            vals = [actions[agent] for agent in agents]
+        except KeyError as exc:
+            raise ValueError(f"actions must hold one entry per live agent; missing {exc.args[0]!r}") from None
+        if len(actions) != len(agents):
+            extra = sorted(map(str, set(actions) - set(agents)))
+            raise ValueError(f"actions for unknown or finished agent(s) {extra}; live agents: {agents}")
+        if all(type(x) is np.ndarray and x.size == 1 and x.dtype.kind in "fiu" for x in vals):
+            try:
+                return np.array(vals, dtype=float).reshape(1, len(agents))
+            except ValueError:  # size-1 arrays of different shapes, e.g. (1,) and (1, 1)
+                pass
+        bad = [agent for agent, x in zip(agents, vals, strict=True) if not _is_real_scalar(x)]
+        if bad:
+            raise ValueError(f"each action must be a single value, one real number of shape (1,); wrong for {bad}")
+        return np.array([np.asarray(x, dtype=float).reshape(()) for x in vals]).reshape(1, len(agents))
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
         if not self.agents:
             raise RuntimeError("step() called on a finished episode (or before reset()); call reset() first")
+        a = self._actions_array(actions)
         try:
-            a = np.array([actions[agent] for agent in self.agents], dtype=float)
-        except KeyError as exc:
-            raise ValueError(f"actions must hold one entry per live agent; missing {exc.args[0]!r}") from None
-        except (ValueError, TypeError):
-            a = None
-        N = len(self.agents)
-        if a is None or a.size != N:
-            bad = [agent for agent in self.agents if np.size(actions[agent]) != 1]
-            raise ValueError(f"each action must be a single value (shape (1,)); wrong for {bad or self.agents}")
-        a = a.reshape(1, N)
-        if self._scale != 1.0:
-            a = a * self._scale  # the core clips to action_bound, i.e. to [-1, 1] before scaling
-        sim = self.sim
-        sim.step(a)
-        if sim.any_clipped:
-            self._n_clipped += sim.clipped[0]
+            obs, r, term, trunc = self.batch.step(a)
+        except ValueError as exc:  # the core names environment 0's follower: name the agent instead
+            raise ValueError(str(exc).replace(" (env 0)", "")) from None
         self._steps += 1
-        cfg = self.config
-        diverged = sim.any_diverged(cfg.divergence_bound)
-        if diverged:
-            with np.errstate(over="ignore", invalid="ignore"):
-                err2 = squared_norms(sim.e)
-            r = np.full(N, -cfg.reward.divergence_penalty)
-        else:
-            err2 = squared_norms(sim.e)
-            r = compute_reward(cfg.reward, sim.e, sim.v, sim.t, cfg.t_f, cfg.dt, err2)[0]
-        truncated = self._steps >= self._max_steps and not diverged
-        obs = self._observe(diverged)
+        diverged, truncated = bool(term[0]), bool(trunc[0])
         if self._history is not None and (self._steps % self._stride == 0 or diverged or truncated):
-            self._record(sim.v[0].copy())
+            self._record(self.sim.v[0].copy())
         agents = self.agents
-        rewards = dict(zip(agents, r.tolist()))
+        rewards = dict(zip(agents, r[0].tolist()))
         terminations = dict.fromkeys(agents, diverged)
         truncations = dict.fromkeys(agents, truncated)
-        infos = self._infos(diverged, err2[0])
+        infos = self._infos(diverged)
         if diverged or truncated:
             self.agents = []
         # A figure per step would dominate a 60,000-step episode: redraw every 5% of it and at its end.
         if self.render_mode == "human" and (self._steps % max(1, self._max_steps // 20) == 0 or not self.agents):
             self.render()
-        return obs, rewards, terminations, truncations, infos
+        return dict(zip(self.possible_agents, obs[0])), rewards, terminations, truncations, infos
 
-    def _observe(self, diverged: bool = False) -> dict[str, np.ndarray]:
-        # A fresh array every step: callers may keep observations, so a reused buffer would mutate them.
-        out = np.empty((1, len(self.possible_agents), self.observation_layout.size), dtype=self._dtype)
-        self._writer.write(out)
-        if diverged:  # never hand NaN to a learner: saturate instead
-            info = np.finfo(self._dtype)
-            np.nan_to_num(out, copy=False, nan=0.0, posinf=info.max, neginf=info.min)
-        return dict(zip(self.possible_agents, out[0]))
-
-    def _infos(self, diverged: bool, err2: np.ndarray) -> dict[str, dict]:
-        t = float(self.sim.t[0])
-        norms = np.sqrt(err2).tolist()
-        n_clipped = self._n_clipped.tolist()
-        return {
-            agent: {"t": t, "error_norm": norms[i], "n_clipped": n_clipped[i], "diverged": diverged}
-            for i, agent in enumerate(self.agents)
-        }
+    def _infos(self, diverged: bool) -> dict[str, dict]:
+        return dict(zip(self.agents, self.batch.agent_infos(0, diverged)))
 
     def state(self) -> np.ndarray:
         """[x_1, ..., x_N, x_l] flattened: followers (N n values), then the leader (n values)."""
@@ -237,3 +239,14 @@ class PrescribedTimeConsensusEnv(ParallelEnv):
 
     def close(self) -> None:
         self._history = None
+
+
+def _is_real_scalar(x: Any) -> bool:
+    """One real number: a Python int/float or a real numeric array of one element (never bool, str, complex)."""
+    if isinstance(x, (bool, np.bool_)):
+        return False
+    if isinstance(x, (int, float)):
+        return True
+    if isinstance(x, (np.ndarray, np.generic)):
+        return x.size == 1 and x.dtype.kind in "fiu"
+    return False

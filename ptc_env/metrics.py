@@ -23,6 +23,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from ptc_env.grid import TIME_RTOL, time_threshold
 from ptc_env.trajectory import Trajectory
 
 __all__ = [
@@ -46,8 +47,6 @@ __all__ = [
     "format_table",
 ]
 
-#: Relative tolerance used when looking a time up on the sample grid (see :func:`index_at`).
-TIME_RTOL: float = 1e-9
 
 Metric = float | np.ndarray
 
@@ -90,7 +89,7 @@ def index_at(traj: Trajectory, time: float) -> int:
     """
     t = np.asarray(traj.t, dtype=float)
     time = float(time)
-    threshold = time - TIME_RTOL * max(1.0, abs(time))
+    threshold = time_threshold(time)
     k = int(np.searchsorted(t, threshold, side="left"))
     if k >= t.shape[0]:
         last = float(t[-1]) if t.shape[0] else float("nan")

@@ -14,7 +14,7 @@ import numpy as np
 
 from .core import BatchSim
 
-__all__ = ["FIELDS", "DEFAULT_FIELDS", "LOCAL_FIELDS", "ObservationLayout", "ObservationWriter"]
+__all__ = ["FIELDS", "DEFAULT_FIELDS", "ObservationLayout", "ObservationWriter", "field_value"]
 
 # name -> (size in units of n or absolute, description)
 FIELDS: dict[str, tuple[str, str]] = {
@@ -30,7 +30,6 @@ FIELDS: dict[str, tuple[str, str]] = {
     "leader_relative_state": ("n", "x_i - x_l: NOT local; opt-in for comparators that assume the leader state"),
 }
 DEFAULT_FIELDS: tuple[str, ...] = ("e", "e0", "t", "tau", "neighbour_input", "leader_feedforward", "beta")
-LOCAL_FIELDS = frozenset(FIELDS) - {"leader_relative_state"}
 
 
 class ObservationLayout:
@@ -63,38 +62,39 @@ class ObservationLayout:
     def __contains__(self, name: str) -> bool:
         return name in self.slices
 
-    def _getter(self, name: str, sim: BatchSim):
-        return {
-            "e": lambda: sim.e,
-            "e0": lambda: sim.e0,
-            "t": lambda: sim.t[:, None],
-            "tau": lambda: sim.t[:, None] * self.inv_t_f,
-            "neighbour_input": lambda: sim.neighbour_input,
-            "leader_feedforward": lambda: sim.leader_feedforward,
-            "beta": lambda: sim.beta,
-            "leader_weight": lambda: sim.graph.leader_weights,
-            "disagreement": sim.disagreement,
-            "leader_relative_state": sim.leader_relative_state,
-        }[name]
-
-    def _is_static(self, name: str, sim: BatchSim) -> bool:
-        """Fields that only change at reset: written once into a template, then copied."""
-        return name in ("e0", "beta", "leader_weight") or (name == "leader_feedforward" and sim.leader.u_l is None)
-
-    def writer(self, sim: BatchSim) -> ObservationWriter:
-        return ObservationWriter(self, sim)
-
     def fill(self, sim: BatchSim, out: np.ndarray) -> np.ndarray:
         """Write every agent's observation into ``out`` ``(B, N, size)`` from the simulator's read-outs."""
         for name, sl in self.slices.items():
-            _assign(out, sl, self._getter(name, sim)())
+            _assign(out, sl, field_value(sim, name, self.inv_t_f))
         return out
 
-    def describe(self) -> dict[str, str]:
-        return {f: FIELDS[f][1] for f in self.fields}
+
+def field_value(sim: BatchSim, name: str, inv_t_f: float) -> np.ndarray | float:
+    """The value of field ``name`` for every agent of every environment (broadcastable to ``(B, N[, n])``)."""
+    if name == "e":
+        return sim.e
+    if name == "t":
+        return sim.t[:, None]
+    if name == "tau":
+        return sim.t[:, None] * inv_t_f
+    if name == "neighbour_input":
+        return sim.neighbour_input
+    if name == "leader_feedforward":
+        return sim.leader_feedforward
+    if name == "e0":
+        return sim.e0
+    if name == "beta":
+        return sim.beta
+    if name == "leader_weight":
+        return sim.graph.leader_weights
+    if name == "disagreement":
+        return sim.disagreement()
+    if name == "leader_relative_state":
+        return sim.leader_relative_state()
+    raise KeyError(name)
 
 
-def _assign(out: np.ndarray, sl: slice, value: np.ndarray) -> None:
+def _assign(out: np.ndarray, sl: slice, value: np.ndarray | float) -> None:
     if sl.stop - sl.start == 1 and np.ndim(value) <= 2:
         out[..., sl.start] = value
     else:
@@ -102,31 +102,33 @@ def _assign(out: np.ndarray, sl: slice, value: np.ndarray) -> None:
 
 
 class ObservationWriter:
-    """Fast observation assembly for one simulator: static fields are kept in a template refreshed at
-    reset, so a step copies the template and writes only what moved."""
+    """Fast observation assembly: fields that only change at reset are kept in a template, so a step
+    copies the template and writes only what moved. Holds no reference to the simulator (it is passed
+    to every call), so a copy of its owner stays consistent."""
 
     def __init__(self, layout: ObservationLayout, sim: BatchSim) -> None:
         self.layout = layout
-        self.sim = sim
-        # (index, getter): a scalar field is written through an int index, a vector field through its slice.
-        # The clock fields are the same for every agent: with one environment they are plain floats.
-        if sim.n_envs == 1:
-            getters = {"t": lambda: float(sim.t[0]), "tau": lambda: float(sim.t[0]) * layout.inv_t_f}
-        else:
-            getters = {}
+        static = {"e0", "beta", "leader_weight"}
+        if sim.leader.u_l is None:
+            static.add("leader_feedforward")
+        # (index, name): a scalar field is written through an int index, a vector field through its slice.
         self._dynamic = [
-            (sl.start if FIELDS[name][0] == "1" else sl, getters.get(name) or layout._getter(name, sim))
-            for name, sl in layout.slices.items()
-            if not layout._is_static(name, sim)
+            (sl.start if FIELDS[name][0] == "1" else sl, name) for name, sl in layout.slices.items() if name not in static
         ]
+        self._single = sim.n_envs == 1
         self._template = np.zeros((sim.n_envs, sim.n_followers, layout.size))
 
-    def refresh(self) -> None:
+    def refresh(self, sim: BatchSim) -> None:
         """Call after every reset of the simulator."""
-        self.layout.fill(self.sim, self._template)
+        self.layout.fill(sim, self._template)
 
-    def write(self, out: np.ndarray) -> np.ndarray:
+    def write(self, sim: BatchSim, out: np.ndarray) -> np.ndarray:
         out[...] = self._template
-        for index, get in self._dynamic:
-            out[..., index] = get()
+        inv = self.layout.inv_t_f
+        for index, name in self._dynamic:
+            if self._single and name in ("t", "tau"):  # the clock is the same for every agent: a plain float
+                t = float(sim.t[0])
+                out[..., index] = t if name == "t" else t * inv
+            else:
+                out[..., index] = field_value(sim, name, inv)
         return out

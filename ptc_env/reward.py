@@ -16,6 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .grid import time_threshold
+
 __all__ = ["RewardConfig", "compute_reward", "squared_norms"]
 
 RewardFn = Callable[[np.ndarray, np.ndarray, np.ndarray, float], np.ndarray]
@@ -57,7 +59,7 @@ def compute_reward(
     if err2 is None:
         err2 = squared_norms(e)
     effort = cfg.w_effort * (v * v)
-    after = t >= t_f * (1 - 1e-9)
+    after = t >= time_threshold(t_f)  # t = k dt: the samples from the one of t_f on
     if t.size == 1:  # the ParallelEnv's case: one branch instead of a masked blend
         error = cfg.w_post * np.sqrt(err2) if after[0] else cfg.w_pre * err2
     else:

@@ -1,23 +1,58 @@
-"""Run a policy for one episode and keep everything the metrics and figures need."""
+"""Run a policy for whole episodes and keep everything the metrics and figures need.
+
+``rollout(env, policy, seed=s)`` runs one episode; ``rollouts(env, policy, seeds)`` runs one episode per
+seed *together*, as one batch of ``len(seeds)`` environments built from ``env``'s configuration, and
+returns one :class:`~ptc_env.trajectory.Trajectory` per seed. Element k equals
+``rollout(env, policy, seed=seeds[k])`` bit for bit for a policy whose rows are independent (every
+scripted protocol): the physics of one environment does not depend on the batch size, and the policy
+sees the same observation rows.
+
+A policy is either
+
+* an *array policy*: it has SB3's ``predict(observation, state=None, episode_start=None,
+  deterministic=True) -> (actions, state)``, mapping the stacked observation rows of all B N agents,
+  ``(B N, d)`` with row ``b N + i`` = agent i of environment b, to actions ``(B N, 1)``, row by row; or
+* a *dict policy*: a callable mapping the observation dict of one environment to its action dict (run
+  one environment at a time, through the ParallelEnv's API).
+
+Before each episode (batch) ``policy.reset()`` is called if it exists, and ``policy.seed_episodes(seeds)``
+with the batch's seeds if it exists (per-episode random streams). A policy keeps per-agent memory per row.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
-from typing import Any
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any, TypeVar
 
 import numpy as np
 
+from .batch_env import BatchEnv
 from .env import PrescribedTimeConsensusEnv
+from .scenarios import EnvConfig
 from .trajectory import Trajectory
 
-__all__ = ["rollout", "Policy"]
+__all__ = ["rollout", "rollouts", "Policy"]
 
 Policy = Callable[[Mapping[str, np.ndarray]], Mapping[str, Any]]
+R = TypeVar("R")
+
+
+def _is_array_policy(policy: Any) -> bool:
+    return callable(getattr(policy, "predict", None))
+
+
+def _x0(options: Mapping[str, Any] | None, config: EnvConfig) -> np.ndarray | None:
+    if not options:
+        return None
+    unknown = sorted(map(str, set(options) - {"initial_state"}))
+    if unknown:
+        raise ValueError(f"options: unknown key(s) {unknown}; allowed: ['initial_state']")
+    return np.asarray(options["initial_state"], dtype=float) if "initial_state" in options else None
 
 
 def rollout(
     env: PrescribedTimeConsensusEnv,
-    policy: Policy,
+    policy: Any,
     *,
     seed: int | None = None,
     options: dict | None = None,
@@ -25,9 +60,169 @@ def rollout(
 ) -> Trajectory:
     """Reset ``env`` (with ``seed``), call ``policy.reset()`` if it has one, and step until the episode ends.
 
-    ``policy`` maps the observation dict to the action dict. Returns a :class:`Trajectory` sampled at
-    every control step. ``max_steps`` stops early (the trajectory then ends before the horizon).
+    An array policy runs on the env's own simulator without dicts (the env's episode is then over:
+    ``env.agents`` is empty); a dict policy, or an env with a ``render_mode`` (which records its history
+    step by step), goes through ``env.step``. Returns a :class:`Trajectory` sampled at every control step;
+    ``max_steps`` stops early (the trajectory then ends before the horizon).
     """
+    if env.render_mode is None and _is_array_policy(policy):
+        env.reset(seed=seed, options=options)  # validates seed and options, seeds the generator
+        traj = _run(env.batch, policy, None if seed is None else [seed], None, max_steps, already_reset=True)[0]
+        env.agents = []
+        return traj
+    return _dict_rollout(env, policy, seed=seed, options=options, max_steps=max_steps)
+
+
+def rollouts(
+    env: PrescribedTimeConsensusEnv | EnvConfig,
+    policy: Any,
+    seeds: Sequence[int],
+    *,
+    options: Mapping[str, Any] | Sequence[Mapping[str, Any] | None] | None = None,
+    max_steps: int | None = None,
+    reduce: Callable[[Trajectory], R] | None = None,
+    max_batch: int | None = None,
+) -> list[Trajectory] | list[R]:
+    """One episode per seed, run together in batches; one :class:`Trajectory` per seed (module docstring).
+
+    Args:
+        env: the env (or its :class:`EnvConfig`) whose configuration every episode uses; it is not stepped.
+        policy: an array policy (or a dict policy, which is run one episode at a time).
+        seeds: one seed per episode; episode k replays ``env.reset(seed=seeds[k])``.
+        options: reset options for every episode (``{"initial_state": (N, n)}``), or a list with one
+            dict (or None) per seed.
+        max_steps: stop every episode after this many control steps.
+        reduce: if given, each trajectory is mapped through it (e.g. ``ptc_env.metrics.summarize``) and
+            dropped, so memory holds one batch of trajectories at a time; returns the reduced values.
+        max_batch: at most this many episodes per batch (default: all at once, or 16 with ``reduce``).
+    """
+    config = env if isinstance(env, EnvConfig) else env.config
+    seeds = [int(s) for s in seeds]
+    if not seeds:
+        return []
+    if options is None or isinstance(options, Mapping):
+        per_seed = [options] * len(seeds)
+    else:
+        per_seed = list(options)
+        if len(per_seed) != len(seeds):
+            raise ValueError(f"options: one entry per seed ({len(seeds)}); got {len(per_seed)}")
+    x0s = [_x0(o, config) for o in per_seed]
+    if max_batch is None:
+        max_batch = 16 if reduce is not None else len(seeds)
+    if not _is_array_policy(policy):
+        single = PrescribedTimeConsensusEnv(config.replace(render_mode=None) if config.render_mode else config)
+        out: list[Any] = []
+        for s, o in zip(seeds, per_seed, strict=True):
+            traj = _dict_rollout(single, policy, seed=s, options=dict(o) if o else None, max_steps=max_steps)
+            out.append(reduce(traj) if reduce is not None else traj)
+        return out
+    out = []
+    for start in range(0, len(seeds), max_batch):
+        chunk = seeds[start : start + max_batch]
+        xs = x0s[start : start + max_batch]
+        batch = BatchEnv(config, n_envs=len(chunk))
+        trajs = _run(batch, policy, chunk, xs, max_steps)
+        out += [reduce(t) for t in trajs] if reduce is not None else trajs
+    return out
+
+
+def _run(
+    batch: BatchEnv,
+    policy: Any,
+    seeds: Sequence[int] | None,
+    x0s: Sequence[np.ndarray | None] | np.ndarray | None,
+    max_steps: int | None,
+    *,
+    already_reset: bool = False,
+) -> list[Trajectory]:
+    """Episodes of every environment of ``batch`` under an array policy, recorded at every control step."""
+    cfg, sim = batch.config, batch.sim
+    B, N, n, d = batch.n_envs, batch.n_followers, cfg.order, batch.obs_dim
+    if already_reset:
+        obs = batch.observe()
+    else:
+        obs = _reset(batch, seeds, x0s)
+    if hasattr(policy, "reset"):
+        policy.reset()
+    if seeds is not None and hasattr(policy, "seed_episodes"):
+        policy.seed_episodes(list(seeds))
+    T = cfg.max_steps if max_steps is None else min(int(max_steps), cfg.max_steps)
+    t = np.empty((B, T + 1))
+    x = np.empty((B, T + 1, N, n))
+    xl = np.empty((B, T + 1, n))
+    e = np.empty((B, T + 1, N, n))
+    v = np.empty((B, T, N))
+    rho = np.empty((B, T, N))
+    rewards = np.empty((B, T, N))
+    t[:, 0], x[:, 0], xl[:, 0], e[:, 0] = sim.t, sim.x, sim.x_leader, sim.e
+    length = np.full(B, T)
+    diverged = np.zeros(B, dtype=bool)
+    done = np.zeros(B, dtype=bool)
+    any_done = False
+    last = cfg.max_steps - 1  # the step after which every episode is truncated
+    for k in range(T):
+        a, _ = policy.predict(obs.reshape(B * N, d), deterministic=True)
+        a = np.asarray(a, dtype=float).reshape(B, N)
+        if any_done:  # finished environments idle until the batch ends; their record is complete
+            a = np.where(done[:, None], 0.0, a)
+        obs, r, term, trunc = batch.step(a)
+        v[:, k], rho[:, k], rewards[:, k] = sim.v, sim.rho, r
+        t[:, k + 1], x[:, k + 1], xl[:, k + 1], e[:, k + 1] = sim.t, sim.x, sim.x_leader, sim.e
+        if not (batch.any_diverged or k >= last):
+            continue
+        ends = (term | trunc) & ~done
+        if ends.any():
+            any_done = True
+            length[ends] = k + 1
+            diverged |= term & ends
+            done |= ends
+            if done.all():
+                break
+            restart = np.flatnonzero(term & ends)
+            if restart.size:  # keep a diverged environment finite while the others run on
+                obs = batch.reset(restart)
+    agents = tuple(f"follower_{i}" for i in range(N))
+    out = []
+    for b in range(B):
+        m = int(length[b])
+        out.append(
+            Trajectory(
+                t=t[b, : m + 1],
+                x=x[b, : m + 1],
+                x_leader=xl[b, : m + 1],
+                e=e[b, : m + 1],
+                v=v[b, :m],
+                rho=rho[b, :m],
+                rewards=rewards[b, :m],
+                t_f=cfg.t_f,
+                dt=cfg.dt,
+                agents=agents,
+                diverged=bool(diverged[b]),
+            )
+        )
+    return out
+
+
+def _reset(batch: BatchEnv, seeds: Sequence[int] | None, x0s: Sequence[np.ndarray | None] | None) -> np.ndarray:
+    if x0s is None or all(x is None for x in x0s):
+        return batch.reset(seeds=seeds)
+    fixed = [b for b, xv in enumerate(x0s) if xv is not None]
+    free = [b for b in range(batch.n_envs) if b not in fixed]
+    seed_of = (lambda b: None) if seeds is None else (lambda b: seeds[b])
+    if free:
+        batch.reset(free, seeds=[seed_of(b) for b in free])
+    return batch.reset(fixed, seeds=[seed_of(b) for b in fixed], x0=np.stack([x0s[b] for b in fixed]))
+
+
+def _dict_rollout(
+    env: PrescribedTimeConsensusEnv,
+    policy: Policy,
+    *,
+    seed: int | None,
+    options: dict | None,
+    max_steps: int | None,
+) -> Trajectory:
+    """One episode through the ParallelEnv's dict API (records the render history if it has a render_mode)."""
     obs, _ = env.reset(seed=seed, options=options)
     if hasattr(policy, "reset"):
         policy.reset()

@@ -127,7 +127,7 @@ def test_spaces_match_parallel_env_and_slot_layout():
         vec.set_attr("foo", 1, indices=[0])
     vec.set_attr("foo", 1)
     assert vec.get_attr("foo", [2]) == [1]
-    assert vec.env_method("slot", 1, 2, indices=[0, 1]) == [7, 7]
+    assert vec.env_method("seed", 7, indices=[0, 1]) == [[7] * 5 + [8] * 5] * 2  # called once, repeated
     with pytest.raises(ValueError, match="one value per slot"):
         vec.step(np.zeros((9, 1)))
 

@@ -7,10 +7,9 @@ observations (the distributed protocols of Section 4 are such shared maps). The 
 magnitude faster than SuperSuit's ``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1`` (one
 ParallelEnv and one dict round trip per environment and step).
 
-Semantics are those of :class:`ptc_env.env.PrescribedTimeConsensusEnv` (the B = 1 ParallelEnv),
-environment by environment, bit for bit: the same observation layout and dtype, normalized actions,
-rewards, truncation after ``config.max_steps`` control steps, and divergence ending the episode with
-reward ``-divergence_penalty`` and saturated (finite) observations. SB3 conventions on top:
+The episode rules (observation, action scaling and clipping counts, reward, divergence, truncation,
+infos) are those of :class:`ptc_env.batch_env.BatchEnv`, which the ParallelEnv views too, so both agree
+environment by environment, bit for bit. SB3 conventions on top:
 
 - an environment whose episode ends marks all its N slots done; their infos hold
   ``terminal_observation``, ``TimeLimit.truncated`` (True for the time limit only, False for
@@ -35,10 +34,9 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
 import ptc_env
+from ptc_env.batch_env import BatchEnv
 from ptc_env.core import BatchSim
-from ptc_env.observations import ObservationLayout
-from ptc_env.reward import compute_reward, squared_norms
-from ptc_env.scenarios import EnvConfig, build_sim
+from ptc_env.scenarios import EnvConfig
 
 __all__ = ["PTCVecEnv"]
 
@@ -63,27 +61,19 @@ class PTCVecEnv(VecEnv):
             config = ptc_env.make_config(**config_overrides)
         elif config_overrides:
             config = config.replace(**config_overrides)
-        if not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
-            raise ValueError(f"n_envs must be an integer >= 1; got {n_envs!r}")
         if config.render_mode is not None:
             warnings.warn(
                 "PTCVecEnv does not render; render_mode is ignored (render a ptc_env.parallel_env instead)",
                 stacklevel=2,
             )
+        self.batch = BatchEnv(config, n_envs=n_envs)
         self.config = config
         self.render_mode = None
-        self.n_envs = B = int(n_envs)
+        self.n_envs = B = self.batch.n_envs
         self.n_followers = N = config.n_followers
         self.possible_agents = [f"follower_{i}" for i in range(N)]
-        self.sim: BatchSim = build_sim(config, n_envs=B)
-        self.observation_layout = ObservationLayout(config.observation_fields, config.order, config.t_f)
-        self._writer = self.observation_layout.writer(self.sim)
-        self._dtype = np.dtype(config.obs_dtype)
-        self._finfo = np.finfo(self._dtype)
-        self._d = d = self.observation_layout.size
-        self._max_steps = config.max_steps
-        self._scale = config.action_bound if config.normalize_actions else 1.0
-        self._n_clipped = np.zeros((B, N), dtype=np.int64)
+        self.observation_layout = self.batch.layout
+        self._d = d = self.batch.obs_dim
         self._actions: np.ndarray | None = None
         self._reset_called = False
         # SB3 wants one dict per slot and step. Running slots share these empty dicts; they are checked
@@ -92,11 +82,16 @@ class PTCVecEnv(VecEnv):
         high = 1.0 if config.normalize_actions else config.action_bound
         super().__init__(
             num_envs=B * N,
-            observation_space=spaces.Box(-np.inf, np.inf, (d,), self._dtype),
+            observation_space=spaces.Box(-np.inf, np.inf, (d,), self.batch.obs_dtype),
             action_space=spaces.Box(-high, high, (1,), np.float64),
         )
         if seed is not None:
             self.seed(seed)
+
+    @property
+    def sim(self) -> BatchSim:
+        """The simulator of the B environments (global state: for evaluation code, never for policies)."""
+        return self.batch.sim
 
     # ------------------------------------------------------------- seeding
     def seed(self, seed: int | None = None) -> Sequence[int | None]:
@@ -115,26 +110,22 @@ class PTCVecEnv(VecEnv):
 
         ``set_options({"initial_state": (N, n) array})`` (or a list per slot; slot b N counts for env b)
         fixes the initial states, as the ParallelEnv's ``reset(options=...)``."""
-        N, sim = self.n_followers, self.sim
+        N, batch = self.n_followers, self.batch
         seeds = self._seeds[::N]
         options = self._options[::N]
         fixed = [b for b, opt in enumerate(options) if opt and "initial_state" in opt]
         if not fixed:
-            sim.reset(seeds=seeds)
+            obs = batch.reset(seeds=seeds)
         else:
             free = [b for b in range(self.n_envs) if b not in fixed]
             if free:
-                sim.reset(free, seeds=[seeds[b] for b in free])
+                batch.reset(free, seeds=[seeds[b] for b in free])
             x0 = np.stack([np.asarray(options[b]["initial_state"], dtype=float) for b in fixed])
-            sim.reset(fixed, seeds=[seeds[b] for b in fixed], x0=x0)
-        self._writer.refresh()
-        self._n_clipped[...] = 0
+            obs = batch.reset(fixed, seeds=[seeds[b] for b in fixed], x0=x0)
         self._reset_seeds()
         self._reset_options()
         self._reset_called = True
-        obs = self._observe()
-        err2 = self._err2()
-        self.reset_infos = self._episode_infos(np.arange(self.n_envs), err2, diverged=None)
+        self.reset_infos = self._episode_infos(range(self.n_envs))
         return obs.reshape(-1, self._d)
 
     def step_async(self, actions: np.ndarray) -> None:
@@ -144,96 +135,49 @@ class PTCVecEnv(VecEnv):
             raise ValueError(
                 f"actions must hold one value per slot (num_envs = {B * N}, shape ({B * N}, 1)); got shape {a.shape}"
             )
-        a = a.reshape(B, N)
-        if self._scale != 1.0:
-            a = a * self._scale  # the core clips to action_bound, i.e. to [-1, 1] before scaling
-        self._actions = a
+        self._actions = a.reshape(B, N)
 
     def step_wait(self) -> VecEnvStepReturn:
         if not self._reset_called:
             raise RuntimeError("step() called before reset(); call reset() first")
         if self._actions is None:
             raise RuntimeError("step_wait() without a pending step_async()")
-        sim, cfg = self.sim, self.config
-        sim.step(self._actions)
+        batch = self.batch
+        obs, r, diverged, truncated = batch.step(self._actions)
         self._actions = None
-        if sim.any_clipped:
-            self._n_clipped += sim.clipped
-        diverged = sim.diverged(cfg.divergence_bound) if sim.any_diverged(cfg.divergence_bound) else None
-        if diverged is None:
-            err2 = self._err2()
-            r = compute_reward(cfg.reward, sim.e, sim.v, sim.t, cfg.t_f, cfg.dt, err2)
-        else:
-            with np.errstate(all="ignore"):  # the diverged rows may overflow; their rewards are overwritten
-                err2 = self._err2()
-                r = compute_reward(cfg.reward, sim.e, sim.v, sim.t, cfg.t_f, cfg.dt, err2)
-            r[diverged] = -cfg.reward.divergence_penalty
-        done = sim.steps >= self._max_steps
-        if diverged is not None:
-            done |= diverged
-        obs = self._observe(diverged)
+        done = diverged | truncated
         infos = self._infos()
         if done.any():
             ids = np.flatnonzero(done)
             terminal = obs[ids]  # a copy: obs is rewritten with the new episodes below
-            truncated = ~diverged[ids] if diverged is not None else np.ones(ids.size, dtype=bool)
-            summary = self._episode_infos(ids, err2, diverged if diverged is not None else np.zeros(self.n_envs, bool))
+            summary = self._episode_infos(ids, diverged)
             N = self.n_followers
             for k, b in enumerate(ids.tolist()):
-                trunc = bool(truncated[k])
+                trunc = bool(truncated[b])
                 for i in range(N):
                     info = summary[k * N + i]
                     info["terminal_observation"] = terminal[k, i]
                     info["TimeLimit.truncated"] = trunc
                     infos[b * N + i] = info
-            sim.reset(ids)
-            self._writer.refresh()
-            self._n_clipped[ids] = 0
-            self._write(obs)  # the other environments' rows are rewritten unchanged
-            fresh = self._episode_infos(ids, self._err2(), diverged=None)
+            obs = batch.reset(ids)  # the other environments' rows are rewritten unchanged
+            fresh = self._episode_infos(ids)
             for k, b in enumerate(ids.tolist()):
                 self.reset_infos[b * N : (b + 1) * N] = fresh[k * N : (k + 1) * N]
         return obs.reshape(-1, self._d), r.reshape(-1), np.repeat(done, self.n_followers), infos
-
-    def _err2(self) -> np.ndarray:
-        """||e_i^f||^2 ``(B, N)``."""
-        return squared_norms(self.sim.e)
-
-    def _write(self, out: np.ndarray) -> None:
-        self._writer.write(out)
-
-    def _observe(self, diverged: np.ndarray | None = None) -> np.ndarray:
-        # A fresh array every step: SB3 keeps the previous observation (self._last_obs).
-        out = np.empty((self.n_envs, self.n_followers, self._d), dtype=self._dtype)
-        self._write(out)
-        if diverged is not None:  # never hand NaN to a learner: saturate, as the ParallelEnv does
-            rows = out[diverged]
-            np.nan_to_num(rows, copy=False, nan=0.0, posinf=self._finfo.max, neginf=self._finfo.min)
-            out[diverged] = rows
-        return out
 
     def _infos(self) -> list[dict[str, Any]]:
         if any(self._blank):
             self._blank = [{} for _ in range(self.num_envs)]
         return self._blank.copy()
 
-    def _episode_infos(self, ids: np.ndarray, err2: np.ndarray, diverged: np.ndarray | None) -> list[dict[str, Any]]:
+    def _episode_infos(self, ids: Sequence[int] | np.ndarray, diverged: np.ndarray | None = None) -> list[dict]:
         """The ParallelEnv's per-agent infos for the slots of environments ``ids``, slot order."""
-        t = self.sim.t[ids].tolist()
-        norms = np.sqrt(err2[ids]).tolist()
-        clipped = self._n_clipped[ids].tolist()
-        div = [False] * len(t) if diverged is None else diverged[ids].tolist()
-        return [
-            {"t": t[k], "error_norm": norms[k][i], "n_clipped": clipped[k][i], "diverged": div[k]}
-            for k in range(len(t))
-            for i in range(self.n_followers)
-        ]
+        out: list[dict[str, Any]] = []
+        for b in ids:
+            out += self.batch.agent_infos(int(b), bool(diverged[b]) if diverged is not None else False)
+        return out
 
     # ---------------------------------------------------------- slot access
-    def slot(self, env_index: int, agent_index: int) -> int:
-        """The slot of follower ``agent_index`` of environment ``env_index``: ``b * N + i``."""
-        return env_index * self.n_followers + agent_index
-
     def _slot_attr(self, name: str, j: int) -> Any:
         b, i = divmod(j, self.n_followers)
         return {"agent": self.possible_agents[i], "env_index": b, "agent_index": i}[name]
@@ -274,10 +218,6 @@ class PTCVecEnv(VecEnv):
 
     def get_images(self) -> Sequence[np.ndarray | None]:
         return [None] * self.num_envs
-
-    def render(self, mode: str | None = None) -> np.ndarray | None:
-        """Nothing to render here (SB3's base warns); render a ``ptc_env.parallel_env`` instead."""
-        return super().render(mode=mode)
 
     def close(self) -> None:
         self._actions = None

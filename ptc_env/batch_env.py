@@ -1,0 +1,155 @@
+"""The episode rules over B environments, written once.
+
+:class:`BatchEnv` sits on the physics (:class:`~ptc_env.core.BatchSim`) as a VMAS environment sits on its
+world: it owns what turns a simulator into a benchmark task, for all B environments at once, on
+``(B, N, ...)`` arrays:
+
+* observations (:mod:`ptc_env.observations`): a fresh ``(B, N, d)`` array of ``obs_dtype`` per call;
+* actions: scaled by ``action_bound`` when ``normalize_actions`` (the core clips at the bound, i.e. at
+  [-1, 1] before scaling) and the clipped ones counted per agent and episode (``n_clipped``);
+* reward (:mod:`ptc_env.reward`), per agent;
+* divergence: a state beyond ``divergence_bound`` or non-finite, and any non-finite observation or
+  reward, ends that environment's episode: its agents are terminated with reward
+  ``-divergence_penalty`` and observations saturated to finite values, so nothing non-finite leaves
+  unflagged;
+* truncation after ``config.max_steps`` control steps;
+* the per-agent infos (``t``, ``error_norm``, ``n_clipped``, ``diverged``).
+
+The PettingZoo :class:`~ptc_env.env.PrescribedTimeConsensusEnv` (B = 1, dicts), the SB3 VecEnv
+(B x N slots) and :func:`ptc_env.rollout.rollouts` (one batch of seeded episodes) are converters over
+this class; none of them re-implements a rule.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from .core import BatchSim
+from .observations import ObservationLayout, ObservationWriter
+from .reward import compute_reward, squared_norms
+from .scenarios import EnvConfig, build_sim
+
+__all__ = ["BatchEnv"]
+
+
+class BatchEnv:
+    """B environments of one :class:`~ptc_env.scenarios.EnvConfig` under the episode rules (module docstring).
+
+    Args:
+        config: the episode definition (``render_mode`` is ignored here: rendering belongs to the
+            ParallelEnv).
+        n_envs: B.
+    """
+
+    def __init__(self, config: EnvConfig, n_envs: int = 1) -> None:
+        if isinstance(n_envs, (bool, np.bool_)) or not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
+            raise ValueError(f"n_envs must be an integer >= 1; got {n_envs!r}")
+        self.config = config
+        self.n_envs = B = int(n_envs)
+        self.n_followers = N = config.n_followers
+        self.sim: BatchSim = build_sim(config, n_envs=B)
+        self.layout = ObservationLayout(config.observation_fields, config.order, config.t_f)
+        self._writer = ObservationWriter(self.layout, self.sim)
+        self.obs_dim = self.layout.size
+        self.obs_dtype = np.dtype(config.obs_dtype)
+        info = np.finfo(self.obs_dtype)  # kept as numbers: an finfo object does not copy
+        self._sat = (float(info.max), float(info.min))
+        self.max_steps = config.max_steps
+        self.action_scale = config.action_bound if config.normalize_actions else 1.0
+        self.n_clipped = np.zeros((B, N), dtype=np.int64)
+        self.err2 = np.zeros((B, N))  # ||e_i^f||^2 after the last reset or step
+        self.any_diverged = False  # whether the last step ended some environment's episode by divergence
+        self._probe_reward()
+
+    def _probe_reward(self) -> None:
+        """A custom reward function is called once on zeros so that a wrong return fails here, by name."""
+        fn = self.config.reward.fn
+        if fn is None:
+            return
+        N, n = self.n_followers, self.config.order
+        try:
+            r = np.asarray(fn(np.zeros((2, N, n)), np.zeros((2, N)), np.zeros(2), self.config.t_f), dtype=float)
+        except Exception as exc:  # noqa: BLE001 - any failure of the user's function is reported by name
+            raise ValueError(f"reward.fn failed on a probe call fn(e (2,N,n), v (2,N), t (2,), t_f): {exc!r}") from exc
+        if r.shape != (2, N):
+            raise ValueError(f"reward.fn must return per-agent rewards of shape (B, N) = (2, {N}); got shape {r.shape}")
+
+    # ------------------------------------------------------------------ episode
+    def reset(
+        self,
+        env_ids: Sequence[int] | np.ndarray | None = None,
+        *,
+        seeds: Sequence[int | None] | None = None,
+        x0: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Start new episodes in ``env_ids`` (default all; ``seeds`` and ``x0`` as :meth:`BatchSim.reset`).
+
+        Returns the observations of every environment, ``(B, N, d)``."""
+        sim = self.sim
+        sim.reset(env_ids, seeds=seeds, x0=x0)
+        self._writer.refresh(sim)
+        if env_ids is None:
+            self.n_clipped[...] = 0
+        else:
+            self.n_clipped[np.asarray(env_ids, dtype=int)] = 0
+        self.err2 = squared_norms(sim.e)
+        return self.observe()
+
+    def observe(self) -> np.ndarray:
+        """Every agent's observation, ``(B, N, d)``: a fresh array (callers may keep it)."""
+        out = np.empty((self.n_envs, self.n_followers, self.obs_dim), dtype=self.obs_dtype)
+        return self._writer.write(self.sim, out)
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Advance every environment one control step under ``actions`` ``(B, N)`` (the env's convention:
+        v, or a in [-1, 1] when ``normalize_actions``).
+
+        Returns ``(obs (B, N, d), rewards (B, N), terminated (B,), truncated (B,))``; ``terminated`` is
+        divergence."""
+        cfg, sim = self.config, self.sim
+        a = np.asarray(actions)
+        if a.dtype.kind not in "fiu":
+            raise ValueError(f"actions must be real numbers; got dtype {a.dtype}")
+        if self.action_scale != 1.0:
+            a = a * self.action_scale
+        sim.step(a)
+        if sim.any_clipped:
+            self.n_clipped += sim.clipped
+        bad_state = sim.any_diverged(cfg.divergence_bound)
+        with np.errstate(all="ignore"):  # overflow is caught below and flagged as divergence
+            self.err2 = err2 = squared_norms(sim.e)
+            r = compute_reward(cfg.reward, sim.e, sim.v, sim.t, cfg.t_f, cfg.dt, err2)
+            obs = self.observe()
+            finite = math.isfinite(float(r.sum()) + float(obs.sum()))
+        self.any_diverged = bad_state or not finite
+        if self.any_diverged:
+            diverged = sim.diverged(cfg.divergence_bound)
+            diverged |= ~np.isfinite(r).all(axis=1)
+            diverged |= ~np.isfinite(obs).all(axis=(1, 2))
+            r = np.array(r, dtype=float)  # a custom reward function may return a read-only view
+            r[diverged] = -cfg.reward.divergence_penalty
+            rows = obs[diverged]  # never hand NaN or inf to a learner: saturate instead
+            np.nan_to_num(rows, copy=False, nan=0.0, posinf=self._sat[0], neginf=self._sat[1])
+            obs[diverged] = rows
+            self.any_diverged = bool(diverged.any())
+        else:
+            diverged = np.zeros(self.n_envs, dtype=bool)
+        truncated = sim.steps >= self.max_steps
+        truncated &= ~diverged
+        return obs, r, diverged, truncated
+
+    # ------------------------------------------------------------------ infos
+    def agent_infos(self, env_id: int, diverged: bool = False) -> list[dict[str, Any]]:
+        """The per-agent infos of environment ``env_id`` after the last reset or step, agent order."""
+        t = float(self.sim.t[env_id])
+        norms = np.sqrt(self.err2[env_id]).tolist()
+        clipped = self.n_clipped[env_id].tolist()
+        diverged = bool(diverged)
+        return [
+            {"t": t, "error_norm": norms[i], "n_clipped": clipped[i], "diverged": diverged}
+            for i in range(self.n_followers)
+        ]

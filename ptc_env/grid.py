@@ -1,0 +1,34 @@
+"""The control grid: which sample stands for a time such as t_f. One home for the look-up.
+
+Sample k is at t_k = k dt, computed as a product (never accumulated), and a time is represented by the
+first sample at or after it, with a relative slack of ``TIME_RTOL`` so that a t_f that is a multiple of
+dt in exact arithmetic is found at its own sample however dt rounds (t_f = 5, dt = 0.1: 50 dt).
+"""
+
+from __future__ import annotations
+
+import math
+
+__all__ = ["TIME_RTOL", "time_threshold", "sample_index"]
+
+#: Relative slack of a time look-up on the grid.
+TIME_RTOL: float = 1e-9
+
+
+def time_threshold(time: float) -> float:
+    """The smallest sample time that still counts as ``time``: samples t_k >= this represent it."""
+    time = float(time)
+    return time - TIME_RTOL * max(1.0, abs(time))
+
+
+def sample_index(time: float, dt: float) -> int:
+    """The first k >= 0 with k dt >= ``time_threshold(time)``: the sample of ``time`` on the grid k dt."""
+    thr = time_threshold(time)
+    if thr <= 0.0:
+        return 0
+    k = max(0, math.ceil(thr / dt))
+    while k > 0 and (k - 1) * dt >= thr:  # the division may round up or down by one
+        k -= 1
+    while k * dt < thr:
+        k += 1
+    return k

@@ -1,0 +1,168 @@
+"""The episode engine: batched rollouts equal serial ones, and copies of envs and policies continue exactly."""
+
+from __future__ import annotations
+
+import copy
+import pickle
+
+import cloudpickle
+import numpy as np
+import pytest
+
+import ptc_env
+from baselines import make_policy
+from ptc_env import metrics
+
+ARRAYS = ("t", "x", "x_leader", "e", "v", "rho", "rewards")
+
+
+def assert_same(a: ptc_env.Trajectory, b: ptc_env.Trajectory) -> None:
+    for name in ARRAYS:
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    assert a.diverged == b.diverged
+
+
+CASES = [
+    ("tbg_linear", dict(scenario="paper_g2", dt=2e-2)),
+    ("tbg_continuous", dict(scenario="paper_g2", dt=1e-2, comm_delay=0, disturbance="paper")),
+    ("tbg_sampled", dict(scenario="paper_g1", dt=5e-2, integrator="exact", comm_delay=0)),
+    ("tbg_robust", dict(scenario="ring", dt=1e-2, comm_delay=2, disturbance="sinusoid")),
+    ("specified_time_mp", dict(scenario="paper_g2", dt=1e-2)),
+    ("fixed_time", dict(scenario="star", dt=1e-2, integrator="rk4", disturbance="bounded_random")),
+]
+
+
+def _env(name, cfg):
+    from baselines.registry import fields_for
+
+    return ptc_env.parallel_env(**cfg, observation_fields=fields_for([name]))
+
+
+@pytest.mark.parametrize("name,cfg", CASES, ids=[c[0] for c in CASES])
+def test_rollouts_equal_serial_rollouts_bit_for_bit(name, cfg):
+    env = _env(name, cfg)
+    policy = make_policy(name, env)
+    seeds = [3, 0, 11, 7]
+    batched = ptc_env.rollouts(env, policy, seeds)
+    for s, traj in zip(seeds, batched, strict=True):
+        assert_same(traj, ptc_env.rollout(env, policy, seed=s))
+
+
+def test_array_path_equals_the_dict_api():
+    """rollout() without a render_mode skips the dicts; with one it steps env.step: the same numbers."""
+    cfg = dict(scenario="paper_g2", dt=2e-2, disturbance="paper")
+    policy = make_policy("tbg_continuous", ptc_env.parallel_env(**cfg))
+    fast = ptc_env.rollout(ptc_env.parallel_env(**cfg), policy, seed=5)
+    env = ptc_env.parallel_env(**cfg, render_mode="rgb_array")
+    slow = ptc_env.rollout(env, policy, seed=5)
+    assert_same(fast, slow)
+    dict_only = ptc_env.rollout(ptc_env.parallel_env(**cfg), lambda obs: policy(obs), seed=5)
+    assert_same(fast, dict_only)
+
+
+def test_rollouts_options_per_seed_and_reduce():
+    env = ptc_env.parallel_env(scenario="ring", dt=1e-2)
+    policy = make_policy("tbg_linear", env)
+    x0 = np.full((10, 2), 0.5)
+    trajs = ptc_env.rollouts(env, policy, [1, 2], options=[None, {"initial_state": x0}])
+    np.testing.assert_array_equal(trajs[1].x[0], x0)
+    assert_same(trajs[0], ptc_env.rollout(env, policy, seed=1))
+    assert_same(trajs[1], ptc_env.rollout(env, policy, seed=2, options={"initial_state": x0}))
+    rows = ptc_env.rollouts(env, policy, [1, 2, 3], reduce=metrics.summarize, max_batch=2)
+    assert rows[0] == metrics.summarize(trajs[0])
+    assert len(rows) == 3
+    with pytest.raises(ValueError, match="options"):
+        ptc_env.rollouts(env, policy, [1, 2], options=[None])
+
+
+class _PositiveFeedback:
+    """v_i = 100 e_i1: unstable unless the error is exactly zero."""
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        return 100.0 * np.asarray(observation)[:, :1], state
+
+
+def test_a_diverging_episode_ends_alone():
+    """One environment of the batch diverges; the other runs to the horizon, unchanged."""
+    env = ptc_env.parallel_env(scenario="ring", n_followers=4, order=2, dt=1e-2, divergence_bound=50.0)
+    opts = [{"initial_state": np.full((4, 2), 0.5)}, {"initial_state": np.tile([-1.0, 0.0], (4, 1))}]  # e = 0
+    trajs = ptc_env.rollouts(env, _PositiveFeedback(), [0, 1], options=opts)
+    serial = [ptc_env.rollout(env, _PositiveFeedback(), seed=s, options=o) for s, o in zip((0, 1), opts)]
+    assert trajs[0].diverged and not trajs[1].diverged
+    assert trajs[0].n_steps < trajs[1].n_steps == env.config.max_steps
+    for a, b in zip(trajs, serial, strict=True):
+        assert_same(a, b)
+    assert np.all(np.isfinite(trajs[0].rewards))
+
+
+# --------------------------------------------------------------------------------------------- copies
+COPIERS = {
+    "deepcopy": copy.deepcopy,
+    "pickle": lambda o: pickle.loads(pickle.dumps(o)),
+    "cloudpickle": lambda o: cloudpickle.loads(cloudpickle.dumps(o)),
+}
+
+
+@pytest.mark.parametrize("how", list(COPIERS))
+@pytest.mark.parametrize(
+    "cfg",
+    [
+        dict(scenario="paper_g2", dt=1e-3),
+        dict(scenario="ring", dt=1e-2, comm_delay=0, disturbance="paper"),
+        dict(scenario="path", dt=1e-2, comm_delay=3, integrator="rk4", disturbance="bounded_random"),
+        dict(scenario="ring", n_followers=300, dt=1e-2, comm_delay=0),  # sparse coupling, sparse LU
+    ],
+    ids=["paper_g2", "ring-delay0", "path-delay3", "ring300-sparse"],
+)
+def test_env_copies_continue_exactly(how, cfg):
+    env = ptc_env.parallel_env(**cfg)
+    env.reset(seed=4)
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        env.step({a: rng.uniform(-1, 1, 1) for a in env.agents})
+    twin = COPIERS[how](env)
+    for _ in range(5):
+        actions = {a: rng.uniform(-1, 1, 1) for a in env.agents}
+        o1, r1, *_ = env.step(actions)
+        o2, r2, *_ = twin.step(actions)
+        for a in o1:
+            np.testing.assert_array_equal(o1[a], o2[a])
+            assert r1[a] == r2[a]
+    np.testing.assert_array_equal(env.state(), twin.state())
+    # and the copy is independent: stepping it leaves the original where it was
+    before = env.state().copy()
+    twin.step({a: np.ones(1) for a in twin.agents})
+    np.testing.assert_array_equal(env.state(), before)
+    # the next seeded episode is the same too
+    assert_same(*(ptc_env.rollout(e, make_policy("tbg_linear", e), seed=9) for e in (env, twin)))
+
+
+@pytest.mark.parametrize("how", list(COPIERS))
+@pytest.mark.parametrize("name", ["tbg_continuous", "specified_time_mp", "tbg_sampled"])
+def test_policy_copies_act_exactly(how, name):
+    from baselines.registry import fields_for
+
+    env = ptc_env.parallel_env(scenario="paper_g2", dt=1e-2, observation_fields=fields_for([name]))
+    policy = make_policy(name, env)
+    ptc_env.rollout(env, policy, seed=0, max_steps=30)  # policy memory mid-episode
+    twin = COPIERS[how](policy)
+    assert_same(ptc_env.rollout(env, policy, seed=2), ptc_env.rollout(env, twin, seed=2))
+
+
+@pytest.mark.parametrize("how", list(COPIERS))
+def test_vec_env_copies_continue_exactly(how):
+    from baselines.rl import PTCVecEnv
+
+    vec = PTCVecEnv(n_envs=3, seed=1, scenario="ring", dt=0.1, action_bound=2.0, normalize_actions=True)
+    vec.reset()
+    rng = np.random.default_rng(1)
+    for _ in range(4):
+        vec.step(rng.uniform(-1, 1, (vec.num_envs, 1)))
+    twin = COPIERS[how](vec)
+    for _ in range(80):  # crosses an episode end (auto-reset)
+        a = rng.uniform(-1, 1, (vec.num_envs, 1))
+        o1, r1, d1, _ = vec.step(a)
+        o2, r2, d2, _ = twin.step(a)
+        np.testing.assert_array_equal(o1, o2)
+        np.testing.assert_array_equal(r1, r2)
+        np.testing.assert_array_equal(d1, d2)
