@@ -102,8 +102,8 @@ class _TVGBase(Policy):
         if self.a.shape != (n,):
             raise ValueError(f"a must have {n} entries (one per chain state); got shape {self.a.shape}")
         # Default cap: s_min_default control periods (10 here, 20 for the buffered distributed variant).
-        # Measured (paper_g1/g2, Euler, no disturbance): ||e(t_f)|| is smallest near 6-20 dt; below ~4 dt
-        # the residual and, with a disturbance or the neighbour buffer, max|v| grow sharply.
+        # A cap of a few control periods is too tight: the sampled loop cannot follow gains that grow within
+        # a few steps, and the residual and max|v| grow sharply (numbers: docs/measurements.md).
         self.s_min = self.s_min_default * dt if s_min is None else float(s_min)
         if not self.s_min > 0:
             raise ValueError(f"s_min must be > 0 (the gains are infinite at t = t_f); got {s_min!r}")

@@ -32,10 +32,9 @@ Sampled implementation choices (ours, exposed):
   the env's default; or the exact zero-order hold), with the discrete Gramian
   W_d = sum_l Phi^l Gamma Gamma^T Phi^{lT} and v_l = c Gamma^T Phi^{T(m-1-l)} W_d^{-1} Phi^m d_i(t_k).
   Default ``"euler"``. Why: the plan's inputs grow like d / h_k^n, and the continuous formula's
-  sampling error, relative to the disagreement, grows like dt / h_k; measured on paper_g2 it *diverges*
-  (|x| > 1e6 before t_f) at dt = 1e-3 and dt = 1e-4 unless sampling is cut early with a coarse
-  ``eps_stop`` (1e-2 at dt = 1e-4 lands within ~1.3e-2 of x*), while ``"euler"`` lands within 6e-4 of x*
-  at dt = 1e-3 (the remainder is Euler's own free-motion error, (I + dt A)^m != e^{A m dt});
+  sampling error, relative to the disagreement, grows like dt / h_k, so on the paper's graphs it diverges
+  unless sampling is cut early with a coarse ``eps_stop``, while ``"euler"`` lands close to x* (the
+  remainder is Euler's own free-motion error, (I + dt A)^m != e^{A m dt}); numbers in docs/measurements.md;
 * once an agent's sampled disagreement ||d_i(t_k)|| < ``eps_stop`` it applies v_i = 0 on that interval.
 """
 

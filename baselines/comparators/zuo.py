@@ -23,11 +23,11 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from fractions import Fraction
-from math import comb
 from typing import Any, ClassVar
 
 import numpy as np
 
+from ..gains import binomial_chain_gains, sig
 from ..policy import Policy
 from ..registry import register
 
@@ -47,11 +47,6 @@ def homogeneous_exponents(order: int, last: float | Fraction) -> np.ndarray:
         nxt, cur = p[-2], p[-1]
         p.append(cur * nxt / (2 * nxt - cur))
     return np.array([float(x) for x in reversed(p[1:])])
-
-
-def sig(x: np.ndarray, p: np.ndarray | float) -> np.ndarray:
-    """sig^p(x) = |x|^p sign(x)."""
-    return np.sign(x) * np.abs(x) ** p
 
 
 @register("fixed_time")
@@ -88,7 +83,7 @@ class FixedTime(Policy):
             raise ValueError(f"lam must be > 0; got {lam!r}")
         self.lam = float(lam)
         self.l = (
-            np.array([comb(n, k) * self.lam ** (n - k) for k in range(n)], dtype=float)
+            binomial_chain_gains(n, self.lam)
             if l is None
             else np.asarray(l, dtype=float)
         )

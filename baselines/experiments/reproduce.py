@@ -69,9 +69,8 @@ class Numerics:
     """Step sizes and sweep points. The paper: forward Euler, dt = 1e-4, one-step buffer (comm_delay = 1).
 
     ``dt_paper`` is used by (a), (b), (f); ``dt_sweep`` by (c), (d); ``dt_ring`` by (e). Integrator
-    and buffer are the paper's everywhere. Default: dt_ring = 1e-3 because the N = 200 ring costs
-    ~23 s per run at 1e-4 on this 2-core machine (measured; 15 ring runs would add ~3 min), see
-    docs/reproduction.md for what the coarser step changes.
+    and buffer are the paper's everywhere. Default: dt_ring = 1e-3 because the large rings dominate the
+    run time at 1e-4 (timings and what the coarser step changes: docs/reproduction.md).
     """
 
     dt_paper: float = 1e-4

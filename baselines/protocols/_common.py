@@ -7,26 +7,20 @@ Every TBG protocol needs, per control step, H(t) and K_t(t) (eq. defH, Theorem 1
 from __future__ import annotations
 
 from collections.abc import Sequence
-from math import comb
 from typing import Any
 
 import numpy as np
 
 from ptc_env.tbg import TBG
 
+from ..gains import binomial_chain_gains
 from ..policy import Policy
 
 __all__ = [
     "binomial_chain_gains",
     "check_chain_gains",
     "TBGProtocol",
-    "sig",
 ]
-
-
-def binomial_chain_gains(m: int, pole: float = 1.0) -> np.ndarray:
-    """Gains ``K`` (length m) with s^m + K[m-1] s^{m-1} + ... + K[0] = (s + pole)^m: all roots at -pole."""
-    return np.array([comb(m, k) * pole ** (m - k) for k in range(m)], dtype=float)
 
 
 def check_chain_gains(name: str, K: Any, length: int, *, what: str) -> np.ndarray:
@@ -49,11 +43,6 @@ def check_chain_gains(name: str, K: Any, length: int, *, what: str) -> np.ndarra
                 f"{binomial_chain_gains(length).tolist()}"
             )
     return arr
-
-
-def sig(x: np.ndarray, p: np.ndarray | float) -> np.ndarray:
-    """sig^p(x) = |x|^p sign(x)."""
-    return np.abs(x) ** p * np.sign(x)
 
 
 class TBGProtocol(Policy):

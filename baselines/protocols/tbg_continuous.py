@@ -20,21 +20,16 @@ u_n is integrated per agent by forward Euler at the control rate (u_n(0) = 0); i
 cleared by :meth:`reset` and automatically for rows observed at t = 0.
 
 keep_linear_feedback: whether mu_i keeps K_fr xi_{2:n} next to this nu_i (the paper does not say).
-Measured with the paper's numerics (Euler, dt = 1e-4, buffer, Table 1 states, paper disturbance
-seed 0; ``measurements.keep_linear_study()``), ||e^f(t_f)|| without / with disturbance:
-paper_g1: False 4.7e-5 / 4.8e-5, True 2.5e-5 / 1.1e-5; paper_g2: False 6.8e-6 / 9.0e-6,
-True 4.9e-6 / 8.2e-6; max|v| identical to 3 digits (4.29 / 5.1 on G1, 4.25 / 4.89 on G2).
-Keeping it is better in all 4 cases, so the default is ``True``. (The sign term makes these
-errors sensitive to rounding: a last-bit change in the TBG evaluation moves them by up to ~30%.)
-At coarser steps the picture is mixed: paper_g2, dt = 1e-3,
-2e-3: True 2.8e-4, 1.1e-3 vs False 6.5e-4, 3.1e-3 (no disturbance); on the undirected ring (n = 2,
-buffer) at dt = 2e-3 True diverges (max|v| 961) where False stays bounded (4.5e-2).
+With the paper's numerics keeping it gives the smaller error at t_f on both paper graphs, with and
+without the disturbance, at the same max|v|, so the default is ``True``; at coarser steps the picture
+is mixed (on the undirected ring with the buffer, keeping it can diverge where dropping it does not).
+The sign term makes these errors sensitive to rounding. Numbers: docs/measurements.md
+(``python -m baselines.harness.measurements keep_linear``).
 
 Step size: the fractional powers alpha < 1 have unbounded slope at 0 and the gains are large (80),
-so with the one-step buffer on graphs with cycles the sampled loop needs a fine step: on paper_g1
-(undirected) ||e^f(t_f)|| is 5.5e-2 with max|v| = 39 at dt = 1e-3 and O(1) at 2e-3; paper_g2 at
-dt = 1e-2 with the buffer ends at 23. With instantaneous communication (comm_delay = 0) it is
-well behaved at these steps on paper_g2 (2.7e-2 at dt = 1e-2) and the ring (1.2e-2 at 5e-3).
+so with the one-step buffer on graphs with cycles the sampled loop needs a fine step (paper_g1 is
+inaccurate at dt = 1e-3 and fails at 2e-3); with instantaneous communication (comm_delay = 0) it is
+well behaved at much coarser steps. Numbers: docs/measurements.md.
 
 Defaults: n = 3, the paper's gains, c = b = (80, 66, 15), alpha = (7/16, 7/13, 7/10),
 beta = (21/18, 21/19, 21/20), K = 10. n = 2 (ours, same construction one order lower):
@@ -144,5 +139,4 @@ class TBGContinuous(TBGProtocol):
         self._u_n = self._u_n + self.dt * self.K * np.sign(s)
         self._xi_prev = xi_n
         self._has_prev = np.ones(M, dtype=bool)
-        self.last_s = s
         return v

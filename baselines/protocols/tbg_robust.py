@@ -11,12 +11,11 @@ enters with a plus sign and s_i = 0 is invariant when k1 >= beta_i|rho_i| - sum_
 s^{n-1} + K_fr[n-2] s^{n-2} + ... + K_fr[0] Hurwitz, checked at construction. For n = 1, s_i = xi_1.
 
 Sampled at dt, the sign term chatters: s stays in a band of width ~ k1 dt, and with the one-step
-buffer the neighbours' chattering inputs re-enter through sum_j a_ij v_j. Measured with the paper's
-numerics (Euler, dt = 1e-4, buffer, Table 1 states; ``measurements.paper_table()``): ||e^f(t_f)||
-3.1e-3 (G2) / 1.9e-3 (G1) without disturbance and 3.3e-3 / 2.6e-3 with the paper's, where the linear
-protocol ends at 5.0 / 5.7; max|v| 17 (G2) and 6.6-12 (G1) against 4.1-4.9 for the linear one.
-The chattering does not stop at t_f (|v| ~ 15 after t_f on G2 at dt = 1e-3). Without the buffer
-(comm_delay = 0) the error at t_f drops to 5.0e-4 at dt = 1e-4: most of it is the buffer.
+buffer the neighbours' chattering inputs re-enter through sum_j a_ij v_j. So the error at t_f is of
+order dt rather than 0, but it barely changes under the disturbance (where the linear protocol's does),
+at a larger max|v| than the linear protocol's; the chattering does not stop at t_f, and most of the
+error is the buffer (it drops several-fold with comm_delay = 0). Numbers: docs/measurements.md
+(``python -m baselines.harness.measurements paper``).
 """
 
 from __future__ import annotations

@@ -28,10 +28,9 @@ remains, and under Euler integration the model (Phi, Gamma) is wrong unless ``di
 (Phi = I + h A, Gamma = h B) is chosen to match it. The plan needs the control period
 (``spec.dt``, public) and the clock; it is distributed like Theorem 1 (row i uses only row i).
 
-Measured on paper_g2, no disturbance (``measurements.sampled_table()``), ||e^f(t_f)|| at
-dt = 1e-2 / 1e-3 / 1e-4: exact + comm_delay 0 (the design case) 3.8e-16 / 5.8e-16 / 5.1e-16,
-max|v| = 4.09; exact + buffer 1.7e-2 / 1.5e-4 / 7.1e-5; Euler + comm_delay 0 2.7e-5 / 3.6e-7 /
-5.8e-10 (6.5e-16 / 4.6e-16 / 9e-24 with ``discretization="euler"``); Euler + buffer 0.15 / 2.0e-3 / 2.7e-5.
+In its design case (exact integrator, ``comm_delay=0``) the error at t_f is at the floating-point
+floor at every dt; the buffer and a mismatched model leave an error that shrinks with dt. The numbers
+per case are in docs/measurements.md (``python -m baselines.harness.measurements sampled``).
 """
 
 from __future__ import annotations

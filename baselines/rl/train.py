@@ -18,8 +18,9 @@ rebuildable env keyword arguments, the observation layout and the package versio
 evaluations.csv / eval.json (periodic and final deterministic evaluations on fixed seeds), logs/ (SB3's
 progress.csv, TensorBoard if requested and installed), checkpoints/ and best_model.zip.
 
-Torch runs on one thread by default: on 2 cores the simulator and the learner each want one, and one
-torch thread measured faster than two for these 64-unit networks.
+Torch runs on one thread by default: the simulator and the learner each want a core, and for these
+small networks a second torch thread does not pay for the core it takes from the simulator (see
+docs/measurements.md; ``torch_threads`` in the hyperparameter file changes it).
 """
 
 from __future__ import annotations
