@@ -1,23 +1,34 @@
-"""The ``ptc-env`` command: simulate one policy, compare all scripted policies, reproduce the paper.
+"""The ``ptc-env`` command: simulate one policy, compare all scripted policies, reproduce the paper, train
+and evaluate learned policies.
 
-Thin: every subcommand parses its options and calls the library.
+Thin: every subcommand and flag is defined here; each command function parses nothing more and calls the
+library. Heavy dependencies (torch / SB3, matplotlib) and the harness are imported inside the command
+functions, so ``ptc-env --help`` starts fast. Nothing in ``baselines`` imports this module.
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
+import shlex
 import sys
 from pathlib import Path
+from typing import Any
 
 import ptc_env
 from ptc_env import metrics
 
+from .registry import list_policies
 
+DISTURBANCES = ["none", "paper", "constant", "sinusoid", "bounded_random"]
+_SCENARIO_OPTIONS = ("dt", "integrator", "t_f", "n_followers", "order", "comm_delay", "substeps")
+
+
+# ------------------------------------------------------------------ shared options
 def scenario_config(args: argparse.Namespace) -> dict:
+    """The env keyword arguments of :func:`add_scenario_args`' options that were given."""
     cfg: dict = {"scenario": args.scenario}
-    for name in ("dt", "integrator", "t_f", "n_followers", "order", "comm_delay", "substeps"):
+    for name in _SCENARIO_OPTIONS:
         value = getattr(args, name, None)
         if value is not None:
             cfg[name] = value
@@ -37,8 +48,22 @@ def add_scenario_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--tol", type=float, default=1e-4, help="consensus tolerance on ||e^f||")
 
 
+def _parse_hp(items: list[str] | None) -> dict[str, Any]:
+    """``--hp key=value`` overrides (values parsed as YAML)."""
+    import yaml
+
+    out: dict[str, Any] = {}
+    for item in items or []:
+        if "=" not in item:
+            raise SystemExit(f"--hp expects key=value, got {item!r}")
+        k, v = item.split("=", 1)
+        out[k.strip()] = yaml.safe_load(v)
+    return out
+
+
+# ------------------------------------------------------------------ commands
 def cmd_simulate(args: argparse.Namespace) -> int:
-    from .compare import run_policy
+    from .harness.compare import run_policy
 
     cfg = scenario_config(args)
     traj = run_policy(args.policy, seed=args.seed, disturbance=args.disturbance, **cfg)
@@ -69,7 +94,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    from .compare import compare
+    from .harness.compare import compare
 
     result = compare(
         args.policies or None,
@@ -87,16 +112,93 @@ def cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
-def main(argv: list[str] | None = None) -> int:
-    from .registry import list_policies
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from .harness.reproduce import reproduce
 
-    parser = argparse.ArgumentParser(prog="ptc-env", description=__doc__)
+    files = reproduce(
+        Path(args.out),
+        quick=args.quick,
+        progress=not args.no_progress,
+        only=args.only,
+        figures_dir=None if args.figures_dir is None else Path(args.figures_dir),
+    )
+    if args.no_progress:  # with progress on, reproduce() has already listed the files
+        print(f"wrote {len(files)} files under {args.out}/ (f_summary.md, numerics.json, README.md, *.csv, *.png)")
+    return 0
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from .rl.train import train
+
+    env = scenario_config(args)
+    scenario = env.pop("scenario")
+    if args.action_bound is not None:
+        env["action_bound"] = args.action_bound
+    if args.disturbance is not None:
+        env["disturbance"] = args.disturbance
+    if args.horizon is not None:
+        env["horizon"] = args.horizon
+    hp = _parse_hp(args.hp)
+    train(
+        args.algo,
+        scenario=scenario,
+        timesteps=None if args.timesteps is None else int(float(args.timesteps)),
+        n_envs=args.n_envs,
+        seed=args.seed,
+        out=args.out,
+        residual=args.residual,
+        hyperparams=hp,
+        resume=args.resume,
+        tensorboard=args.tensorboard,
+        progress=not args.no_progress,
+        command=shlex.join(["ptc-env"] + sys.argv[1:]),
+        **env,
+    )
+    return 0
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from .harness.evaluate import evaluate
+
+    cfg: dict[str, Any] = {}
+    for name in _SCENARIO_OPTIONS + ("action_bound", "horizon"):
+        value = getattr(args, name, None)
+        if value is not None:
+            cfg[name] = value
+    if args.action_bound is not None:
+        cfg["normalize_actions"] = False  # scripted policies act in v; the bound is the actuator limit
+    result = evaluate(
+        args.policy,
+        scenario=args.scenario or ["paper_g2"],
+        episodes=args.episodes,
+        seed=args.seed,
+        disturbances=args.disturbance or ["none"],
+        tol=args.tol,
+        out=Path(args.out),
+        figures=not args.no_figures,
+        **cfg,
+    )
+    print(result.markdown())
+    print(
+        f"\nwrote {len(result.files)} files under {args.out} "
+        "(summary.md, summary.csv, summary.json, episodes.csv, figures/)"
+    )
+    return 0
+
+
+# ------------------------------------------------------------------ parser
+def build_parser() -> argparse.ArgumentParser:
+    """The ``ptc-env`` parser: every subcommand and flag; ``args.func(args)`` runs the command."""
+    from .harness.reproduce import EXPERIMENTS  # light: the experiments' names
+    from .rl.hyperparams import ALGOS  # light: the algorithm names
+
+    parser = argparse.ArgumentParser(prog="ptc-env", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("simulate", help="run one policy on a scenario; print metrics, write trajectory + figure")
     add_scenario_args(p)
     p.add_argument("--policy", default="tbg_linear", choices=list_policies())
-    p.add_argument("--disturbance", default="none", choices=["none", "paper", "constant", "sinusoid", "bounded_random"])
+    p.add_argument("--disturbance", default="none", choices=DISTURBANCES)
     p.add_argument("--out", default="results/simulate")
     p.set_defaults(func=cmd_simulate)
 
@@ -107,16 +209,80 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default="results/compare")
     p.set_defaults(func=cmd_compare)
 
-    # Subcommands that live with their code; those modules import heavy dependencies (torch, SB3)
-    # only inside their command functions, so the CLI stays fast to start.
-    for module in ("baselines.experiments.reproduce", "baselines.rl.train", "baselines.evaluate"):
-        try:
-            importlib.import_module(module).add_subcommand(sub)
-        except ModuleNotFoundError as exc:
-            if exc.name is None or not module.startswith(exc.name):
-                raise
+    p = sub.add_parser(
+        "reproduce",
+        help="reproduce the paper's simulation section (CSV + PNG)",
+        description="The paper's Section 5 (Simulations), reproduced: ``ptc-env reproduce --out DIR [--quick]``.",
+    )
+    p.add_argument("--out", default="results/reproduce", help="output folder (created)")
+    p.add_argument("--quick", action="store_true", help="dt = 1e-3 and three points per sweep (smoke test, ~1 min)")
+    p.add_argument("--only", nargs="+", choices=[e[0] for e in EXPERIMENTS], help="run only these experiments")
+    p.add_argument("--figures-dir", help="also write the key figures here (e.g. docs/figures)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar and no file list")
+    p.set_defaults(func=cmd_reproduce)
 
-    args = parser.parse_args(argv)
+    p = sub.add_parser("train", help="train PPO / SAC / TD3 (shared policy over all followers); writes a run folder")
+    add_scenario_args(p)
+    p.add_argument("--algo", default="ppo", choices=ALGOS)
+    p.add_argument("--timesteps", help="total slot-steps (default from the hyperparameter file); accepts 6e6")
+    p.add_argument("--n-envs", type=int, help="B simultaneous environments (num_envs = B * N slots)")
+    p.add_argument("--out", help="run folder (default runs/<algo>_<scenario>)")
+    p.add_argument("--residual", help="learn a correction to this scripted policy (e.g. tbg_robust, tbg_linear)")
+    p.add_argument(
+        "--action-bound", type=float, help="actuator bound |v| <= b of the training env (default from the file: 10)"
+    )
+    p.add_argument("--disturbance", choices=DISTURBANCES)
+    p.add_argument("--horizon", type=float, help="episode length [s] (default 1.2 t_f)")
+    p.add_argument(
+        "--hp",
+        action="append",
+        metavar="KEY=VALUE",
+        help="hyperparameter override, e.g. --hp n_steps=64 --hp eval.every=1e5 (repeatable)",
+    )
+    p.add_argument("--tensorboard", action="store_true", help="TensorBoard logs under OUT/logs (needs tensorboard)")
+    p.add_argument("--resume", help="continue from a checkpoint .zip (its vecnormalize .pkl and the run's config.yaml)")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=cmd_train)
+
+    p = sub.add_parser("evaluate", help="scripted / zero / random / learned policies on the same seeded episodes")
+    p.add_argument(
+        "--policy",
+        action="append",
+        required=True,
+        help="a registered policy, 'zero', 'random', or a run folder / model.zip (repeatable)",
+    )
+    p.add_argument(
+        "--scenario",
+        action="append",
+        help="scenario spec, e.g. paper_g2 or ring:n_followers=200,order=3 (repeatable; default paper_g2)",
+    )
+    p.add_argument(
+        "--disturbance",
+        action="append",
+        help="none | paper | constant | sinusoid | bounded_random (repeatable; default none)",
+    )
+    p.add_argument("--episodes", type=int, default=20)
+    p.add_argument("--seed", type=int, default=0, help="episode k uses seed + k")
+    p.add_argument("--tol", type=float, default=1e-2, help="settling / success tolerance on ||e^f||")
+    p.add_argument(
+        "--dt", type=float, help="control period [s] (paper presets: 1e-4; learned runs: see their config.yaml)"
+    )
+    p.add_argument("--integrator", choices=["euler", "rk4", "exact"])
+    p.add_argument("--t-f", dest="t_f", type=float)
+    p.add_argument("--horizon", type=float)
+    p.add_argument("--n-followers", type=int)
+    p.add_argument("--order", type=int)
+    p.add_argument("--comm-delay", type=int)
+    p.add_argument("--substeps", type=int)
+    p.add_argument("--action-bound", type=float, help="actuator bound |v| <= b for every policy")
+    p.add_argument("--no-figures", action="store_true")
+    p.add_argument("--out", default="results/evaluate")
+    p.set_defaults(func=cmd_evaluate)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
     return args.func(args)
 
 

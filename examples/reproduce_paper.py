@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from baselines.experiments.reproduce import reproduce
+from baselines.harness.reproduce import reproduce
 
 
 def main() -> None:

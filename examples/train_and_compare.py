@@ -20,7 +20,7 @@ import argparse
 import time
 from pathlib import Path
 
-from baselines.evaluate import evaluate
+from baselines.harness.evaluate import evaluate
 from baselines.rl.train import train
 
 TRAIN_ENV = dict(

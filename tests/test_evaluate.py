@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import ptc_env
-from baselines.evaluate import RandomPolicy, ZeroPolicy, evaluate, parse_scenario
+from baselines.harness.evaluate import RandomPolicy, ZeroPolicy, evaluate, parse_scenario
 
 # Coarse and short: 12 control steps per episode.
 FAST = dict(dt=0.1, t_f=1.0, horizon=1.2, integrator="exact", action_bound=10.0)

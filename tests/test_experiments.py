@@ -1,4 +1,4 @@
-"""Tests of baselines.experiments (the reproduction of the paper's Section 5) with coarse numerics.
+"""Tests of baselines.harness.reproduce (the reproduction of the paper's Section 5) with coarse numerics.
 
 One reduced reproduction (dt = 1e-3, two points per sweep, every experiment (a)-(f)) runs once per
 module; the tests check the files, the CSV columns, and numbers against the paper's claims that hold
@@ -8,7 +8,6 @@ and against an independent recomputation of the sliding surface.
 
 from __future__ import annotations
 
-import argparse
 import csv
 import math
 from pathlib import Path
@@ -18,7 +17,7 @@ import pytest
 
 pytest.importorskip("matplotlib")
 
-from baselines.experiments import reproduce as R  # noqa: E402
+from baselines.harness import reproduce as R  # noqa: E402
 
 NUM = R.Numerics(
     dt_paper=1e-3, dt_sweep=1e-3, dt_ring=1e-3, x0_norms=(1.0, 10.0), t_fs=(4.0, 6.0), ring_sizes=(10, 50), quick=True
@@ -146,8 +145,8 @@ def test_tbg_inputs_start_at_zero_and_error_is_order_dt(out: tuple[Path, list[Pa
 def test_robust_surface_matches_independent_formula() -> None:
     """s = K_fr xi_{1:2} + xi_3 with xi = e - H(t) e(0) recomputed through TBG.reference, K_fr = [1, 2]."""
     import ptc_env
-    from baselines.compare import run_policy
-    from baselines.experiments.figures import sliding_surfaces
+    from baselines.harness.compare import run_policy
+    from baselines.harness.figures import sliding_surfaces
     from baselines.registry import make_policy
     from ptc_env.tbg import TBG
 
@@ -159,13 +158,10 @@ def test_robust_surface_matches_independent_formula() -> None:
 
 
 def test_cli_subcommand_registered() -> None:
-    parser = argparse.ArgumentParser()
-    sub = parser.add_subparsers(dest="command", required=True)
-    R.add_subcommand(sub)
-    args = parser.parse_args(["reproduce", "--out", "x", "--quick", "--only", "b", "f"])
-    assert args.func is R._cmd and args.quick and args.only == ["b", "f"] and args.out == "x"
     from baselines import cli
 
+    args = cli.build_parser().parse_args(["reproduce", "--out", "x", "--quick", "--only", "b", "f"])
+    assert args.func is cli.cmd_reproduce and args.quick and args.only == ["b", "f"] and args.out == "x"
     with pytest.raises(SystemExit) as exc:
         cli.main(["reproduce", "--help"])
     assert exc.value.code == 0

@@ -20,8 +20,10 @@ yaml = pytest.importorskip("yaml")
 import ptc_env  # noqa: E402
 from baselines import make_policy  # noqa: E402
 from baselines.rl import PTCVecEnv, ResidualVecEnv  # noqa: E402
-from baselines.rl.learned import LearnedPolicy, find_run_files, load_run_config  # noqa: E402
-from baselines.rl.train import ALGOS, algo_class, env_config_from_kwargs, evaluate_model, load_hyperparams, train  # noqa: E402
+from baselines.rl.hyperparams import ALGOS, algo_class, load_hyperparams  # noqa: E402
+from baselines.rl.learned import LearnedPolicy  # noqa: E402
+from baselines.rl.runs import env_config_from_kwargs, find_run_files, load_run_config  # noqa: E402
+from baselines.rl.train import evaluate_model, train  # noqa: E402
 
 TINY = dict(n_followers=3, order=1, dt=0.1, t_f=1.0, horizon=1.2, integrator="exact", initial_range=(-2.0, 2.0))
 HP = {
@@ -264,7 +266,7 @@ def test_find_run_files_pairs_checkpoints_with_their_normalization(tmp_path):
 
 def test_the_cli_does_not_import_torch():
     code = (
-        "import sys, baselines.cli as c, baselines.rl.train, baselines.evaluate, baselines.rl.learned; "
+        "import sys, baselines.cli as c, baselines.rl.train, baselines.harness.evaluate, baselines.rl.learned; "
         "print('torch' in sys.modules, 'stable_baselines3' in sys.modules)"
     )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

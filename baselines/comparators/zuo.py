@@ -82,11 +82,7 @@ class FixedTime(Policy):
         if not lam > 0:
             raise ValueError(f"lam must be > 0; got {lam!r}")
         self.lam = float(lam)
-        self.l = (
-            binomial_chain_gains(n, self.lam)
-            if l is None
-            else np.asarray(l, dtype=float)
-        )
+        self.l = binomial_chain_gains(n, self.lam) if l is None else np.asarray(l, dtype=float)
         self.alpha = homogeneous_exponents(n, Fraction(7, 10)) if alpha is None else np.asarray(alpha, float)
         self.beta = homogeneous_exponents(n, Fraction(21, 20)) if beta is None else np.asarray(beta, float)
         for name, arr in (("l", self.l), ("alpha", self.alpha), ("beta", self.beta)):

@@ -2,9 +2,14 @@
 
 ``PTCVecEnv(config, n_envs=B)`` exposes the N followers of B batched environments as B N slots of one
 shared (parameter-sharing) policy, without SuperSuit. ``baselines.rl.train.train(algo, ...)`` trains
-PPO / SAC / TD3 on it
-(:mod:`baselines.rl.train`), ``LearnedPolicy(env, run_folder)`` runs a trained model through the
-scripted policies' interface (:mod:`baselines.rl.learned`).
+PPO / SAC / TD3 on it (:mod:`baselines.rl.train`), ``LearnedPolicy(env, run_folder)`` runs a trained
+model through the scripted policies' interface (:mod:`baselines.rl.learned`).
+
+Modules: :mod:`.vec_env` (the VecEnv), :mod:`.learned` (learned and residual policies), :mod:`.runs`
+(run folders, config.yaml, the env configuration's YAML round trip), :mod:`.hyperparams` (the
+hyperparameter files), :mod:`.evaluation` (deterministic evaluation of a model), :mod:`.callbacks`
+(the SB3 callbacks; imports SB3), :mod:`.train` (``train()``). Nothing here imports the harness or
+the CLI.
 
 The exports are resolved lazily (PEP 562): importing this package does not import torch or
 stable-baselines3, so ``ptc-env`` starts fast; the first access to ``PTCVecEnv`` does.

@@ -30,44 +30,10 @@ import numpy as np
 
 from ..policy import Policy, PolicySpec
 from ..registry import make_policy
+from .hyperparams import algo_class
+from .runs import find_run_files, load_run_config
 
-__all__ = ["LearnedPolicy", "ResidualAction", "ResidualVecEnv", "load_run_config", "find_run_files"]  # noqa: F822
-
-
-def find_run_files(path: str | Path) -> tuple[Path, Path, Path]:
-    """(model.zip, vecnormalize.pkl, config.yaml) of a run folder, a model path or a checkpoint path.
-
-    A checkpoint ``runs/X/checkpoints/rl_model_1000_steps.zip`` pairs with
-    ``rl_model_vecnormalize_1000_steps.pkl`` next to it and with ``runs/X/config.yaml``."""
-    p = Path(path)
-    if p.is_dir():
-        model, vecnorm, run = p / "model.zip", p / "vecnormalize.pkl", p
-    else:
-        model = p if p.suffix == ".zip" else p.with_suffix(".zip")
-        stem = model.stem
-        if stem.endswith("_steps") and "_model_" in stem:  # SB3 CheckpointCallback naming
-            prefix, rest = stem.split("_model_", 1)
-            vecnorm = model.with_name(f"{prefix}_model_vecnormalize_{rest}.pkl")
-        elif stem.startswith("best_model"):
-            vecnorm = model.with_name("best_vecnormalize.pkl")
-        else:
-            vecnorm = model.with_name("vecnormalize.pkl")
-        run = model.parent.parent if model.parent.name == "checkpoints" else model.parent
-    config = run / "config.yaml"
-    for f in (model, vecnorm, config):
-        if not f.exists():
-            raise FileNotFoundError(f"learned policy {str(path)!r}: missing {f}")
-    return model, vecnorm, config
-
-
-def load_run_config(path: str | Path) -> dict[str, Any]:
-    """The resolved config.yaml of a run (folder, model or checkpoint path)."""
-    import yaml
-
-    p = Path(path)
-    cfg = p if p.suffix in (".yaml", ".yml") else find_run_files(p)[2]
-    with open(cfg) as fh:
-        return yaml.safe_load(fh)
+__all__ = ["LearnedPolicy", "ResidualAction", "ResidualVecEnv"]  # noqa: F822
 
 
 class ResidualAction:
@@ -218,11 +184,9 @@ class LearnedPolicy(Policy):
             self.residual = ResidualAction(
                 res["base"], self.spec, float(res["scale"]), self.train_bound, res.get("gains") or None
             )
-        if self.run_config["env"]["resolved"]["dt"] != self.spec.dt:
-            # Not an error (a learned policy is a map of observations), but it was tuned to one control period.
-            self.dt_mismatch = True
-        else:
-            self.dt_mismatch = False
+        # Not checked against this env's dt: a learned policy is a map of observations, but it was tuned to
+        # one control period; the evaluation harness reports train_dt next to the evaluation dt.
+        self.train_dt = float(resolved["dt"])
 
     def reset(self, rows: np.ndarray | None = None) -> None:
         if self.residual is not None:
@@ -242,6 +206,4 @@ class LearnedPolicy(Policy):
 
 
 def _load_model(algo: str, path: Path) -> Any:
-    from .train import algo_class
-
     return algo_class(algo).load(str(path), device="cpu")

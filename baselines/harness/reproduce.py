@@ -14,14 +14,14 @@ also written to ``numerics.json`` and ``README.md`` in the output folder and as 
 * (f) ``f_summary.*``: every scripted policy on G1 and G2, the paper's protocols with and without
   the disturbance, the comparators without.
 
-Every episode goes through :func:`baselines.compare.run_policy` (via :class:`.runs.Runner`, which
-simulates each distinct run once). Module-level imports are light: the CLI imports this module to
-register the subcommand; numpy, matplotlib and the policies are loaded when :func:`reproduce` runs.
+Every episode goes through :func:`baselines.harness.compare.run_policy` (via :class:`.runs.Runner`,
+which simulates each distinct run once). Module-level imports are light (the CLI reads
+:data:`EXPERIMENTS` for its choices); numpy, matplotlib and the policies are loaded when
+:func:`reproduce` runs.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import platform
@@ -31,7 +31,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-__all__ = ["Numerics", "X_STAR", "KEY_FIGURES", "reproduce", "add_subcommand"]
+__all__ = ["Numerics", "X_STAR", "KEY_FIGURES", "EXPERIMENTS", "reproduce"]
 
 #: The specified-time comparator's agreement point on G2 reported by the paper (Fig. fig_Specified_DiGraph).
 X_STAR: tuple[float, float, float] = (3.01, 1.32, 0.23)
@@ -144,7 +144,7 @@ class _Out:
         self.out, self.figures_dir, self.files = out, figures_dir, []
 
     def csv(self, name: str, rows: list[dict[str, Any]]) -> Path:
-        from .runs import write_csv
+        from .io import write_csv
 
         self.files.append(write_csv(self.out / name, rows))
         return self.files[-1]
@@ -525,30 +525,3 @@ def _readme(num: Numerics, info: dict[str, Any]) -> str:
         f"| (f) summary | f_summary.* | {num.dt_paper:g} |\n\n"
         "See docs/reproduction.md for the comparison with the paper.\n"
     )
-
-
-def _cmd(args: argparse.Namespace) -> int:
-    files = reproduce(
-        Path(args.out),
-        quick=args.quick,
-        progress=not args.no_progress,
-        only=args.only,
-        figures_dir=None if args.figures_dir is None else Path(args.figures_dir),
-    )
-    if args.no_progress:  # with progress on, reproduce() has already listed the files
-        print(f"wrote {len(files)} files under {args.out}/ (f_summary.md, numerics.json, README.md, *.csv, *.png)")
-    return 0
-
-
-def add_subcommand(subparsers: Any) -> argparse.ArgumentParser:
-    """Register ``ptc-env reproduce --out DIR [--quick] [--only a b ...] [--figures-dir DIR] [--no-progress]``."""
-    p = subparsers.add_parser(
-        "reproduce", help="reproduce the paper's simulation section (CSV + PNG)", description=__doc__.split("\n\n")[0]
-    )
-    p.add_argument("--out", default="results/reproduce", help="output folder (created)")
-    p.add_argument("--quick", action="store_true", help="dt = 1e-3 and three points per sweep (smoke test, ~1 min)")
-    p.add_argument("--only", nargs="+", choices=[e[0] for e in EXPERIMENTS], help="run only these experiments")
-    p.add_argument("--figures-dir", help="also write the key figures here (e.g. docs/figures)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar and no file list")
-    p.set_defaults(func=_cmd)
-    return p

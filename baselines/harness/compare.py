@@ -1,4 +1,11 @@
-"""Run scripted policies on one scenario and collect the benchmark's metrics: the main job."""
+"""Run scripted policies on one scenario and collect the benchmark's metrics: the main job.
+
+:func:`run_policy` is the project's one runner (one seeded episode of a registered policy); every
+harness module goes through it. :func:`objective_error` is the one place that decides what a policy is
+judged on: the paper's ||e^f(t)|| for leader-following protocols, the followers' disagreement
+d_i = sum_j a_ij (x_j - x_i) for a leaderless one (``Policy.leaderless``: it agrees on some x*, not on
+the leader), both read with the benchmark's own :func:`ptc_env.metrics.summarize`.
+"""
 
 from __future__ import annotations
 
@@ -8,15 +15,17 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from tqdm.auto import tqdm
 
 import ptc_env
 from ptc_env import metrics
 from ptc_env.trajectory import Trajectory
 
-from .registry import POLICIES, fields_for, make_policy
+from ..registry import POLICIES, fields_for, make_policy
+from .io import write_csv
 
-__all__ = ["run_policy", "compare", "CompareResult"]
+__all__ = ["run_policy", "compare", "CompareResult", "objective", "objective_error"]
 
 
 def run_policy(name: str, *, seed: int = 0, gains: dict[str, Any] | None = None, **config: Any) -> Trajectory:
@@ -27,14 +36,25 @@ def run_policy(name: str, *, seed: int = 0, gains: dict[str, Any] | None = None,
     return ptc_env.rollout(env, policy, seed=seed)
 
 
+def objective(policy: str) -> str:
+    """``"agreement"`` for a leaderless policy, ``"leader"`` otherwise (module docstring)."""
+    return "agreement" if POLICIES[policy].leaderless else "leader"
+
+
+def objective_error(traj: Trajectory, policy: str, adjacency: np.ndarray) -> Trajectory:
+    """The trajectory with ``e`` replaced by the error ``policy`` is designed to null (module docstring)."""
+    if objective(policy) == "agreement":
+        return metrics.as_agreement(traj, adjacency)
+    return traj
+
+
 def _summary(name: str, traj: Trajectory, tol: float, scenario: str, config: dict[str, Any]) -> dict[str, float]:
-    """The benchmark's metrics; a leaderless policy's error, settling and verdict are on its own objective
-    (the followers' disagreement), since it is not designed to reach the leader."""
-    row = {"objective": "agreement" if POLICIES[name].leaderless else "leader"}
+    """The benchmark's metrics; error, settling and verdict are on the policy's own objective."""
+    row = {"objective": objective(name)}
     summary = metrics.summarize(traj, tol=tol)
-    if POLICIES[name].leaderless:
+    if objective(name) == "agreement":
         adjacency = ptc_env.make_config(scenario, **config).graph.adjacency
-        own = metrics.summarize(metrics.as_agreement(traj, adjacency), tol=tol)
+        own = metrics.summarize(objective_error(traj, name, adjacency), tol=tol)
         summary.update({k: own[k] for k in ("e_tf", "settling_time", "consensus_at_tf")})
     row.update(summary)
     return row
@@ -76,15 +96,11 @@ def compare(
         files[-1].write_text(metrics.format_table(rows, index_name="policy [disturbance]") + "\n")
         files.append(out / "summary.json")
         files[-1].write_text(json.dumps({"scenario": scenario, "seed": seed, "tol": tol, "rows": rows}, indent=2))
-        files.append(out / "summary.csv")
-        keys = list(next(iter(rows.values())))
-        lines = ["policy,disturbance," + ",".join(keys)]
+        table = []
         for k, r in rows.items():
             p, d = k.rsplit(" [", 1)
-            lines.append(
-                f"{p},{d.rstrip(']')}," + ",".join(r[c] if isinstance(r[c], str) else repr(float(r[c])) for c in keys)
-            )
-        files[-1].write_text("\n".join(lines) + "\n")
+            table.append({"policy": p, "disturbance": d.rstrip("]"), **r})
+        files.append(write_csv(out / "summary.csv", table))
         try:
             from ptc_env.render import plot_trajectory, save_figure
         except ImportError:  # matplotlib is the plots extra

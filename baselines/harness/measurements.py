@@ -1,6 +1,6 @@
-"""The numbers quoted in the protocols' docstrings and the project's report, reproducible.
+"""The numbers behind the protocols' design choices (docs/measurements.md) and the project's report.
 
-``python -m baselines.protocols.measurements [paper|dt|sampled|keep_linear|all]`` prints Markdown
+``python -m baselines.harness.measurements [paper|dt|sampled|keep_linear|all]`` prints Markdown
 tables. Every run builds the policy from the env's public :class:`~baselines.policy.PolicySpec`
 and uses :func:`ptc_env.rollout`; ``e_tf`` is ||e^f(t_f)|| (:func:`ptc_env.metrics.summarize`).
 The paper's numerics are Euler, dt = 1e-4, one-step buffer (comm_delay = 1), Table 1 states.
@@ -13,6 +13,8 @@ from typing import Any
 
 from ptc_env import metrics
 
+from .compare import run_policy
+
 __all__ = ["run", "paper_table", "dt_table", "sampled_table", "keep_linear_study", "main"]
 
 TBG_PROTOCOLS = ("tbg_linear", "tbg_robust", "tbg_continuous")
@@ -22,8 +24,6 @@ def run(
     name: str, scenario: str = "paper_g2", seed: int = 0, gains: dict[str, Any] | None = None, **config: Any
 ) -> dict[str, float]:
     """``metrics.summarize`` of one episode of policy ``name`` on ``scenario`` with ``config`` overrides."""
-    from ..compare import run_policy  # the one runner; imported here because compare imports the registry
-
     return metrics.summarize(run_policy(name, seed=seed, gains=gains, scenario=scenario, **config))
 
 

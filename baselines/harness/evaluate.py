@@ -11,7 +11,8 @@ differ per policy - opt-in fields a comparator needs, or a learned policy's trai
 do not touch the episode's random stream; the result records every policy's initial states so that this
 is checked, not assumed). Policy specs: a registered scripted name, ``zero`` (v = 0), ``random`` (v
 uniform in the action box, seeded with the episode's seed; [-10, 10] when the box is unbounded), or a
-run folder / model.zip written by ``ptc-env train`` (:class:`~baselines.rl.learned.LearnedPolicy`).
+run folder / model.zip written by ``ptc-env train`` (:class:`~baselines.rl.learned.LearnedPolicy`; its
+row also gets a ``trained_dt`` column, and a warning says so when the evaluation's dt differs).
 
 A scenario spec is a scenario name with optional overrides: ``ring:n_followers=200,order=3,t_f=3`` (values
 parsed as YAML). Learned policies see only local observation rows, so one trained on 8 followers runs
@@ -27,9 +28,9 @@ max_i |v_i(t)| over time, one line per policy).
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -41,8 +42,10 @@ import ptc_env
 from ptc_env import metrics
 from ptc_env.trajectory import Trajectory
 
-from .policy import Policy
-from .registry import POLICIES, fields_for, make_policy
+from .._jsonable import json_default
+from ..policy import Policy
+from ..registry import POLICIES, fields_for, make_policy
+from .io import csv_text
 
 __all__ = [
     "ZeroPolicy",
@@ -51,8 +54,8 @@ __all__ = [
     "evaluate",
     "make_eval_policy",
     "parse_scenario",
-    "combine_results",
-    "add_subcommand",
+    "policy_fields",
+    "plot_overlays",
 ]
 
 _MEAN_STD = ("e_tf", "max_abs_v", "int_v2", "total_variation", "return")
@@ -102,7 +105,7 @@ def policy_fields(spec: str) -> tuple[str, ...]:
             f"policy {spec!r} is neither a registered policy {sorted(POLICIES)}, 'zero', 'random', "
             f"nor an existing run folder / model path"
         )
-    from .rl.learned import load_run_config
+    from ..rl.runs import load_run_config
 
     return tuple(load_run_config(spec)["observation"]["fields"])
 
@@ -120,7 +123,7 @@ def make_eval_policy(spec: str, env: Any) -> Policy:
             f"policy {spec!r} is neither a registered policy {sorted(POLICIES)}, 'zero', 'random', "
             f"nor an existing run folder / model path"
         )
-    from .rl.learned import LearnedPolicy
+    from ..rl.learned import LearnedPolicy
 
     return LearnedPolicy(env, spec)
 
@@ -214,8 +217,7 @@ class EvalResult:
         return "\n".join(lines)
 
     def csv(self) -> str:
-        keys = list(self.rows[0])
-        return "\n".join([",".join(keys)] + [",".join(_csv_cell(r[k]) for k in keys) for r in self.rows]) + "\n"
+        return csv_text(self.rows)
 
     def write(self, out: str | Path, figures: bool = True) -> list[Path]:
         out = Path(out)
@@ -226,28 +228,25 @@ class EvalResult:
             f"than half settle); success = below tol from t_f on.\n\n" + self.markdown() + "\n"
         )
         files[1].write_text(self.csv())
-        files[2].write_text(json.dumps({"tol": self.tol, "rows": self.rows}, indent=2, default=_json_default))
-        keys = list(self.episodes[0])
-        files[3].write_text(
-            "\n".join([",".join(keys)] + [",".join(_csv_cell(e[k]) for k in keys) for e in self.episodes]) + "\n"
-        )
+        files[2].write_text(json.dumps({"tol": self.tol, "rows": self.rows}, indent=2, default=json_default))
+        files[3].write_text(csv_text(self.episodes))
         if figures:
             files += plot_overlays(self, out / "figures")
         self.files = files
         return files
 
 
-def _csv_cell(v: Any) -> str:
-    if isinstance(v, float):
-        return repr(v)
-    s = str(v)
-    return f'"{s}"' if "," in s else s
-
-
-def _json_default(v: Any) -> Any:
-    if isinstance(v, (np.floating, np.integer)):
-        return v.item()
-    return str(v)
+def _trained_dt(policy: Policy, env: Any, label: str) -> dict[str, float]:
+    """``{"trained_dt": dt}`` for a learned policy (warning when the evaluation runs at another dt), else {}."""
+    train_dt = getattr(policy, "train_dt", None)
+    if train_dt is None:
+        return {}
+    if train_dt != env.config.dt:
+        warnings.warn(
+            f"policy {label!r} was trained at dt = {train_dt:g} and is evaluated at dt = {env.config.dt:g}",
+            stacklevel=3,
+        )
+    return {"trained_dt": train_dt}
 
 
 def _aggregate(eps: list[dict[str, float]]) -> dict[str, float]:
@@ -311,6 +310,7 @@ def evaluate(
             for pspec, plabel in zip(policies, labels, strict=True):
                 env = ptc_env.parallel_env(**{**base, "observation_fields": policy_fields(str(pspec))})
                 policy = make_eval_policy(str(pspec), env)
+                trained = _trained_dt(policy, env, plabel)
                 eps, x0s = [], []
                 for k in range(episodes):
                     if hasattr(policy, "seed"):
@@ -342,23 +342,13 @@ def evaluate(
                         "episodes": episodes,
                         "seed": seed,
                         **_aggregate(eps),
+                        **trained,
                     }
                 )
     bar.close()
     if out is not None:
         result.write(out, figures=figures)
     return result
-
-
-def combine_results(*results: EvalResult) -> EvalResult:
-    """One table from several ``evaluate`` calls (e.g. one per training scenario)."""
-    out = EvalResult(tol=results[0].tol)
-    for r in results:
-        out.rows += r.rows
-        out.episodes += r.episodes
-        out.trajectories.update(r.trajectories)
-        out.initial_states.update(r.initial_states)
-    return out
 
 
 def plot_overlays(result: EvalResult, folder: Path) -> list[Path]:
@@ -401,81 +391,3 @@ def plot_overlays(result: EvalResult, folder: Path) -> list[Path]:
         plt.close(fig)
         files.append(path)
     return files
-
-
-# ------------------------------------------------------------------ CLI
-def cmd_evaluate(args: argparse.Namespace) -> int:
-    cfg: dict[str, Any] = {}
-    for name in (
-        "dt",
-        "integrator",
-        "t_f",
-        "n_followers",
-        "order",
-        "comm_delay",
-        "substeps",
-        "action_bound",
-        "horizon",
-    ):
-        value = getattr(args, name, None)
-        if value is not None:
-            cfg[name] = value
-    if args.action_bound is not None:
-        cfg["normalize_actions"] = False  # scripted policies act in v; the bound is the actuator limit
-    result = evaluate(
-        args.policy,
-        scenario=args.scenario or ["paper_g2"],
-        episodes=args.episodes,
-        seed=args.seed,
-        disturbances=args.disturbance or ["none"],
-        tol=args.tol,
-        out=Path(args.out),
-        figures=not args.no_figures,
-        **cfg,
-    )
-    print(result.markdown())
-    print(
-        f"\nwrote {len(result.files)} files under {args.out} "
-        "(summary.md, summary.csv, summary.json, episodes.csv, figures/)"
-    )
-    return 0
-
-
-def add_subcommand(subparsers: Any) -> None:
-    """``ptc-env evaluate``: see the module docstring."""
-    p = subparsers.add_parser(
-        "evaluate", help="scripted / zero / random / learned policies on the same seeded episodes"
-    )
-    p.add_argument(
-        "--policy",
-        action="append",
-        required=True,
-        help="a registered policy, 'zero', 'random', or a run folder / model.zip (repeatable)",
-    )
-    p.add_argument(
-        "--scenario",
-        action="append",
-        help="scenario spec, e.g. paper_g2 or ring:n_followers=200,order=3 (repeatable; default paper_g2)",
-    )
-    p.add_argument(
-        "--disturbance",
-        action="append",
-        help="none | paper | constant | sinusoid | bounded_random (repeatable; default none)",
-    )
-    p.add_argument("--episodes", type=int, default=20)
-    p.add_argument("--seed", type=int, default=0, help="episode k uses seed + k")
-    p.add_argument("--tol", type=float, default=1e-2, help="settling / success tolerance on ||e^f||")
-    p.add_argument(
-        "--dt", type=float, help="control period [s] (paper presets: 1e-4; learned runs: see their config.yaml)"
-    )
-    p.add_argument("--integrator", choices=["euler", "rk4", "exact"])
-    p.add_argument("--t-f", dest="t_f", type=float)
-    p.add_argument("--horizon", type=float)
-    p.add_argument("--n-followers", type=int)
-    p.add_argument("--order", type=int)
-    p.add_argument("--comm-delay", type=int)
-    p.add_argument("--substeps", type=int)
-    p.add_argument("--action-bound", type=float, help="actuator bound |v| <= b for every policy")
-    p.add_argument("--no-figures", action="store_true")
-    p.add_argument("--out", default="results/evaluate")
-    p.set_defaults(func=cmd_evaluate)

@@ -4,22 +4,20 @@ Why a cache: the summary table (f) contains the runs of the trajectory experimen
 identified by its policy, scenario, overrides, gains and seed, so it is simulated once. Trajectories
 (25 MB each at dt = 1e-4) are kept only when an experiment asks for them (figures), metrics always.
 
-Objective of a run. The leader-following protocols are judged on the paper's ||e^f(t)|| (eq.
-follower_error). The specified-time comparator (Zhao et al. family) is leaderless: it agrees on
-x* = e^{A t_f} (weighted average of x(0)), not on the leader, so it is judged on the leaderless
-disagreement d_i = sum_j a_ij (x_j - x_i) instead (``objective = "agreement"``). Both are evaluated with
-the benchmark's own definitions (:func:`ptc_env.metrics.summarize` on the trajectory with ``e``
-replaced by ``d``), so settling time and "consensus at t_f" mean the same thing for every protocol.
+Objective of a run: :func:`baselines.harness.compare.objective_error`. The leader-following protocols
+are judged on the paper's ||e^f(t)|| (eq. follower_error). The specified-time comparator (Zhao et al.
+family) is leaderless: it agrees on x* = e^{A t_f} (weighted average of x(0)), not on the leader, so it
+is judged on the leaderless disagreement d_i = sum_j a_ij (x_j - x_i) instead (``objective =
+"agreement"``). Both are evaluated with the benchmark's own definitions (:func:`ptc_env.metrics.summarize`
+on the trajectory with ``e`` replaced by ``d``), so settling time and "consensus at t_f" mean the same
+thing for every protocol.
 """
 
 from __future__ import annotations
 
-import csv
 import json
 import time
-from collections.abc import Iterable
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -29,20 +27,10 @@ from ptc_env import metrics
 from ptc_env.scenarios import make_config
 from ptc_env.trajectory import Trajectory
 
-from ..registry import POLICIES
+from .._jsonable import json_default
+from .compare import objective, objective_error, run_policy
 
-__all__ = ["LEADERLESS", "Run", "Runner", "objective_error", "run_metrics", "write_csv"]
-
-#: Policies whose goal is leaderless agreement (judged on the disagreement, module docstring).
-LEADERLESS: frozenset[str] = frozenset(name for name, cls in POLICIES.items() if getattr(cls, "leaderless", False))
-
-
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, np.ndarray):
-        return np.round(value, 12).tolist()
-    if isinstance(value, (np.floating, np.integer)):
-        return value.item()
-    return repr(value)
+__all__ = ["Run", "Runner", "run_metrics"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -65,18 +53,11 @@ class Run:
         return json.dumps(
             [self.policy, self.scenario, self.overrides, self.gains, self.seed, self.tol],
             sort_keys=True,
-            default=_jsonable,
+            default=json_default,
         )
 
     def config(self) -> dict[str, Any]:
         return {"scenario": self.scenario, **self.overrides}
-
-
-def objective_error(traj: Trajectory, policy: str, adjacency: np.ndarray) -> Trajectory:
-    """The trajectory with ``e`` replaced by the error the policy is designed to null (module docstring)."""
-    if policy in LEADERLESS:
-        return metrics.as_agreement(traj, adjacency)
-    return traj
 
 
 def run_metrics(traj: Trajectory, run: Run, adjacency: np.ndarray) -> dict[str, Any]:
@@ -106,9 +87,9 @@ def run_metrics(traj: Trajectory, run: Run, adjacency: np.ndarray) -> dict[str, 
         "integrator": cfg.integrator,
         "comm_delay": cfg.comm_delay,
         "seed": run.seed,
-        "gains": json.dumps(run.gains, sort_keys=True, default=_jsonable) if run.gains else "default",
+        "gains": json.dumps(run.gains, sort_keys=True, default=json_default) if run.gains else "default",
         **run.tags,
-        "objective": "agreement" if run.policy in LEADERLESS else "leader",
+        "objective": objective(run.policy),
         "e_tf": base["e_tf"],
         "objective_err_tf": own["e_tf"],
         "disagreement_tf": d_tf,
@@ -129,7 +110,7 @@ def run_metrics(traj: Trajectory, run: Run, adjacency: np.ndarray) -> dict[str, 
 
 
 class Runner:
-    """Runs :class:`Run` s through :func:`baselines.compare.run_policy` once each, with one tqdm bar."""
+    """Runs :class:`Run` s through :func:`baselines.harness.compare.run_policy` once each, with one tqdm bar."""
 
     def __init__(self, total: int, *, progress: bool = True) -> None:
         self.bar = tqdm(total=total, desc="reproduce", unit="run", disable=not progress)
@@ -139,8 +120,6 @@ class Runner:
 
     def get(self, run: Run, *, keep: bool = False) -> tuple[dict[str, Any], Trajectory | None]:
         """The row of ``run`` (with its tags) and, if ``keep``, its trajectory."""
-        from ..compare import run_policy  # the project's one runner
-
         key = run.key()
         if key not in self.rows or (keep and key not in self.trajs):
             self.bar.set_postfix_str(f"{run.policy} {run.scenario} {run.tags or ''}"[:60])
@@ -161,21 +140,3 @@ class Runner:
 
     def close(self) -> None:
         self.bar.close()
-
-
-def write_csv(path: Path, rows: Iterable[dict[str, Any]]) -> Path:
-    """Rows as CSV (union of the keys, in first-seen order; floats with repr precision)."""
-    rows = list(rows)
-    keys: list[str] = []
-    for r in rows:
-        keys += [k for k in r if k not in keys]
-
-    def cell(v: Any) -> Any:
-        return repr(float(v)) if isinstance(v, (float, np.floating)) else v
-
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(keys)
-        w.writerows([cell(r.get(k, "")) for k in keys] for r in rows)
-    return path

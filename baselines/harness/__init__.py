@@ -1,0 +1,13 @@
+"""The harness: runs policies through the simulator and writes what it measured.
+
+* :mod:`.compare`: the one runner :func:`~.compare.run_policy`, the objective a policy is judged on,
+  and ``compare()`` (every scripted policy on one scenario, the main job);
+* :mod:`.evaluate`: scripted, trivial and learned policies on the same seeded episodes;
+* :mod:`.reproduce`, :mod:`.runs`, :mod:`.figures`: the paper's Section 5 (experiments, the cached
+  runner and per-run metrics, the figures ``ptc_env.render`` does not draw);
+* :mod:`.measurements`: the tables behind docs/measurements.md (``python -m baselines.harness.measurements``);
+* :mod:`.io`: the one CSV writer.
+
+Layering: the harness imports the policies, ``baselines.rl`` and ``ptc_env``; nothing below imports it,
+and it does not import the CLI. Nothing heavy is imported here.
+"""
