@@ -17,22 +17,20 @@ stable-baselines3, so ``ptc-env`` starts fast; the first access to ``PTCVecEnv``
 
 from __future__ import annotations
 
-import importlib
 from typing import Any
 
 __all__ = ["PTCVecEnv", "LearnedPolicy", "ResidualAction", "ResidualVecEnv"]
 
-_EXPORTS = {
-    "PTCVecEnv": ".vec_env",
-    "LearnedPolicy": ".learned",
-    "ResidualAction": ".learned",
-    "ResidualVecEnv": ".learned",
-}
-
 
 def __getattr__(name: str) -> Any:
-    if name in _EXPORTS:
-        return getattr(importlib.import_module(_EXPORTS[name], __name__), name)
+    if name == "PTCVecEnv":
+        from .vec_env import PTCVecEnv
+
+        return PTCVecEnv
+    if name in ("LearnedPolicy", "ResidualAction", "ResidualVecEnv"):
+        from . import learned
+
+        return getattr(learned, name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
