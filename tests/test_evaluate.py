@@ -153,6 +153,9 @@ def test_learned_policy_runs_in_the_harness_on_the_same_episodes_and_on_another_
     assert big.v.shape == (12, 200) and np.all(np.abs(big.v) <= 10.0)
     with pytest.raises(ValueError, match="observation layout"):  # order 2: another observation size
         evaluate([str(run)], scenario="ring:n_followers=3,order=2", episodes=1, progress=False, **FAST)
+    assert res.rows[2]["trained_dt"] == 0.1 and "trained_dt" not in res.rows[0]
+    with pytest.warns(UserWarning, match="trained at dt = 0.1 and is evaluated at dt = 0.05"):
+        evaluate([str(run)], scenario=RING, episodes=1, progress=False, **{**FAST, "dt": 0.05})
 
 
 def test_cli_evaluate_writes_the_tables(tmp_path, capsys):
