@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .validation import ConfigTypeError, check_bool, check_int, check_real, describe
+
 __all__ = [
     "Disturbance",
     "NoDisturbance",
@@ -41,10 +43,6 @@ class Disturbance:
     def value(self, t: np.ndarray, params: Params) -> np.ndarray | float:
         raise NotImplementedError
 
-    def bound(self) -> float:
-        """An upper bound on |rho_i(t)| (what a sliding-mode gain must dominate), or inf."""
-        return float("inf")
-
 
 class NoDisturbance(Disturbance):
     """rho_i = 0 (Theorem 1's setting); the simulator skips it entirely."""
@@ -55,13 +53,13 @@ class NoDisturbance(Disturbance):
     def value(self, t: np.ndarray, params: Params) -> float:
         return 0.0
 
-    def bound(self) -> float:
-        return 0.0
 
-
-def _check_range(name: str, low: float, high: float) -> None:
-    if not (np.isfinite(low) and np.isfinite(high) and low <= high):
+def _check_range(name: str, low: float, high: float) -> tuple[float, float]:
+    low = check_real(f"{name} low", low)
+    high = check_real(f"{name} high", high)
+    if not low <= high:
         raise ValueError(f"{name} must be a finite range (low <= high); got ({low}, {high})")
+    return low, high
 
 
 @dataclass(frozen=True)
@@ -74,16 +72,16 @@ class PaperDisturbance(Disturbance):
     name = "paper"
 
     def __post_init__(self) -> None:
-        _check_range("alpha range", self.alpha_low, self.alpha_high)
+        object.__setattr__(self, "omega", check_real("omega", self.omega))
+        low, high = _check_range("alpha range", self.alpha_low, self.alpha_high)
+        object.__setattr__(self, "alpha_low", low)
+        object.__setattr__(self, "alpha_high", high)
 
     def sample(self, rng: np.random.Generator, n_followers: int) -> Params:
         return {"alpha": rng.uniform(self.alpha_low, self.alpha_high, n_followers)}
 
     def value(self, t: np.ndarray, params: Params) -> np.ndarray:
         return params["alpha"] * (1.0 + np.sin(self.omega * t))
-
-    def bound(self) -> float:
-        return 2.0 * max(abs(self.alpha_low), abs(self.alpha_high))
 
 
 @dataclass(frozen=True)
@@ -93,11 +91,11 @@ class Constant(Disturbance):
     c: float = 0.5
     name = "constant"
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "c", check_real("c", self.c))
+
     def value(self, t: np.ndarray, params: Params) -> float:
         return self.c
-
-    def bound(self) -> float:
-        return abs(self.c)
 
 
 @dataclass(frozen=True)
@@ -114,6 +112,11 @@ class Sinusoid(Disturbance):
     random_phase: bool = True
     name = "sinusoid"
 
+    def __post_init__(self) -> None:
+        for key in ("amplitude", "omega", "bias"):
+            object.__setattr__(self, key, check_real(key, getattr(self, key)))
+        object.__setattr__(self, "random_phase", check_bool("random_phase", self.random_phase))
+
     def sample(self, rng: np.random.Generator, n_followers: int) -> Params:
         phi = rng.uniform(0.0, 2 * np.pi, n_followers) if self.random_phase else np.zeros(n_followers)
         return {"cos_phi": np.cos(phi), "sin_phi": np.sin(phi)}
@@ -121,9 +124,6 @@ class Sinusoid(Disturbance):
     def value(self, t: np.ndarray, params: Params) -> np.ndarray:
         wt = self.omega * t
         return self.bias + self.amplitude * (np.sin(wt) * params["cos_phi"] + np.cos(wt) * params["sin_phi"])
-
-    def bound(self) -> float:
-        return abs(self.bias) + abs(self.amplitude)
 
 
 @dataclass(frozen=True)
@@ -141,10 +141,9 @@ class BoundedRandom(Disturbance):
     name = "bounded_random"
 
     def __post_init__(self) -> None:
-        if self.components < 1:
-            raise ValueError(f"components must be >= 1; got {self.components}")
-        if not np.isfinite(self.bound_) or self.bound_ < 0:
-            raise ValueError(f"bound must be finite and >= 0; got {self.bound_}")
+        object.__setattr__(self, "components", check_int("components", self.components, lo=1, hi=1000))
+        object.__setattr__(self, "bound_", check_real("bound_", self.bound_, lo=0.0))
+        object.__setattr__(self, "omega_max", check_real("omega_max", self.omega_max, lo=0.0))
 
     def sample(self, rng: np.random.Generator, n_followers: int) -> Params:
         out: Params = {}
@@ -159,27 +158,20 @@ class BoundedRandom(Disturbance):
             acc = acc + np.sin(params[f"omega{c}"] * t + params[f"phi{c}"])
         return (self.bound_ / self.components) * acc
 
-    def bound(self) -> float:
-        return self.bound_
-
 
 class FunctionDisturbance(Disturbance):
     """A user callable ``rho(t)``: times ``(B,)`` to values broadcastable to ``(B, N)`` (batch axis first)."""
 
     name = "callable"
 
-    def __init__(self, fn: Callable[[np.ndarray], np.ndarray], bound: float = float("inf")) -> None:
+    def __init__(self, fn: Callable[[np.ndarray], np.ndarray]) -> None:
         if not callable(fn):
-            raise ValueError(f"disturbance must be callable rho(t); got {fn!r}")
+            raise ConfigTypeError(f"disturbance must be callable rho(t); got {describe(fn)}")
         self.fn = fn
-        self._bound = float(bound)
 
     def value(self, t: np.ndarray, params: Params) -> np.ndarray:
         out = np.asarray(self.fn(t), dtype=float)
         return out.T if out.ndim == 2 else out
-
-    def bound(self) -> float:
-        return self._bound
 
 
 _NAMED: dict[str, Callable[[], Disturbance]] = {
@@ -200,8 +192,12 @@ def make_disturbance(spec: str | Disturbance | Callable[[np.ndarray], np.ndarray
         return spec
     if isinstance(spec, str):
         if spec not in _NAMED:
-            raise ValueError(f"disturbance must be one of {sorted(_NAMED)}, a Disturbance or a callable; got {spec!r}")
+            raise ValueError(
+                f"disturbance must be one of {sorted(_NAMED)}, a Disturbance or a callable; got {describe(spec)}"
+            )
         return _NAMED[spec]()
     if callable(spec):
         return FunctionDisturbance(spec)
-    raise ValueError(f"disturbance must be one of {sorted(_NAMED)}, a Disturbance or a callable; got {spec!r}")
+    raise ConfigTypeError(
+        f"disturbance must be one of {sorted(_NAMED)}, a Disturbance or a callable; got {describe(spec)}"
+    )

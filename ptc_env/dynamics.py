@@ -21,6 +21,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .validation import check_array, check_real
+
 __all__ = [
     "NormalForm",
     "AgentModels",
@@ -28,6 +30,11 @@ __all__ = [
     "integrator_chain",
     "paper_agents",
     "with_mismatch",
+    "MismatchedF",
+    "MismatchedG",
+    "default_leader",
+    "FixedInitialState",
+    "UniformInitialState",
 ]
 
 StateFn = Callable[[np.ndarray], "np.ndarray | float"]
@@ -131,21 +138,41 @@ def paper_agents(n_followers: int = 8) -> AgentModels:
     return AgentModels(models, np.arange(n_followers) % 2, name="paper")
 
 
+@dataclass(frozen=True)
+class MismatchedF:
+    """f_p(x) = scale f(x) + offset of a nominal model: a module-level callable, so plants pickle."""
+
+    model: NormalForm
+    scale: float = 1.0
+    offset: float = 0.0
+
+    def __call__(self, x: np.ndarray) -> np.ndarray | float:
+        return self.scale * self.model.eval_f(x) + self.offset
+
+
+@dataclass(frozen=True)
+class MismatchedG:
+    """g_p(x) = scale g(x) of a nominal model."""
+
+    model: NormalForm
+    scale: float = 1.0
+
+    def __call__(self, x: np.ndarray) -> np.ndarray | float:
+        return self.scale * self.model.eval_g(x)
+
+
 def with_mismatch(
     nominal: AgentModels, *, f_scale: float = 1.0, g_scale: float = 1.0, f_offset: float = 0.0
 ) -> AgentModels:
     """A plant that differs from ``nominal``: f_p = f_scale f + f_offset, g_p = g_scale g."""
+    f_scale = check_real("f_scale", f_scale)
+    f_offset = check_real("f_offset", f_offset)
+    g_scale = check_real("g_scale", g_scale)
     if g_scale == 0:
         raise ValueError("g_scale must be nonzero (the plant must keep relative degree n)")
 
     def wrap(m: NormalForm) -> NormalForm:
-        def f(x: np.ndarray, m: NormalForm = m) -> np.ndarray | float:
-            return f_scale * m.eval_f(x) + f_offset
-
-        def g(x: np.ndarray, m: NormalForm = m) -> np.ndarray | float:
-            return g_scale * m.eval_g(x)
-
-        return NormalForm(f, g, name=f"{m.name}_mismatch")
+        return NormalForm(MismatchedF(m, f_scale, f_offset), MismatchedG(m, g_scale), name=f"{m.name}_mismatch")
 
     return AgentModels(tuple(wrap(m) for m in nominal.models), nominal.assignment, name=f"{nominal.name}_mismatch")
 
@@ -178,4 +205,34 @@ def default_leader(order: int) -> Leader:
     return Leader(x0)
 
 
-__all__.append("default_leader")
+# ---------------------------------------------------------------------- initial-state samplers
+# Module-level callables ``rng -> (N, n)`` (not lambdas), so a sampler, and the config that made it, pickle.
+
+
+class FixedInitialState:
+    """The same initial state every episode: ``FixedInitialState(x0)(rng)`` is ``x0`` (read-only, float64)."""
+
+    def __init__(self, state: np.ndarray) -> None:
+        arr = np.asarray(state, dtype=float)
+        self.state = check_array("initial_state", arr, arr.shape)
+
+    def __call__(self, rng: np.random.Generator) -> np.ndarray:
+        return self.state
+
+    def __repr__(self) -> str:
+        return f"FixedInitialState(shape={self.state.shape})"
+
+
+@dataclass(frozen=True)
+class UniformInitialState:
+    """Every entry ~ U(low, high), drawn from the episode's generator: ``rng.uniform(low, high, shape)``."""
+
+    low: float
+    high: float
+    shape: tuple[int, ...]
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "shape", tuple(int(s) for s in self.shape))
+
+    def __call__(self, rng: np.random.Generator) -> np.ndarray:
+        return rng.uniform(self.low, self.high, self.shape)

@@ -32,6 +32,7 @@ if TYPE_CHECKING:  # networkx is optional: imported lazily where it is needed.
 
 __all__ = [
     "Graph",
+    "MAX_WEIGHT",
     "PRESETS",
     "make_graph",
     "paper_g1",
@@ -45,6 +46,10 @@ __all__ = [
 Matrix = np.ndarray | sp.csr_array
 Edge = tuple[int, int] | tuple[int, int, float]
 LeaderSpec = Iterable[int] | Mapping[int, float]
+
+#: The largest weight a_ij or b_i a Graph accepts: e = (L + M) x grows with the weights and its square
+#: must stay finite (1e100 * 1e100 = 1e200 < 1.8e308), so larger weights would overflow the errors.
+MAX_WEIGHT = 1e100
 
 #: Above this many followers the constructors that choose the storage kind use CSR.
 SPARSE_THRESHOLD = 256
@@ -125,8 +130,9 @@ class Graph:
 
     Construction copies the inputs, converts them to float64 (any scipy sparse format becomes CSR
     with sorted, summed indices and no stored zeros), makes the stored arrays read-only and
-    validates them. It raises ``ValueError`` when a shape is wrong, an entry is not finite or is
-    negative, a follower has a self-loop, or the leader does not reach every follower (Assumption 1).
+    validates them. It raises ``ValueError`` when a shape is wrong, an entry is not finite, is
+    negative or exceeds :data:`MAX_WEIGHT` (1e100), a follower has a self-loop, or the leader does
+    not reach every follower (Assumption 1).
     """
 
     adjacency: Matrix
@@ -193,6 +199,19 @@ class Graph:
         if (leader_weights < 0).any():
             i = int(np.argmax(leader_weights < 0))
             raise ValueError(f"leader_weights must be >= 0; got b_i = {leader_weights[i]} at i={i}")
+        huge = values > MAX_WEIGHT
+        if huge.any():
+            k = int(np.argmax(huge))
+            raise ValueError(
+                f"adjacency weights must be <= {MAX_WEIGHT:g} (larger ones overflow the consensus errors); "
+                f"got a_ij = {values[k]} at (i={rows[k]}, j={cols[k]})"
+            )
+        if (leader_weights > MAX_WEIGHT).any():
+            i = int(np.argmax(leader_weights > MAX_WEIGHT))
+            raise ValueError(
+                f"leader_weights must be <= {MAX_WEIGHT:g} (larger ones overflow the consensus errors); "
+                f"got b_i = {leader_weights[i]} at i={i}"
+            )
         loops = np.unique(rows[rows == cols])
         if loops.size:
             raise ValueError(

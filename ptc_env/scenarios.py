@@ -4,6 +4,11 @@ A scenario is a small dict of defaults; ``make_config(scenario, **overrides)`` l
 overrides on top and validates the result, so ``make_config("paper_g2", dt=1e-3, order=2, agents="integrator")``
 is the paper's graph with other numerics. ``build_sim(config, n_envs)`` turns a config into a
 :class:`~ptc_env.core.BatchSim`.
+
+Every field has one rule in :data:`FIELD_RULES` that validates it and resolves names
+(``graph="ring"``, ``agents="paper"``, ``disturbance="paper"``) into objects; ``EnvConfig.__post_init__``
+applies them, so construction, :func:`make_config` and :meth:`EnvConfig.replace` all go through the
+same checks. The checks themselves live in :mod:`ptc_env.validation`.
 """
 
 from __future__ import annotations
@@ -18,12 +23,51 @@ import numpy as np
 from . import graphs as graphs_mod
 from .core import ACTION_MODES, INTEGRATORS, BatchSim
 from .disturbances import Disturbance, make_disturbance
-from .dynamics import AgentModels, Leader, integrator_chain, paper_agents
+from .dynamics import (
+    AgentModels,
+    FixedInitialState,
+    Leader,
+    UniformInitialState,
+    default_leader,
+    integrator_chain,
+    paper_agents,
+)
 from .graphs import Graph
 from .observations import DEFAULT_FIELDS, ObservationLayout
 from .reward import RewardConfig
+from .validation import (
+    GIB,
+    ConfigTypeError,
+    check_array,
+    check_bool,
+    check_buffer_size,
+    check_callable,
+    check_choice,
+    check_int,
+    check_names,
+    check_output,
+    check_range,
+    check_real,
+    check_vector,
+    describe,
+)
 
-__all__ = ["EnvConfig", "SCENARIOS", "PAPER_X0", "make_config", "build_sim", "list_scenarios"]
+__all__ = [
+    "EnvConfig",
+    "FIELD_RULES",
+    "SCENARIOS",
+    "PAPER_X0",
+    "make_config",
+    "build_sim",
+    "list_scenarios",
+    "MAX_FOLLOWERS",
+    "MAX_ORDER",
+    "MAX_SUBSTEPS",
+    "MAX_COMM_DELAY",
+    "MAX_STEPS",
+    "MAX_DIVERGENCE_BOUND",
+    "MAX_DELAY_BUFFER_BYTES",
+]
 
 # Table 1 of the paper: rows x_i1, x_i2, x_i3; columns followers 1..8.
 PAPER_X0 = np.array(
@@ -33,6 +77,7 @@ PAPER_X0 = np.array(
         [-1.81, -0.63, 0.94, 1.17, 0.17, 0.74, 1.57, -1.78],
     ]
 ).T  # (N, n)
+PAPER_X0.setflags(write=False)
 
 _PAPER = dict(
     n_followers=8,
@@ -59,6 +104,21 @@ SCENARIOS: dict[str, dict[str, Any]] = {
     "random_tree": dict(_GENERIC, graph="random_spanning_tree"),
 }
 
+# The ranges of the fields that had none (see the EnvConfig docstring for the reasons).
+MAX_FOLLOWERS = 1_000_000
+MAX_ORDER = 20
+MAX_SUBSTEPS = 10_000
+MAX_COMM_DELAY = 10_000
+MAX_STEPS = 10**8
+MAX_DIVERGENCE_BOUND = 1e150
+MAX_DELAY_BUFFER_BYTES = GIB
+
+_PAPER_GRAPHS = ("paper_g1", "paper_g2")
+_INITIAL_STATE_NAMES = ("paper", "uniform")
+_RENDER_MODES = (None, "rgb_array", "human")
+_OBS_DTYPES = ("float64", "float32")
+_PROBE_T = np.zeros(2)  # the times user callables are probed at: two environments at t = 0
+
 
 def list_scenarios() -> list[str]:
     return list(SCENARIOS)
@@ -68,38 +128,64 @@ def list_scenarios() -> list[str]:
 class EnvConfig:
     """Everything that defines an episode. Build it with :func:`make_config`; fields are validated here.
 
+    Every field goes through its rule in :data:`FIELD_RULES` at construction (and so also in
+    :func:`make_config` and :meth:`replace`); a bad value raises ``ValueError`` naming the field and
+    what it allows, a value of the wrong type a ``TypeError`` that is also a ``ValueError``
+    (:class:`~ptc_env.validation.ConfigTypeError`). Numbers are ``int``/``float`` or numpy scalars,
+    never ``bool`` or strings; names are resolved into objects, so after construction ``graph`` is a
+    :class:`Graph`, ``agents`` an :class:`AgentModels` and ``disturbance`` a :class:`Disturbance`
+    (passing those objects again is a no-op).
+
     Attributes:
         scenario: the preset the defaults came from (informational once built).
-        n_followers: N.
-        order: n, the chain length of every agent.
+        n_followers: N, an integer in [1, 1_000_000] (a cap far above the paper's 200 and the tests' 10,000
+            that keeps a typo such as ``10**12`` from becoming a MemoryError).
+        order: n, the chain length of every agent, an integer in [1, 20]. The exact ZOH overflows at
+            n = 171 (171! exceeds a float) and its input gain h^n underflows to 0 long before (n ~ 100 at
+            dt = 1e-3); the TBG references of order 2n+1 are solved in exact arithmetic, 0.8 s at n = 20
+            and 3.5 s at n = 30, with derivatives of 1e15 at n = 20 and 1e32 at n = 30. 20 is well inside
+            what every part handles.
         graph: a :class:`Graph` or a preset name (``paper_g1``, ``paper_g2``, ``ring``, ``path``, ``star``,
-            ``random_spanning_tree``) built with ``n_followers`` (and ``graph_seed``).
-        graph_seed: seed of ``random_spanning_tree``.
+            ``random_spanning_tree``) built with ``n_followers`` (and ``graph_seed``). Arrays and edge lists
+            are rejected, not guessed at: an adjacency matrix says nothing about which followers hear the
+            leader, so build the graph with ``Graph.from_adjacency(A, b)`` or ``Graph.from_edges(N, edges,
+            leader)``. Weights are at most 1e100 (see :data:`ptc_env.graphs.MAX_WEIGHT`).
+        graph_seed: seed of ``random_spanning_tree``, an integer >= 0.
         agents: nominal agent models: ``"paper"`` (Section 5, n = 3), ``"integrator"`` or :class:`AgentModels`.
-        plant: true models if they differ from the nominal ones (model mismatch), else None.
-        t_f: the prescribed time [s].
-        dt: control period [s].
-        substeps: physics steps per control step.
+        plant: true models if they differ from the nominal ones (model mismatch), else None; the same
+            names as ``agents``.
+        t_f: the prescribed time [s], finite and > 0.
+        dt: control period [s], finite, > 0 and <= t_f.
+        substeps: physics steps per control step, an integer in [1, 10_000] (10_000 substeps of the
+            smallest graph already take ~0.1 s per control step).
         integrator: ``"euler"`` (the paper's), ``"rk4"`` or ``"exact"`` (zero-order hold).
-        horizon: episode length [s]; None means 1.2 t_f.
-        max_cycles: if set, truncate after this many control steps instead of horizon / dt.
+        horizon: episode length [s], finite and >= dt; None means 1.2 t_f.
+        max_cycles: if set, truncate after this many control steps instead of horizon / dt; an integer in
+            [1, 1e8]. Either way an episode has at most 1e8 control steps (``max_steps``): a trajectory of
+            that many steps is already gigabytes.
         disturbance: ``"none" | "paper" | "constant" | "sinusoid" | "bounded_random"``, a
-            :class:`~ptc_env.disturbances.Disturbance`, or a callable rho(t).
+            :class:`~ptc_env.disturbances.Disturbance`, or a callable rho(t). Probed once at t = 0 for two
+            environments: it must give finite values broadcastable to ``(N, B)``.
         comm_delay: control steps before a neighbour sees an input (1 = the paper's buffer; 0 =
-            instantaneous, the algebraic loop solved exactly, see :mod:`ptc_env.core`).
-        initial_state: ``"paper"`` (Table 1), ``"uniform"`` (U(initial_range) per episode), an ``(N, n)``
-            array, or a callable ``rng -> (N, n)``.
-        initial_range: the range of ``"uniform"``.
-        leader_state: x_l(0), length n (default [-1, 0, ..., 0]).
-        leader_input: u_l(t) as a callable of times ``(B,)``, or None for u_l = 0.
+            instantaneous, the algebraic loop solved exactly, see :mod:`ptc_env.core`); an integer in
+            [0, 10_000], and the delay buffer of one environment, ``comm_delay * N`` float64 values, must
+            fit in 1 GiB.
+        initial_state: ``"paper"`` (Table 1), ``"uniform"`` (U(initial_range) per episode), a finite
+            ``(N, n)`` array, or a callable ``rng -> (N, n)`` (probed once with a seeded generator).
+        initial_range: the range of ``"uniform"``: a pair of finite numbers low < high whose width is
+            finite too (``(-1e308, 1e308)`` would overflow when sampled).
+        leader_state: x_l(0), a finite vector of length n, or None for [-1, 0, ..., 0].
+        leader_input: u_l(t) as a callable of times ``(B,)`` (probed once at t = 0: finite, broadcastable
+            to ``(B,)``), or None for u_l = 0.
         action_mode: ``"v"`` (auxiliary input, eq. CLtransformation applied by the env) or ``"u"`` (raw input).
-        action_bound: actions are clipped to [-action_bound, action_bound] (default inf: no actuator
-            saturation, as in the paper).
-        normalize_actions: action space [-1, 1], scaled by action_bound (for RL).
-        observation_fields: which fields the observation holds (see :mod:`ptc_env.observations`).
+        action_bound: actions are clipped to [-action_bound, action_bound]: a number > 0, inf (the default)
+            meaning no actuator saturation, as in the paper.
+        normalize_actions: action space [-1, 1], scaled by action_bound (for RL); True or False only.
+        observation_fields: a sequence of field names (see :mod:`ptc_env.observations`).
         obs_dtype: ``"float64"`` (default: the paper's accuracy needs it) or ``"float32"``.
         reward: :class:`RewardConfig`.
-        divergence_bound: an episode ends, flagged ``diverged``, once any |x| exceeds this or is non-finite.
+        divergence_bound: an episode ends, flagged ``diverged``, once any |x| exceeds this or is non-finite;
+            finite, > 0 and <= 1e150, so that the square of an error below it cannot overflow to inf.
         render_mode: None, ``"rgb_array"`` or ``"human"``.
     """
 
@@ -132,59 +218,13 @@ class EnvConfig:
     render_mode: str | None = None
 
     def __post_init__(self) -> None:
-        def bad(name: str, allowed: str, got: Any) -> ValueError:
-            return ValueError(f"{name} must be {allowed}; got {got!r}")
-
-        if not isinstance(self.order, (int, np.integer)) or self.order < 1:
-            raise bad("order", "an integer >= 1", self.order)
-        if not isinstance(self.n_followers, (int, np.integer)) or self.n_followers < 1:
-            raise bad("n_followers", "an integer >= 1", self.n_followers)
-        for name in ("t_f", "dt"):
-            value = getattr(self, name)
-            if not isinstance(value, (int, float, np.floating)) or not np.isfinite(value) or value <= 0:
-                raise bad(name, "a finite number > 0", value)
-        if self.dt > self.t_f:
-            raise bad("dt", f"<= t_f = {self.t_f}", self.dt)
-        if self.horizon is not None and not (np.isfinite(self.horizon) and self.horizon >= self.dt):
-            raise bad("horizon", f"None or a finite time >= dt = {self.dt}", self.horizon)
-        if self.max_cycles is not None and (not isinstance(self.max_cycles, (int, np.integer)) or self.max_cycles < 1):
-            raise bad("max_cycles", "None or an integer >= 1", self.max_cycles)
-        if not isinstance(self.comm_delay, (int, np.integer)) or self.comm_delay < 0:
-            raise bad("comm_delay", "an integer >= 0 (control steps; 0 = instantaneous)", self.comm_delay)
-        if self.integrator not in INTEGRATORS:
-            raise bad("integrator", f"one of {INTEGRATORS}", self.integrator)
-        if self.action_mode not in ACTION_MODES:
-            raise bad("action_mode", f"one of {ACTION_MODES}", self.action_mode)
-        if not (self.action_bound > 0):
-            raise bad("action_bound", "a number > 0 (inf: no saturation)", self.action_bound)
-        if self.normalize_actions and not np.isfinite(self.action_bound):
-            raise bad("action_bound", "finite when normalize_actions=True (it scales [-1, 1])", self.action_bound)
-        if self.obs_dtype not in ("float64", "float32"):
-            raise bad("obs_dtype", "'float64' or 'float32'", self.obs_dtype)
-        if self.render_mode not in (None, "rgb_array", "human"):
-            raise bad("render_mode", "None, 'rgb_array' or 'human'", self.render_mode)
-        if not (self.divergence_bound > 0):
-            raise bad("divergence_bound", "a number > 0", self.divergence_bound)
-        if self.graph.n_followers != self.n_followers:
-            raise bad(
-                "graph", f"a graph of n_followers = {self.n_followers} followers", f"{self.graph.n_followers} followers"
-            )
-        lo, hi = self.initial_range
-        if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
-            raise bad("initial_range", "a finite (low, high) with low < high", self.initial_range)
-        if isinstance(self.initial_state, str) and self.initial_state not in ("paper", "uniform"):
-            raise bad("initial_state", "'paper', 'uniform', an (N, n) array or a callable", self.initial_state)
-        if (
-            isinstance(self.initial_state, str)
-            and self.initial_state == "paper"
-            and (self.n_followers, self.order) != (8, 3)
-        ):
-            raise ValueError(
-                "initial_state='paper' (Table 1) needs n_followers=8 and order=3; use 'uniform' or an array"
-            )
-        if not isinstance(self.reward, RewardConfig):
-            raise bad("reward", "a RewardConfig", self.reward)
-        ObservationLayout(self.observation_fields, self.order, self.t_f)  # validates the field names
+        given = {name: getattr(self, name) for name in _FIELD_NAMES}
+        for name, rule in FIELD_RULES.items():  # in dependency order: each rule sees the fields before it resolved
+            object.__setattr__(self, name, rule(self, getattr(self, name)))
+        _check_together(self)
+        # What the config was built from, so that replace() can rebuild it the same way (see replace).
+        object.__setattr__(self, "_given", given)
+        object.__setattr__(self, "_made_by", None)
 
     @property
     def max_steps(self) -> int:
@@ -195,54 +235,255 @@ class EnvConfig:
         return max(1, int(round(horizon / self.dt)))
 
     def replace(self, **changes: Any) -> EnvConfig:
-        """A copy with some fields changed (revalidated)."""
-        return dataclasses.replace(self, **changes)
+        """A copy with some fields changed, resolved and validated like a new config.
 
-    def initial_state_sampler(self) -> np.ndarray | Callable[[np.random.Generator], np.ndarray]:
-        N, n = self.n_followers, self.order
+        A config from :func:`make_config` is rebuilt by ``make_config`` with the changes added to its
+        overrides, so ``make_config(s, **a).replace(**b)`` is ``make_config(s, **a, **b)`` (names such as
+        ``graph="ring"`` are resolved for the new ``n_followers``; the paper's defaults give way as there).
+        Any other config is rebuilt from the values it was constructed with, names included.
+        """
+        unknown = sorted(set(changes) - _FIELD_NAMES)
+        if unknown:
+            raise ValueError(f"unknown configuration field(s) {unknown}; valid fields: {sorted(_FIELD_NAMES)}")
+        made_by = getattr(self, "_made_by", None)
+        if made_by is not None:
+            scenario, overrides = made_by
+            changes = dict(changes)
+            scenario = changes.pop("scenario", scenario)
+            return make_config(scenario, **{**overrides, **changes})
+        given = getattr(self, "_given", None) or {name: getattr(self, name) for name in _FIELD_NAMES}
+        return EnvConfig(**{**given, **changes})
+
+    def initial_state_sampler(self) -> Callable[[np.random.Generator], np.ndarray]:
+        """The initial states as a picklable callable ``rng -> (N, n)``."""
         if isinstance(self.initial_state, str):
             if self.initial_state == "paper":
-                return PAPER_X0.copy()
+                return FixedInitialState(PAPER_X0)
             lo, hi = self.initial_range
-            return lambda rng: rng.uniform(lo, hi, (N, n))
+            return UniformInitialState(lo, hi, (self.n_followers, self.order))
+        if isinstance(self.initial_state, np.ndarray):
+            return FixedInitialState(self.initial_state)
         return self.initial_state
 
 
-_FIELD_NAMES = {f.name for f in dataclasses.fields(EnvConfig)}
+_FIELD_NAMES = frozenset(f.name for f in dataclasses.fields(EnvConfig))
 
 
-def _resolve_graph(spec: Any, n_followers: int, seed: int) -> Graph:
+# ---------------------------------------------------------------------- one rule per field
+# A rule takes the config (whose earlier fields are already resolved) and the value given, and returns
+# the value to store or raises. The order of FIELD_RULES is the order they run in.
+
+
+def _scenario(cfg: EnvConfig, value: Any) -> str:
+    if not isinstance(value, str):
+        raise ConfigTypeError(f"scenario must be a str (a label once built); got {describe(value)}")
+    return value
+
+
+def _resolve_graph(cfg: EnvConfig, spec: Any) -> Graph:
+    N = cfg.n_followers
+    presets = sorted(graphs_mod.PRESETS)
     if isinstance(spec, Graph):
-        return spec
-    if spec in ("paper_g1", "paper_g2"):
-        if n_followers != 8:
-            raise ValueError(
-                f"graph={spec!r} has 8 followers; n_followers={n_followers} needs another graph (e.g. 'ring')"
+        graph = spec
+    elif isinstance(spec, str) and spec in graphs_mod.PRESETS:
+        if spec in _PAPER_GRAPHS:
+            if N != 8:
+                raise ValueError(f"graph={spec!r} has 8 followers; n_followers={N} needs another graph (e.g. 'ring')")
+            graph = graphs_mod.make_graph(spec)
+        elif spec == "random_spanning_tree":
+            graph = graphs_mod.random_spanning_tree(N, extra_edges=N // 2, seed=cfg.graph_seed)
+        else:
+            graph = graphs_mod.make_graph(spec, n_followers=N)
+    else:
+        kind = ValueError if isinstance(spec, str) else ConfigTypeError
+        hint = ""
+        if isinstance(spec, (np.ndarray, list, tuple)):
+            hint = (
+                " (an adjacency matrix or edge list does not say which followers hear the leader: build it with"
+                " Graph.from_adjacency(A, b) or Graph.from_edges(N, edges, leader))"
             )
-        return graphs_mod.make_graph(spec)
-    if spec == "random_spanning_tree":
-        return graphs_mod.random_spanning_tree(n_followers, extra_edges=n_followers // 2, seed=seed)
-    if isinstance(spec, str) and spec in graphs_mod.PRESETS:
-        return graphs_mod.make_graph(spec, n_followers=n_followers)
-    raise ValueError(f"graph must be a Graph or one of {sorted(graphs_mod.PRESETS)}; got {spec!r}")
+        raise kind(f"graph must be a Graph or one of {presets}{hint}; got {describe(spec)}")
+    if graph.n_followers != N:
+        raise ValueError(f"graph must be a graph of n_followers = {N} followers; got {graph.n_followers} followers")
+    return graph
 
 
-def _resolve_agents(spec: Any, n_followers: int, order: int) -> AgentModels:
+def _resolve_models(name: str, spec: Any, cfg: EnvConfig) -> AgentModels:
+    N, n = cfg.n_followers, cfg.order
     if isinstance(spec, AgentModels):
-        return spec
-    if spec == "paper":
-        if order != 3:
-            raise ValueError(f"agents='paper' (Section 5) are third-order; order={order} needs agents='integrator'")
-        return paper_agents(n_followers)
-    if spec == "integrator":
-        return integrator_chain(n_followers)
-    raise ValueError(f"agents must be 'paper', 'integrator' or an AgentModels; got {spec!r}")
+        models = spec
+    elif isinstance(spec, str) and spec == "paper":
+        if n != 3:
+            raise ValueError(f"{name}='paper' (Section 5) are third-order; order={n} needs {name}='integrator'")
+        models = paper_agents(N)
+    elif isinstance(spec, str) and spec == "integrator":
+        models = integrator_chain(N)
+    else:
+        kind = ValueError if isinstance(spec, str) else ConfigTypeError
+        raise kind(f"{name} must be 'paper', 'integrator' or an AgentModels; got {describe(spec)}")
+    if models.n_followers != N:
+        raise ValueError(f"{name} describes {models.n_followers} followers; n_followers = {N}")
+    try:
+        models.check_order(n)
+    except Exception as exc:
+        raise ValueError(f"{name}: {exc}") from exc
+    return models
+
+
+def _agents(cfg: EnvConfig, spec: Any) -> AgentModels:
+    return _resolve_models("agents", spec, cfg)
+
+
+def _plant(cfg: EnvConfig, spec: Any) -> AgentModels | None:
+    return None if spec is None else _resolve_models("plant", spec, cfg)
+
+
+def _probe_disturbance(dist: Disturbance, n_followers: int) -> Any:
+    rng = np.random.default_rng(0)
+    per_env = [dist.sample(rng, n_followers) for _ in range(_PROBE_T.size)]
+    params = {key: np.stack([p[key] for p in per_env], axis=1) for key in per_env[0]}
+    return dist.value(_PROBE_T.copy(), params)
+
+
+def _disturbance(cfg: EnvConfig, spec: Any) -> Disturbance:
+    dist = make_disturbance(spec)
+    if dist.is_zero:
+        return dist
+    N = cfg.n_followers
+    signature = "rho(t): times (B,) -> values broadcastable to (B, N)"
+    try:
+        out = _probe_disturbance(dist, N)
+    except Exception as exc:
+        raise ValueError(f"disturbance ({signature}) raised {type(exc).__name__} on a probe call: {exc}") from exc
+    check_output("disturbance", out, (N, _PROBE_T.size), signature=signature)
+    return dist
+
+
+def _initial_state(cfg: EnvConfig, value: Any) -> Any:
+    N, n = cfg.n_followers, cfg.order
+    if isinstance(value, str):
+        check_choice("initial_state", value, _INITIAL_STATE_NAMES)
+        if value == "paper" and (N, n) != (8, 3):
+            raise ValueError(
+                "initial_state='paper' (Table 1) needs n_followers=8 and order=3; use 'uniform' or an array"
+            )
+        return value
+    if isinstance(value, FixedInitialState):
+        return check_array("initial_state", value.state, (N, n))
+    if callable(value):
+        signature = f"a callable rng -> finite array of shape ({N}, {n})"
+        try:
+            out = value(np.random.default_rng(0))
+        except Exception as exc:
+            raise ValueError(f"initial_state ({signature}) raised {type(exc).__name__} on a probe call: {exc}") from exc
+        try:
+            check_array("initial_state", out, (N, n))
+        except ValueError as exc:
+            raise ValueError(f"initial_state must be {signature}; on a probe call: {exc}") from None
+        return value
+    try:
+        return check_array("initial_state", value, (N, n))
+    except ConfigTypeError:
+        raise ConfigTypeError(
+            f"initial_state must be 'paper', 'uniform', a finite array of shape ({N}, {n}) or a callable"
+            f" rng -> (N, n); got {describe(value)}"
+        ) from None
+
+
+def _leader_state(cfg: EnvConfig, value: Any) -> np.ndarray | None:
+    return None if value is None else check_vector("leader_state", value, cfg.order)
+
+
+def _leader_input(cfg: EnvConfig, value: Any) -> Callable[[np.ndarray], np.ndarray] | None:
+    if value is None:
+        return None
+    signature = "None or a callable u_l(t): times (B,) -> inputs (B,)"
+    return check_callable("leader_input", value, lambda fn: fn(_PROBE_T.copy()), _PROBE_T.shape, signature=signature)
+
+
+def _observation_fields(cfg: EnvConfig, value: Any) -> tuple[str, ...]:
+    fields = check_names("observation_fields", value, example=str(DEFAULT_FIELDS))
+    ObservationLayout(fields, cfg.order, cfg.t_f)  # unknown, repeated, or no 'e'
+    return fields
+
+
+def _reward(cfg: EnvConfig, value: Any) -> RewardConfig:
+    if not isinstance(value, RewardConfig):
+        raise ConfigTypeError(f"reward must be a RewardConfig; got {describe(value)}")
+    return value
+
+
+FIELD_RULES: dict[str, Callable[[EnvConfig, Any], Any]] = {
+    "scenario": _scenario,
+    "n_followers": lambda cfg, v: check_int("n_followers", v, 1, MAX_FOLLOWERS),
+    "order": lambda cfg, v: check_int("order", v, 1, MAX_ORDER),
+    "graph_seed": lambda cfg, v: check_int("graph_seed", v, 0),
+    "t_f": lambda cfg, v: check_real("t_f", v, 0.0, lo_open=True),
+    "dt": lambda cfg, v: check_real("dt", v, 0.0, cfg.t_f, lo_open=True),
+    "substeps": lambda cfg, v: check_int("substeps", v, 1, MAX_SUBSTEPS),
+    "integrator": lambda cfg, v: check_choice("integrator", v, INTEGRATORS),
+    "horizon": lambda cfg, v: check_real("horizon", v, cfg.dt, allow_none=True),
+    "max_cycles": lambda cfg, v: check_int("max_cycles", v, 1, MAX_STEPS, allow_none=True),
+    "comm_delay": lambda cfg, v: check_int("comm_delay", v, 0, MAX_COMM_DELAY),
+    "action_mode": lambda cfg, v: check_choice("action_mode", v, ACTION_MODES),
+    "action_bound": lambda cfg, v: check_real(
+        "action_bound", v, 0.0, lo_open=True, finite=False, allowed="a number > 0 (inf: no saturation)"
+    ),
+    "normalize_actions": lambda cfg, v: check_bool("normalize_actions", v),
+    "obs_dtype": lambda cfg, v: check_choice("obs_dtype", v, _OBS_DTYPES),
+    "render_mode": lambda cfg, v: check_choice("render_mode", v, _RENDER_MODES),
+    "divergence_bound": lambda cfg, v: check_real("divergence_bound", v, 0.0, MAX_DIVERGENCE_BOUND, lo_open=True),
+    "graph": _resolve_graph,
+    "agents": _agents,
+    "plant": _plant,
+    "disturbance": _disturbance,
+    "initial_range": lambda cfg, v: check_range("initial_range", v),
+    "initial_state": _initial_state,
+    "leader_state": _leader_state,
+    "leader_input": _leader_input,
+    "observation_fields": _observation_fields,
+    "reward": _reward,
+}
+assert set(FIELD_RULES) == _FIELD_NAMES, sorted(set(FIELD_RULES) ^ _FIELD_NAMES)
+
+
+def _check_together(cfg: EnvConfig) -> None:
+    """The constraints between fields (each field is valid on its own by now)."""
+    if cfg.normalize_actions and not np.isfinite(cfg.action_bound):
+        raise ValueError(
+            f"action_bound must be finite when normalize_actions=True (it scales [-1, 1]); got {cfg.action_bound!r}"
+        )
+    if cfg.comm_delay == 0 and cfg.action_mode != "v":
+        raise ValueError("comm_delay=0 (the loop solved exactly) needs action_mode='v'")
+    if cfg.max_cycles is None:
+        horizon = 1.2 * cfg.t_f if cfg.horizon is None else cfg.horizon
+        steps = horizon / cfg.dt
+        if not steps <= MAX_STEPS:
+            which = "horizon" if cfg.horizon is not None else "t_f"
+            raise ValueError(
+                f"{which} / dt gives {steps:.3g} control steps per episode, more than the {MAX_STEPS:.0e} allowed"
+                f" (horizon = {horizon:g} s, dt = {cfg.dt:g} s); shorten the horizon, raise dt or set max_cycles"
+            )
+    check_buffer_size(
+        "comm_delay",
+        cfg.comm_delay * cfg.n_followers * 8,
+        MAX_DELAY_BUFFER_BYTES,
+        what=f"the delay buffer of one environment (comm_delay x N = {cfg.comm_delay} x {cfg.n_followers} float64)",
+    )
+
+
+# ---------------------------------------------------------------------- scenarios
 
 
 def make_config(scenario: str = "paper_g2", **overrides: Any) -> EnvConfig:
-    """The scenario's defaults with ``overrides`` applied, validated. Unknown names raise ValueError."""
-    if scenario not in SCENARIOS:
-        raise ValueError(f"scenario must be one of {list(SCENARIOS)}; got {scenario!r}")
+    """The scenario's defaults with ``overrides`` applied, validated. Unknown names raise ValueError.
+
+    The paper's defaults give way when the user changes the size they depend on: with ``n_followers``
+    or ``order`` other than 8 and 3, ``initial_state='paper'`` becomes ``'uniform'`` and (for another
+    order) ``agents='paper'`` becomes ``'integrator'``, unless the user asked for them.
+    """
+    if not isinstance(scenario, str) or scenario not in SCENARIOS:
+        raise ValueError(f"scenario must be one of {list(SCENARIOS)}; got {describe(scenario)}")
     unknown = sorted(set(overrides) - _FIELD_NAMES)
     if unknown:
         raise ValueError(
@@ -250,38 +491,33 @@ def make_config(scenario: str = "paper_g2", **overrides: Any) -> EnvConfig:
         )
     values = dict(SCENARIOS[scenario])
     values.update(overrides)
-    n_followers = values["n_followers"]
-    order = values["order"]
-    if not isinstance(order, (int, np.integer)) or order < 1:
-        raise ValueError(f"order must be an integer >= 1; got {order!r}")
-    if not isinstance(n_followers, (int, np.integer)) or n_followers < 1:
-        raise ValueError(f"n_followers must be an integer >= 1; got {n_followers!r}")
-    # A preset's paper-specific defaults give way when the user changes the size they depend on.
-    if (n_followers, order) != (8, 3) and "initial_state" not in overrides and values.get("initial_state") == "paper":
+    # The sizes first, with their own rules, so the defaults below compare valid integers.
+    n_followers = FIELD_RULES["n_followers"](None, values["n_followers"])  # type: ignore[arg-type]
+    order = FIELD_RULES["order"](None, values["order"])  # type: ignore[arg-type]
+
+    def default(name: str) -> Any:  # a scenario default the user did not override, or None
+        value = values.get(name) if name not in overrides else None
+        return value if isinstance(value, str) else None
+
+    if (n_followers, order) != (8, 3) and default("initial_state") == "paper":
         values["initial_state"] = "uniform"
-    if order != 3 and "agents" not in overrides and values.get("agents") == "paper":
+    if order != 3 and default("agents") == "paper":
         values["agents"] = "integrator"
-    if n_followers != 8 and "graph" not in overrides and values.get("graph") in ("paper_g1", "paper_g2"):
+    if n_followers != 8 and default("graph") in _PAPER_GRAPHS:
         raise ValueError(
             f"scenario {scenario!r} has the paper's 8 followers; n_followers={n_followers} needs graph=..."
         )
-    values["graph"] = _resolve_graph(values["graph"], n_followers, values.get("graph_seed", 0))
-    values["agents"] = _resolve_agents(values["agents"], n_followers, order)
-    values["disturbance"] = make_disturbance(values.get("disturbance", "none"))
-    if "observation_fields" in values:
-        values["observation_fields"] = tuple(values["observation_fields"])
-    if isinstance(values.get("initial_range"), list):
-        values["initial_range"] = tuple(values["initial_range"])
-    return EnvConfig(scenario=scenario, **values)
+    cfg = EnvConfig(scenario=scenario, **values)
+    object.__setattr__(cfg, "_made_by", (scenario, dict(overrides)))
+    return cfg
 
 
 def build_sim(config: EnvConfig, n_envs: int = 1) -> BatchSim:
     """The batched simulator of ``config``'s physics (observation and reward stay with the caller)."""
     leader = None
     if config.leader_state is not None or config.leader_input is not None:
-        x0 = np.zeros(config.order)
-        x0[0] = -1.0
-        leader = Leader(x0 if config.leader_state is None else config.leader_state, config.leader_input)
+        x0 = default_leader(config.order).x0 if config.leader_state is None else config.leader_state
+        leader = Leader(x0, config.leader_input)
     return BatchSim(
         graph=config.graph,
         order=config.order,

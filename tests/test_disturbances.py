@@ -24,7 +24,6 @@ def test_paper_disturbance_is_alpha_times_one_plus_sin5t():
     assert np.all((params["alpha"] > 0) & (params["alpha"] < 1))
     t = np.array([0.0, 0.3, 2.0])
     np.testing.assert_allclose(d.value(t, params), params["alpha"] * (1 + np.sin(5 * t))[None, :], rtol=0, atol=0)
-    assert d.bound() == 2.0
 
 
 def test_sinusoid_angle_addition_equals_direct_evaluation():
