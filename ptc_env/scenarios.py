@@ -419,10 +419,14 @@ FIELD_RULES: dict[str, Callable[[EnvConfig, Any], Any]] = {
     "order": lambda cfg, v: check_int("order", v, 1, MAX_ORDER),
     "graph_seed": lambda cfg, v: check_int("graph_seed", v, 0),
     "t_f": lambda cfg, v: check_real("t_f", v, 0.0, lo_open=True),
-    "dt": lambda cfg, v: check_real("dt", v, 0.0, cfg.t_f, lo_open=True),
+    "dt": lambda cfg, v: check_real(
+        "dt", v, 0.0, cfg.t_f, lo_open=True, allowed=f"a finite number > 0 and <= t_f = {cfg.t_f:g}"
+    ),
     "substeps": lambda cfg, v: check_int("substeps", v, 1, MAX_SUBSTEPS),
     "integrator": lambda cfg, v: check_choice("integrator", v, INTEGRATORS),
-    "horizon": lambda cfg, v: check_real("horizon", v, cfg.dt, allow_none=True),
+    "horizon": lambda cfg, v: check_real(
+        "horizon", v, cfg.dt, allow_none=True, allowed=f"None or a finite time >= dt = {cfg.dt:g}"
+    ),
     "max_cycles": lambda cfg, v: check_int("max_cycles", v, 1, MAX_STEPS, allow_none=True),
     "comm_delay": lambda cfg, v: check_int("comm_delay", v, 0, MAX_COMM_DELAY),
     "action_mode": lambda cfg, v: check_choice("action_mode", v, ACTION_MODES),
