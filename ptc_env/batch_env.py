@@ -46,12 +46,10 @@ class BatchEnv:
     """
 
     def __init__(self, config: EnvConfig, n_envs: int = 1) -> None:
-        if isinstance(n_envs, (bool, np.bool_)) or not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
-            raise ValueError(f"n_envs must be an integer >= 1; got {n_envs!r}")
         self.config = config
-        self.n_envs = B = int(n_envs)
+        self.sim: BatchSim = build_sim(config, n_envs=n_envs)  # validates n_envs
+        self.n_envs = B = self.sim.n_envs
         self.n_followers = N = config.n_followers
-        self.sim: BatchSim = build_sim(config, n_envs=B)
         self.layout = ObservationLayout(config.observation_fields, config.order, config.t_f)
         self._writer = ObservationWriter(self.layout, self.sim)
         self.obs_dim = self.layout.size
@@ -111,7 +109,7 @@ class BatchEnv:
         Returns ``(obs (B, N, d), rewards (B, N), terminated (B,), truncated (B,))``; ``terminated`` is
         divergence."""
         cfg, sim = self.config, self.sim
-        a = np.asarray(actions)
+        a = actions if type(actions) is np.ndarray else np.asarray(actions)
         if a.dtype.kind not in "fiu":
             raise ValueError(f"actions must be real numbers; got dtype {a.dtype}")
         if self.action_scale != 1.0:
@@ -120,11 +118,12 @@ class BatchEnv:
         if sim.any_clipped:
             self.n_clipped += sim.clipped
         bad_state = sim.any_diverged(cfg.divergence_bound)
-        with np.errstate(all="ignore"):  # overflow is caught below and flagged as divergence
-            self.err2 = err2 = squared_norms(sim.e)
-            r = compute_reward(cfg.reward, sim.e, sim.v, sim.t, cfg.t_f, cfg.dt, err2)
-            obs = self.observe()
-            finite = math.isfinite(float(r.sum()) + float(obs.sum()))
+        if bad_state:  # already flagged: the arithmetic on inf / NaN below need not warn
+            with np.errstate(all="ignore"):
+                err2, r, obs, finite = self._outputs()
+        else:  # an overflow here still ends the episode, through the finiteness check
+            err2, r, obs, finite = self._outputs()
+        self.err2 = err2
         self.any_diverged = bad_state or not finite
         if self.any_diverged:
             diverged = sim.diverged(cfg.divergence_bound)
@@ -136,11 +135,18 @@ class BatchEnv:
             np.nan_to_num(rows, copy=False, nan=0.0, posinf=self._sat[0], neginf=self._sat[1])
             obs[diverged] = rows
             self.any_diverged = bool(diverged.any())
-        else:
-            diverged = np.zeros(self.n_envs, dtype=bool)
-        truncated = sim.steps >= self.max_steps
-        truncated &= ~diverged
-        return obs, r, diverged, truncated
+            truncated = sim.steps >= self.max_steps
+            truncated &= ~diverged
+            return obs, r, diverged, truncated
+        return obs, r, np.zeros(self.n_envs, dtype=bool), sim.steps >= self.max_steps
+
+    def _outputs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+        """``(err2, rewards, obs, all finite)`` after a step."""
+        cfg, sim = self.config, self.sim
+        err2 = squared_norms(sim.e)
+        r = compute_reward(cfg.reward, sim.e, sim.v, sim.t, cfg.t_f, cfg.dt, err2)
+        obs = self.observe()
+        return err2, r, obs, math.isfinite(float(r.sum()) + float(obs.sum()))
 
     # ------------------------------------------------------------------ infos
     def agent_infos(self, env_id: int, diverged: bool = False) -> list[dict[str, Any]]:

@@ -34,15 +34,35 @@ import scipy.sparse.linalg as spla
 
 from .chain import zoh
 from .disturbances import Disturbance, NoDisturbance
-from .dynamics import AgentModels, Leader, default_leader, integrator_chain
+from .dynamics import (
+    AgentModels,
+    FixedInitialState,
+    Leader,
+    UniformInitialState,
+    default_leader,
+    integrator_chain,
+)
 from .graphs import Graph
+from .validation import (
+    ACTION_MODES,
+    INTEGRATORS,
+    MAX_ENVS,
+    check_action_bound,
+    check_action_mode,
+    check_comm_delay,
+    check_int,
+    check_integrator,
+    check_order,
+    check_real,
+    check_substeps,
+)
 
 try:  # scipy's CSR kernel Y += A X; the public ``A @ X`` allocates a result that would then be copied
     from scipy.sparse._sparsetools import csr_matvecs as _csr_matvecs
 except ImportError:  # pragma: no cover - a scipy without the private module falls back to A @ X
     _csr_matvecs = None
 
-__all__ = ["BatchSim", "INTEGRATORS", "ACTION_MODES", "UniformState", "FixedState"]
+__all__ = ["BatchSim", "INTEGRATORS", "ACTION_MODES"]
 
 
 def _product(M: np.ndarray | sp.csr_array, X: np.ndarray, out: np.ndarray) -> None:
@@ -56,38 +76,7 @@ def _product(M: np.ndarray | sp.csr_array, X: np.ndarray, out: np.ndarray) -> No
         out[...] = M @ X
 
 
-INTEGRATORS = ("euler", "rk4", "exact")
-ACTION_MODES = ("v", "u")
-
 InitialState = Callable[[np.random.Generator], np.ndarray]
-
-
-class UniformState:
-    """x_i(0) ~ U(low, high) elementwise, drawn from the episode's generator (a class, not a closure:
-    it pickles)."""
-
-    def __init__(self, low: float, high: float, shape: tuple[int, int]) -> None:
-        self.low, self.high, self.shape = float(low), float(high), tuple(shape)
-
-    def __call__(self, rng: np.random.Generator) -> np.ndarray:
-        return rng.uniform(self.low, self.high, self.shape)
-
-    def __repr__(self) -> str:
-        return f"UniformState({self.low!r}, {self.high!r}, {self.shape!r})"
-
-
-class FixedState:
-    """The same x(0) every episode."""
-
-    def __init__(self, x0: np.ndarray) -> None:
-        self.x0 = np.array(x0, dtype=float)
-        self.x0.setflags(write=False)
-
-    def __call__(self, rng: np.random.Generator) -> np.ndarray:
-        return self.x0
-
-    def __repr__(self) -> str:
-        return f"FixedState({self.x0.tolist()!r})"
 
 
 class BatchSim:
@@ -130,26 +119,13 @@ class BatchSim:
         n_envs: int = 1,
     ) -> None:
         N = graph.n_followers
-        if not isinstance(order, (int, np.integer)) or order < 1:
-            raise ValueError(f"order must be an integer >= 1; got {order!r}")
-        if not (np.isfinite(dt) and dt > 0):
-            raise ValueError(f"dt must be a finite number > 0; got {dt!r}")
-        if not isinstance(substeps, (int, np.integer)) or substeps < 1:
-            raise ValueError(f"substeps must be an integer >= 1; got {substeps!r}")
-        if integrator not in INTEGRATORS:
-            raise ValueError(f"integrator must be one of {INTEGRATORS}; got {integrator!r}")
-        if not isinstance(comm_delay, (int, np.integer)) or comm_delay < 0:
-            raise ValueError(
-                f"comm_delay must be an integer >= 0 (control steps; 0 = instantaneous); got {comm_delay!r}"
-            )
-        if action_mode not in ACTION_MODES:
-            raise ValueError(f"action_mode must be one of {ACTION_MODES}; got {action_mode!r}")
+        order, substeps = check_order(order), check_substeps(substeps)
+        dt = check_real("dt", dt, 0.0, lo_open=True)
+        integrator, action_mode = check_integrator(integrator), check_action_mode(action_mode)
+        comm_delay, action_bound = check_comm_delay(comm_delay), check_action_bound(action_bound)
+        n_envs = check_int("n_envs", n_envs, 1, MAX_ENVS)
         if comm_delay == 0 and action_mode != "v":
             raise ValueError("comm_delay=0 (the loop solved exactly) needs action_mode='v'")
-        if not (action_bound > 0):
-            raise ValueError(f"action_bound must be > 0 (inf for no clipping); got {action_bound!r}")
-        if not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
-            raise ValueError(f"n_envs must be an integer >= 1; got {n_envs!r}")
         self.graph = graph
         self.order = n = int(order)
         self.n_followers = N
@@ -270,7 +246,7 @@ class BatchSim:
     def _check_initial_state(self, init: np.ndarray | InitialState | None) -> InitialState:
         N, n = self.n_followers, self.order
         if init is None:
-            return UniformState(-2.0, 2.0, (N, n))
+            return UniformInitialState(-2.0, 2.0, (N, n))
         if callable(init):
             return init
         arr = np.asarray(init, dtype=float)
@@ -278,7 +254,7 @@ class BatchSim:
             raise ValueError(
                 f"initial_state must be a finite array of shape (N, n) = ({N}, {n}); got shape {arr.shape}"
             )
-        return FixedState(arr)
+        return FixedInitialState(arr)
 
     def seed(self, seeds: int | Sequence[int] | None) -> None:
         """Per-environment generators: an int s seeds environment b with s + b; a sequence gives each its own."""

@@ -130,7 +130,9 @@ class PrescribedTimeConsensusEnv(ParallelEnv):
                 raise ValueError(f"options must be a dict (keys {list(_OPTIONS)}); got {options!r}")
             unknown = sorted(map(str, set(options) - set(_OPTIONS)))
             if unknown:  # PettingZoo's API test passes arbitrary options, so these warn rather than raise
-                warnings.warn(f"reset(options=...): ignoring unknown key(s) {unknown}; known: {list(_OPTIONS)}")
+                warnings.warn(
+                    f"reset(options=...): ignoring unknown key(s) {unknown}; known: {list(_OPTIONS)}", stacklevel=2
+                )
             if "initial_state" in options:
                 x0 = np.asarray(options["initial_state"], dtype=float)[None]
         obs = self.batch.reset(seeds=None if seed is None else [int(seed)], x0=x0)

@@ -113,7 +113,9 @@ class ObservationWriter:
             static.add("leader_feedforward")
         # (index, name): a scalar field is written through an int index, a vector field through its slice.
         self._dynamic = [
-            (sl.start if FIELDS[name][0] == "1" else sl, name) for name, sl in layout.slices.items() if name not in static
+            (sl.start if FIELDS[name][0] == "1" else sl, name)
+            for name, sl in layout.slices.items()
+            if name not in static
         ]
         self._single = sim.n_envs == 1
         self._template = np.zeros((sim.n_envs, sim.n_followers, layout.size))

@@ -58,13 +58,21 @@ def compute_reward(
         return np.asarray(cfg.fn(e, v, t, t_f), dtype=float)
     if err2 is None:
         err2 = squared_norms(e)
-    effort = cfg.w_effort * (v * v)
-    after = t >= time_threshold(t_f)  # t = k dt: the samples from the one of t_f on
+    # In place, in the order -dt (w e_term + w_effort v^2): every step of the hot path allocates once.
+    effort = np.multiply(v, v)
+    effort *= cfg.w_effort
     if t.size == 1:  # the ParallelEnv's case: one branch instead of a masked blend
-        error = cfg.w_post * np.sqrt(err2) if after[0] else cfg.w_pre * err2
+        if float(t[0]) >= time_threshold(t_f):  # t = k dt: the samples from the one of t_f on
+            error = np.sqrt(err2)
+            error *= cfg.w_post
+        else:
+            error = err2 * cfg.w_pre
     else:
+        after = t >= time_threshold(t_f)
         error = np.where(after[:, None], cfg.w_post * np.sqrt(err2), cfg.w_pre * err2)
-    return (-dt) * (error + effort)
+    error += effort
+    error *= -dt
+    return error
 
 
 def squared_norms(e: np.ndarray) -> np.ndarray:

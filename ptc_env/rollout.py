@@ -17,6 +17,10 @@ A policy is either
 
 Before each episode (batch) ``policy.reset()`` is called if it exists, and ``policy.seed_episodes(seeds)``
 with the batch's seeds if it exists (per-episode random streams). A policy keeps per-agent memory per row.
+
+``rollouts`` also takes one policy per seed: ``rollouts(env, [p, q, r], [0, 0, 0])`` runs three policies on
+the same seeded episode in one batch (each policy acts on its own environments' rows only), which is how a
+comparison puts every policy on the same task at the cost of one simulator.
 """
 
 from __future__ import annotations
@@ -100,6 +104,12 @@ def rollouts(
     seeds = [int(s) for s in seeds]
     if not seeds:
         return []
+    if isinstance(policy, (list, tuple)):
+        policies = list(policy)
+        if len(policies) != len(seeds):
+            raise ValueError(f"policy: one policy, or one per seed ({len(seeds)}); got {len(policies)}")
+    else:
+        policies = [policy] * len(seeds)
     if options is None or isinstance(options, Mapping):
         per_seed = [options] * len(seeds)
     else:
@@ -109,21 +119,35 @@ def rollouts(
     x0s = [_x0(o, config) for o in per_seed]
     if max_batch is None:
         max_batch = 16 if reduce is not None else len(seeds)
-    if not _is_array_policy(policy):
+    if not all(map(_is_array_policy, policies)):
         single = PrescribedTimeConsensusEnv(config.replace(render_mode=None) if config.render_mode else config)
         out: list[Any] = []
-        for s, o in zip(seeds, per_seed, strict=True):
-            traj = _dict_rollout(single, policy, seed=s, options=dict(o) if o else None, max_steps=max_steps)
+        for p, s, o in zip(policies, seeds, per_seed, strict=True):
+            traj = _dict_rollout(single, p, seed=s, options=dict(o) if o else None, max_steps=max_steps)
             out.append(reduce(traj) if reduce is not None else traj)
         return out
     out = []
     for start in range(0, len(seeds), max_batch):
-        chunk = seeds[start : start + max_batch]
-        xs = x0s[start : start + max_batch]
-        batch = BatchEnv(config, n_envs=len(chunk))
-        trajs = _run(batch, policy, chunk, xs, max_steps)
+        stop = start + max_batch
+        batch = BatchEnv(config, n_envs=len(seeds[start:stop]))
+        trajs = _run(batch, policies[start:stop], seeds[start:stop], x0s[start:stop], max_steps)
         out += [reduce(t) for t in trajs] if reduce is not None else trajs
     return out
+
+
+def _groups(policies: Sequence[Any], N: int) -> list[tuple[Any, list[int], np.ndarray | None]]:
+    """``(policy, its environments, its observation rows)`` per distinct policy (rows None: all of them)."""
+    envs: dict[int, list[int]] = {}
+    first: dict[int, Any] = {}
+    for b, p in enumerate(policies):
+        envs.setdefault(id(p), []).append(b)
+        first.setdefault(id(p), p)
+    if len(envs) == 1:
+        return [(policies[0], list(range(len(policies))), None)]
+    return [
+        (first[key], ids, (np.asarray(ids)[:, None] * N + np.arange(N)[None, :]).reshape(-1))
+        for key, ids in envs.items()
+    ]
 
 
 def _run(
@@ -135,17 +159,21 @@ def _run(
     *,
     already_reset: bool = False,
 ) -> list[Trajectory]:
-    """Episodes of every environment of ``batch`` under an array policy, recorded at every control step."""
+    """Episodes of every environment of ``batch`` under an array policy (or one per environment), recorded at
+    every control step."""
     cfg, sim = batch.config, batch.sim
     B, N, n, d = batch.n_envs, batch.n_followers, cfg.order, batch.obs_dim
     if already_reset:
         obs = batch.observe()
     else:
         obs = _reset(batch, seeds, x0s)
-    if hasattr(policy, "reset"):
-        policy.reset()
-    if seeds is not None and hasattr(policy, "seed_episodes"):
-        policy.seed_episodes(list(seeds))
+    groups = _groups(policy if isinstance(policy, list) else [policy] * B, N)
+    for p, ids, _ in groups:
+        if hasattr(p, "reset"):
+            p.reset()
+        if seeds is not None and hasattr(p, "seed_episodes"):
+            p.seed_episodes([seeds[b] for b in ids])
+    single = groups[0][0] if len(groups) == 1 else None
     T = cfg.max_steps if max_steps is None else min(int(max_steps), cfg.max_steps)
     t = np.empty((B, T + 1))
     x = np.empty((B, T + 1, N, n))
@@ -161,8 +189,14 @@ def _run(
     any_done = False
     last = cfg.max_steps - 1  # the step after which every episode is truncated
     for k in range(T):
-        a, _ = policy.predict(obs.reshape(B * N, d), deterministic=True)
-        a = np.asarray(a, dtype=float).reshape(B, N)
+        flat = obs.reshape(B * N, d)
+        if single is not None:
+            a = np.asarray(single.predict(flat, deterministic=True)[0], dtype=float).reshape(B, N)
+        else:
+            a = np.empty(B * N)
+            for p, _, rows in groups:
+                a[rows] = np.asarray(p.predict(flat[rows], deterministic=True)[0], dtype=float).reshape(-1)
+            a = a.reshape(B, N)
         if any_done:  # finished environments idle until the batch ends; their record is complete
             a = np.where(done[:, None], 0.0, a)
         obs, r, term, trunc = batch.step(a)

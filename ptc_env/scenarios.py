@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from . import graphs as graphs_mod
-from .core import ACTION_MODES, INTEGRATORS, BatchSim
+from .core import BatchSim
 from .disturbances import Disturbance, make_disturbance
 from .dynamics import (
     AgentModels,
@@ -37,17 +37,27 @@ from .observations import DEFAULT_FIELDS, ObservationLayout
 from .reward import RewardConfig
 from .validation import (
     GIB,
+    MAX_COMM_DELAY,
+    MAX_FOLLOWERS,
+    MAX_ORDER,
+    MAX_SUBSTEPS,
     ConfigTypeError,
+    check_action_bound,
+    check_action_mode,
     check_array,
     check_bool,
     check_buffer_size,
     check_callable,
     check_choice,
+    check_comm_delay,
     check_int,
+    check_integrator,
     check_names,
+    check_order,
     check_output,
     check_range,
     check_real,
+    check_substeps,
     check_vector,
     describe,
 )
@@ -104,11 +114,8 @@ SCENARIOS: dict[str, dict[str, Any]] = {
     "random_tree": dict(_GENERIC, graph="random_spanning_tree"),
 }
 
-# The ranges of the fields that had none (see the EnvConfig docstring for the reasons).
-MAX_FOLLOWERS = 1_000_000
-MAX_ORDER = 20
-MAX_SUBSTEPS = 10_000
-MAX_COMM_DELAY = 10_000
+# The ranges of the fields that had none (see the EnvConfig docstring for the reasons); the physics
+# fields' ranges live with their validators in ptc_env.validation.
 MAX_STEPS = 10**8
 MAX_DIVERGENCE_BOUND = 1e150
 MAX_DELAY_BUFFER_BYTES = GIB
@@ -416,23 +423,21 @@ def _reward(cfg: EnvConfig, value: Any) -> RewardConfig:
 FIELD_RULES: dict[str, Callable[[EnvConfig, Any], Any]] = {
     "scenario": _scenario,
     "n_followers": lambda cfg, v: check_int("n_followers", v, 1, MAX_FOLLOWERS),
-    "order": lambda cfg, v: check_int("order", v, 1, MAX_ORDER),
+    "order": lambda cfg, v: check_order(v),
     "graph_seed": lambda cfg, v: check_int("graph_seed", v, 0),
     "t_f": lambda cfg, v: check_real("t_f", v, 0.0, lo_open=True),
     "dt": lambda cfg, v: check_real(
         "dt", v, 0.0, cfg.t_f, lo_open=True, allowed=f"a finite number > 0 and <= t_f = {cfg.t_f:g}"
     ),
-    "substeps": lambda cfg, v: check_int("substeps", v, 1, MAX_SUBSTEPS),
-    "integrator": lambda cfg, v: check_choice("integrator", v, INTEGRATORS),
+    "substeps": lambda cfg, v: check_substeps(v),
+    "integrator": lambda cfg, v: check_integrator(v),
     "horizon": lambda cfg, v: check_real(
         "horizon", v, cfg.dt, allow_none=True, allowed=f"None or a finite time >= dt = {cfg.dt:g}"
     ),
     "max_cycles": lambda cfg, v: check_int("max_cycles", v, 1, MAX_STEPS, allow_none=True),
-    "comm_delay": lambda cfg, v: check_int("comm_delay", v, 0, MAX_COMM_DELAY),
-    "action_mode": lambda cfg, v: check_choice("action_mode", v, ACTION_MODES),
-    "action_bound": lambda cfg, v: check_real(
-        "action_bound", v, 0.0, lo_open=True, finite=False, allowed="a number > 0 (inf: no saturation)"
-    ),
+    "comm_delay": lambda cfg, v: check_comm_delay(v),
+    "action_mode": lambda cfg, v: check_action_mode(v),
+    "action_bound": lambda cfg, v: check_action_bound(v),
     "normalize_actions": lambda cfg, v: check_bool("normalize_actions", v),
     "obs_dtype": lambda cfg, v: check_choice("obs_dtype", v, _OBS_DTYPES),
     "render_mode": lambda cfg, v: check_choice("render_mode", v, _RENDER_MODES),

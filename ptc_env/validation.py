@@ -25,7 +25,20 @@ from typing import Any
 import numpy as np
 
 __all__ = [
+    "ACTION_MODES",
+    "INTEGRATORS",
+    "MAX_COMM_DELAY",
+    "MAX_ENVS",
+    "MAX_FOLLOWERS",
+    "MAX_ORDER",
+    "MAX_SUBSTEPS",
     "ConfigTypeError",
+    "check_action_bound",
+    "check_action_mode",
+    "check_comm_delay",
+    "check_integrator",
+    "check_order",
+    "check_substeps",
     "GIB",
     "check_array",
     "check_bool",
@@ -42,6 +55,15 @@ __all__ = [
 ]
 
 GIB = 1024**3
+
+# The ranges of the fields that had none (the EnvConfig docstring gives the reasons).
+MAX_FOLLOWERS = 1_000_000
+MAX_ORDER = 20
+MAX_SUBSTEPS = 10_000
+MAX_COMM_DELAY = 10_000
+MAX_ENVS = 10_000_000
+INTEGRATORS = ("euler", "rk4", "exact")
+ACTION_MODES = ("v", "u")
 
 
 class ConfigTypeError(TypeError, ValueError):
@@ -264,3 +286,31 @@ def check_buffer_size(name: str, n_bytes: int, limit: int = GIB, *, what: str = 
             f"{name} is too large: {what or 'its buffer'} would need {n_bytes / GIB:.3g} GiB "
             f"(more than the {limit / GIB:.3g} GiB allowed)"
         )
+
+
+# ------------------------------------------------------------------ fields shared by EnvConfig and BatchSim
+# One validator per field: the configuration's rules and the simulator's constructor both call these.
+def check_order(value: Any) -> int:
+    return check_int("order", value, 1, MAX_ORDER)
+
+
+def check_substeps(value: Any) -> int:
+    return check_int("substeps", value, 1, MAX_SUBSTEPS)
+
+
+def check_comm_delay(value: Any) -> int:
+    return check_int("comm_delay", value, 0, MAX_COMM_DELAY)
+
+
+def check_integrator(value: Any) -> str:
+    return check_choice("integrator", value, INTEGRATORS)
+
+
+def check_action_mode(value: Any) -> str:
+    return check_choice("action_mode", value, ACTION_MODES)
+
+
+def check_action_bound(value: Any) -> float:
+    return check_real(
+        "action_bound", value, 0.0, lo_open=True, finite=False, allowed="a number > 0 (inf: no saturation)"
+    )

@@ -166,3 +166,18 @@ def test_vec_env_copies_continue_exactly(how):
         np.testing.assert_array_equal(o1, o2)
         np.testing.assert_array_equal(r1, r2)
         np.testing.assert_array_equal(d1, d2)
+
+
+def test_one_policy_per_environment_in_one_batch():
+    """Several policies on the same seeded episode share one simulator; each equals its own rollout."""
+    from baselines.registry import fields_for
+
+    names = ["tbg_linear", "tbg_continuous", "fixed_time", "specified_time_mp", "tbg_linear"]
+    env = ptc_env.parallel_env(scenario="paper_g2", dt=1e-2, disturbance="paper", observation_fields=fields_for(names))
+    policies = [make_policy(n, env) for n in names[:-1]]
+    policies.append(policies[0])  # a policy object driving two environments sees both row blocks
+    trajs = ptc_env.rollouts(env, policies, [4, 4, 4, 4, 5])
+    for p, s, traj in zip(policies, [4, 4, 4, 4, 5], trajs, strict=True):
+        assert_same(traj, ptc_env.rollout(env, p, seed=s))
+    with pytest.raises(ValueError, match="one per seed"):
+        ptc_env.rollouts(env, policies, [1, 2])

@@ -1,0 +1,160 @@
+"""Faults found by fuzzing the env, each pinned by a regression test."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import ptc_env
+from ptc_env.batch_env import BatchEnv
+
+# The overflow that makes a state diverge warns once where it happens; these tests provoke it on purpose.
+pytestmark = pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")
+
+
+def _step_all(env, value):
+    return env.step({a: np.array([value]) for a in env.agents})
+
+
+@pytest.mark.parametrize("n_followers", [10, 40])
+def test_huge_finite_actions_diverge_whatever_the_batch_size(n_followers):
+    env = ptc_env.parallel_env(scenario="ring", n_followers=n_followers, dt=1e-2)
+    env.reset(seed=0)
+    for _ in range(3):
+        obs, rew, term, trunc, infos = _step_all(env, 1e308)
+        if any(term.values()):
+            break
+    assert all(term.values()) and all(i["diverged"] for i in infos.values())
+    assert all(np.isfinite(o).all() for o in obs.values()) and all(np.isfinite(list(rew.values())))
+
+
+@pytest.mark.parametrize("n_followers", [10, 300])  # dense and sparse loop solve
+def test_instantaneous_loop_diverges_on_a_huge_action(n_followers):
+    env = ptc_env.parallel_env(scenario="ring", n_followers=n_followers, dt=1e-2, comm_delay=0)
+    env.reset(seed=0)
+    actions = {a: np.zeros(1) for a in env.agents}
+    actions["follower_0"] = np.array([1e308])
+    for _ in range(3):
+        obs, rew, term, trunc, infos = env.step(actions)
+        if any(term.values()):
+            break
+        actions = {a: np.zeros(1) for a in env.agents}
+        actions["follower_0"] = np.array([1e308])
+    assert all(term.values())
+    assert all(np.isfinite(o).all() for o in obs.values())
+
+
+@pytest.mark.parametrize("scenario", ["ring", "paper_g1"])
+def test_instantaneous_loop_is_batch_size_independent(scenario):
+    """comm_delay=0 on graphs with cycles: one environment equals environment 0 of three, bit for bit."""
+    cfg = ptc_env.make_config(scenario, dt=1e-2, comm_delay=0)
+    one, three = BatchEnv(cfg, 1), BatchEnv(cfg, 3)
+    one.reset(seeds=[5])
+    three.reset(seeds=[5, 6, 7])
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        a = rng.uniform(-1, 1, (3, cfg.n_followers))
+        o1, r1, *_ = one.step(a[:1])
+        o3, r3, *_ = three.step(a)
+        np.testing.assert_array_equal(o1[0], o3[0])
+        np.testing.assert_array_equal(r1[0], r3[0])
+
+
+@pytest.mark.parametrize("obs_dtype", ["float64", "float32"])
+def test_non_finite_observations_or_rewards_are_flagged(obs_dtype):
+    """A state within the bound whose observation overflows (float32) or whose inputs overflow ends the
+    episode as diverged, with finite observations and rewards."""
+    env = ptc_env.parallel_env(scenario="ring", n_followers=4, order=2, dt=1.0, t_f=10.0, obs_dtype=obs_dtype)
+    env.reset(seed=0)
+    obs, rew, term, trunc, infos = _step_all(env, 1e300 if obs_dtype == "float64" else 1e39)
+    assert all(term.values()) and all(i["diverged"] for i in infos.values())
+    assert all(np.isfinite(o).all() for o in obs.values())
+    assert all(np.isfinite(r) for r in rew.values())
+
+
+def test_reset_after_divergence_equals_a_fresh_env():
+    kw = dict(scenario="ring", n_followers=4, order=2, dt=1e-2, comm_delay=2)
+    env = ptc_env.parallel_env(**kw)
+    env.reset(seed=1)
+    while env.agents:
+        _, _, term, _, _ = _step_all(env, 1e300)
+    assert all(term.values())
+    fresh = ptc_env.parallel_env(**kw)
+    o1, _ = env.reset(seed=3)
+    o2, _ = fresh.reset(seed=3)
+    rng = np.random.default_rng(2)
+    for _ in range(30):
+        for a in o1:
+            np.testing.assert_array_equal(o1[a], o2[a])
+        actions = {a: rng.uniform(-1, 1, 1) for a in env.agents}
+        o1, *_ = env.step(actions)
+        o2, *_ = fresh.step(actions)
+    np.testing.assert_array_equal(env.state(), fresh.state())
+
+
+@pytest.mark.parametrize(
+    "value,match",
+    [
+        (0.5, None),  # a scalar is one value: accepted
+        (np.array([[0.5]]), None),  # so is (1, 1)
+        (np.zeros(2), "follower_1"),
+        ("0.1", "follower_1"),
+        (np.array([True]), "follower_1"),
+        (np.bool_(True), "follower_1"),
+        (np.array([1 + 1j]), "follower_1"),
+        (np.array(["2020-01-01"], dtype="datetime64[D]"), "follower_1"),
+        (np.array([np.nan]), "follower_1"),
+        (None, "follower_1"),
+    ],
+)
+def test_one_bad_action_names_its_agent_only(value, match):
+    env = ptc_env.parallel_env(scenario="ring", n_followers=3)
+    env.reset(seed=0)
+    actions = {a: np.zeros(1) for a in env.agents}
+    actions["follower_1"] = value
+    if match is None:
+        env.step(actions)
+        return
+    with pytest.raises(ValueError, match=match) as exc:
+        env.step(actions)
+    assert "follower_0" not in str(exc.value) and "follower_2" not in str(exc.value)
+
+
+def test_action_containers_are_checked():
+    env = ptc_env.parallel_env(scenario="ring", n_followers=3)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="dict"):
+        env.step(np.zeros((3, 1)))
+    actions = {a: np.zeros(1) for a in env.agents}
+    with pytest.raises(ValueError, match="unknown or finished agent.*follower_9"):
+        env.step({**actions, "follower_9": np.zeros(1)})
+    with pytest.raises(ValueError, match="missing 'follower_2'"):
+        env.step({a: np.zeros(1) for a in env.agents[:2]})
+
+
+@pytest.mark.parametrize("seed", [-1, 1.5, "abc", True])
+def test_bad_seed_names_seed(seed):
+    env = ptc_env.parallel_env(scenario="ring", n_followers=3)
+    with pytest.raises(ValueError, match="seed"):
+        env.reset(seed=seed)
+
+
+def test_unknown_reset_options_warn():
+    env = ptc_env.parallel_env(scenario="ring", n_followers=3)
+    with pytest.warns(UserWarning, match="initial_stat"):
+        env.reset(seed=0, options={"initial_stat": np.zeros((3, 2))})
+
+
+@pytest.mark.parametrize(
+    "fn,match",
+    [
+        (lambda e, v, t, t_f: 0.0, "shape"),
+        (lambda e, v, t, t_f: np.zeros(3), "shape"),
+        (lambda e, v, t, t_f: 1 / 0, "failed"),
+    ],
+)
+def test_reward_function_is_probed_at_construction(fn, match):
+    from ptc_env.reward import RewardConfig
+
+    with pytest.raises(ValueError, match=f"reward.fn.*{match}"):
+        ptc_env.parallel_env(scenario="ring", n_followers=3, reward=RewardConfig(fn=fn))
