@@ -42,7 +42,7 @@ from .dynamics import (
     default_leader,
     integrator_chain,
 )
-from .graphs import Graph
+from .graphs import Graph, disagreement
 from .validation import (
     ACTION_MODES,
     INTEGRATORS,
@@ -511,8 +511,12 @@ class BatchSim:
         return (self._X - self._XL[None]).transpose(2, 0, 1)
 
     def disagreement(self) -> np.ndarray:
-        """sum_j a_ij (x_j - x_i) ``(B, N, n)``: the leaderless consensus error."""
-        return (self._E + self._b[:, :, None] * (self._X - self._XL[None])).transpose(2, 0, 1)
+        """sum_j a_ij (x_j - x_i) ``(B, N, n)``: the leaderless consensus error (:func:`ptc_env.graphs.disagreement`)."""
+        return disagreement(self.graph.adjacency, self._X).transpose(2, 0, 1)
+
+    def disturbance_params(self, env_id: int = 0) -> dict[str, np.ndarray]:
+        """The disturbance's parameters of environment ``env_id`` for this episode, each ``(N,)`` (a copy)."""
+        return {key: val[:, env_id].copy() for key, val in self._params.items()}
 
     def physical_input(self) -> np.ndarray:
         """u_i applied to the plant over the last step (eq. CLtransformation at the step's end state), ``(B, N)``."""

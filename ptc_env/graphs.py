@@ -615,3 +615,16 @@ def make_graph(name: str, **kwargs: Any) -> Graph:
     except KeyError:
         raise ValueError(f"unknown graph preset {name!r}; known presets: {sorted(PRESETS)}") from None
     return factory(**kwargs)
+
+
+def disagreement(adjacency: np.ndarray | sp.csr_array, x: np.ndarray) -> np.ndarray:
+    """The leaderless error d_i = sum_j a_ij (x_j - x_i) for states ``x`` ``(N, ...)`` (any trailing axes).
+
+    What a leaderless protocol (agreement on some x*, not on the leader) drives to zero; the leader's
+    edge is excluded. ``adjacency`` is a_ij, dense or sparse.
+    """
+    x = np.asarray(x, dtype=float)
+    N = x.shape[0]
+    flat = x.reshape(N, -1)
+    deg = np.asarray(adjacency.sum(axis=1), dtype=float).reshape(N, 1)
+    return (adjacency @ flat - deg * flat).reshape(x.shape)

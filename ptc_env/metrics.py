@@ -23,6 +23,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from ptc_env.graphs import disagreement as graph_disagreement
 from ptc_env.grid import TIME_RTOL, time_threshold
 from ptc_env.trajectory import Trajectory
 
@@ -209,10 +210,7 @@ def disagreement(traj: Trajectory, adjacency: np.ndarray) -> np.ndarray:
     is the graph's a_ij, dense or sparse.
     """
     x = np.asarray(traj.x, dtype=float)
-    T1, N, n = x.shape
-    A = adjacency
-    Ax = (A @ x.transpose(1, 0, 2).reshape(N, T1 * n)).reshape(N, T1, n).transpose(1, 0, 2)
-    return Ax - np.asarray(A.sum(axis=1), dtype=float).reshape(1, N, 1) * x
+    return graph_disagreement(adjacency, x.transpose(1, 0, 2)).transpose(1, 0, 2)
 
 
 def as_agreement(traj: Trajectory, adjacency: np.ndarray) -> Trajectory:

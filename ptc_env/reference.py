@@ -35,7 +35,7 @@ def solve_ivp_reference(
         raise ValueError("solve_ivp_reference supports a static leader only")
     N, n = sim.n_followers, sim.order
     nominal, plant, dist = sim.agents, sim.plant, sim.disturbance
-    params = {k: v[:, :1].copy() for k, v in sim._params.items()}
+    params = {k: v[:, None] for k, v in sim.disturbance_params(0).items()}
     x = sim.x[0].copy()
     xl = sim.x_leader[0].copy()
     for k in range(int(round(T / sim.dt))):

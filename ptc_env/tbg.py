@@ -20,7 +20,7 @@ from math import factorial
 
 import numpy as np
 
-__all__ = ["TBG", "tbg_coefficients"]
+__all__ = ["TBG", "tbg_coefficients", "tracking_error"]
 
 
 def _solve_exact(a: list[list[Fraction]], b: list[Fraction]) -> list[Fraction]:
@@ -155,3 +155,11 @@ class TBG:
         return np.einsum("...jk,ik->...ij", H, np.asarray(e0, dtype=float).reshape(-1, self.order)).reshape(
             np.shape(t) + np.shape(e0)
         )
+
+
+def tracking_error(H: np.ndarray, e: np.ndarray, e0: np.ndarray) -> np.ndarray:
+    """xi = e - H(t) e(0) (eq. tracking_error_TBG_STC): the error's distance from its TBG reference.
+
+    ``H`` ``(..., n, n)`` from :meth:`TBG.H` (or the first n rows of :meth:`TBG.derivatives`), ``e`` and
+    ``e0`` ``(..., n)`` broadcastable against it (one row per agent, or times x agents)."""
+    return e - np.einsum("...jk,...k->...j", H, e0)

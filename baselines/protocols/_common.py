@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from ptc_env.tbg import TBG
+from ptc_env.tbg import TBG, tracking_error
 
 from ..gains import binomial_chain_gains
 from ..policy import Policy
@@ -84,7 +84,7 @@ class TBGProtocol(Policy):
         e, e0 = obs[:, self._e], obs[:, self._e0]
         D = self.tbg.derivatives(obs[:, self._t])
         H, K_t = D[:, :-1, :], D[:, -1, :]
-        xi = e - np.einsum("mjk,mk->mj", H, e0)
+        xi = tracking_error(H, e, e0)
         mu = obs[:, self._ff] + obs[:, self._nbr] - np.einsum("mk,mk->m", K_t, e0)
         if self.n > 1 and linear_feedback:
             mu = mu + xi[:, 1:] @ self.K_fr

@@ -117,9 +117,14 @@ class TBGContinuous(TBGProtocol):
         self._has_prev[rows] = False
 
     def u_eq(self, xi: np.ndarray) -> np.ndarray:
-        """sum_k c_k sig^{alpha_k}(xi_k) + b_k sig^{beta_k}(xi_k), ``(M,)``."""
+        """sum_k c_k sig^{alpha_k}(xi_k) + b_k sig^{beta_k}(xi_k), ``xi`` ``(..., n)`` -> ``(...)``."""
         a = np.abs(xi)
-        return (np.sign(xi) * (self.c * a**self.alpha + self.b * a**self.beta_exp)).sum(axis=1)
+        return (np.sign(xi) * (self.c * a**self.alpha + self.b * a**self.beta_exp)).sum(axis=-1)
+
+    @staticmethod
+    def surface(dxi_n: np.ndarray, u_eq: np.ndarray) -> np.ndarray:
+        """s_i = xi_n' + u_eq,i (eq. slidsurfFTC)."""
+        return dxi_n + u_eq
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         M = obs.shape[0]
@@ -134,7 +139,7 @@ class TBGContinuous(TBGProtocol):
         xi_n = xi[:, -1]
         dxi_n = np.where(self._has_prev, (xi_n - self._xi_prev) / self.dt, 0.0)
         u_eq = self.u_eq(xi)
-        s = dxi_n + u_eq
+        s = self.surface(dxi_n, u_eq)
         v = (mu + u_eq + self._u_n) / beta
         self._u_n = self._u_n + self.dt * self.K * np.sign(s)
         self._xi_prev = xi_n

@@ -42,8 +42,8 @@ class TBGRobust(TBGProtocol):
         self.k1 = float(k1)
 
     def surface(self, xi: np.ndarray) -> np.ndarray:
-        """s_i = K_fr xi_{i,1:n-1} + xi_{in} (eq. sliding_surface), ``(M,)``."""
-        return xi[:, :-1] @ self.K_fr + xi[:, -1]
+        """s_i = K_fr xi_{i,1:n-1} + xi_{in} (eq. sliding_surface), ``xi`` ``(..., n)`` -> ``(...)``."""
+        return xi[..., :-1] @ self.K_fr + xi[..., -1]
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         _, xi, mu, beta = self._terms(obs)
