@@ -511,7 +511,7 @@ class BatchSim:
         return (self._X - self._XL[None]).transpose(2, 0, 1)
 
     def disagreement(self) -> np.ndarray:
-        """sum_j a_ij (x_j - x_i) ``(B, N, n)``: the leaderless consensus error (:func:`ptc_env.graphs.disagreement`)."""
+        """sum_j a_ij (x_j - x_i) ``(B, N, n)``: the leaderless error (:func:`ptc_env.graphs.disagreement`)."""
         return disagreement(self.graph.adjacency, self._X).transpose(2, 0, 1)
 
     def disturbance_params(self, env_id: int = 0) -> dict[str, np.ndarray]:
