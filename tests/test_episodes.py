@@ -181,3 +181,27 @@ def test_one_policy_per_environment_in_one_batch():
         assert_same(traj, ptc_env.rollout(env, p, seed=s))
     with pytest.raises(ValueError, match="one per seed"):
         ptc_env.rollouts(env, policies, [1, 2])
+
+
+def test_learned_policy_batched_equals_serial(tmp_path):
+    """A torch policy on stacked rows: equal to its serial rollouts within float32 rounding (measured: exactly)."""
+    pytest.importorskip("stable_baselines3")
+    from baselines.rl.learned import LearnedPolicy
+    from baselines.rl.runs import load_run_config
+    from baselines.rl.train import train
+
+    hp = {"n_envs": 2, "n_steps": 12, "batch_size": 48, "n_epochs": 1, "eval.every": 10**6, "eval.episodes": 2}
+    tiny = dict(n_followers=3, order=2, dt=0.1, t_f=1.0, horizon=1.2, integrator="exact")
+    run = train(
+        "ppo", scenario="ring", timesteps=100, out=tmp_path / "ppo", hyperparams=hp, progress=False, verbose=0, **tiny
+    )
+    fields = load_run_config(run)["observation"]["fields"]
+    env = ptc_env.parallel_env(
+        scenario="ring", n_followers=8, order=2, dt=0.05, integrator="exact", observation_fields=fields
+    )
+    policy = LearnedPolicy(env, run)
+    seeds = [0, 1, 2, 3]
+    for s, traj in zip(seeds, ptc_env.rollouts(env, policy, seeds), strict=True):
+        serial = ptc_env.rollout(env, policy, seed=s)
+        np.testing.assert_allclose(traj.x, serial.x, rtol=0, atol=1e-6)
+        np.testing.assert_allclose(traj.v, serial.v, rtol=0, atol=1e-6)
