@@ -40,6 +40,9 @@ __all__ = ["rollout", "rollouts", "Policy"]
 Policy = Callable[[Mapping[str, np.ndarray]], Mapping[str, Any]]
 R = TypeVar("R")
 
+#: The most memory one batch's record may take; a larger request fails before allocating, with its size.
+MAX_RECORD_BYTES = 8 * 2**30
+
 
 def _is_array_policy(policy: Any) -> bool:
     return callable(getattr(policy, "predict", None))
@@ -175,6 +178,7 @@ def _run(
             p.seed_episodes([seeds[b] for b in ids])
     single = groups[0][0] if len(groups) == 1 else None
     T = cfg.max_steps if max_steps is None else min(int(max_steps), cfg.max_steps)
+    _check_record(B, T, N, n)
     t = np.empty((B, T + 1))
     x = np.empty((B, T + 1, N, n))
     xl = np.empty((B, T + 1, n))
@@ -237,6 +241,16 @@ def _run(
     return out
 
 
+def _check_record(B: int, T: int, N: int, n: int) -> None:
+    need = 8 * B * ((T + 1) * (2 * N * n + n + 1) + 3 * T * N)
+    if need > MAX_RECORD_BYTES:
+        raise ValueError(
+            f"recording {B} episode(s) of {T} steps x {N} agents needs {need / 2**30:.1f} GiB, more than the "
+            f"{MAX_RECORD_BYTES / 2**30:.0f} GiB allowed; shorten the horizon (max_steps, horizon / dt), or pass "
+            "reduce= with a smaller max_batch to rollouts()"
+        )
+
+
 def _reset(batch: BatchEnv, seeds: Sequence[int] | None, x0s: Sequence[np.ndarray | None] | None) -> np.ndarray:
     if x0s is None or all(x is None for x in x0s):
         return batch.reset(seeds=seeds)
@@ -263,6 +277,7 @@ def _dict_rollout(
     sim = env.sim
     T = env.config.max_steps if max_steps is None else min(max_steps, env.config.max_steps)
     N, n = env.config.n_followers, env.config.order
+    _check_record(1, T, N, n)
     t = np.empty(T + 1)
     x = np.empty((T + 1, N, n))
     xl = np.empty((T + 1, n))

@@ -158,3 +158,9 @@ def test_reward_function_is_probed_at_construction(fn, match):
 
     with pytest.raises(ValueError, match=f"reward.fn.*{match}"):
         ptc_env.parallel_env(scenario="ring", n_followers=3, reward=RewardConfig(fn=fn))
+
+
+def test_a_record_too_large_fails_early_with_its_size():
+    env = ptc_env.parallel_env(scenario="ring", n_followers=3, dt=1e-4, t_f=4e3)  # 4.8e7 steps: a 9 GiB record
+    with pytest.raises(ValueError, match=r"needs \d+\.\d GiB"):
+        ptc_env.rollout(env, lambda obs: {a: np.zeros(1) for a in obs}, seed=0)
