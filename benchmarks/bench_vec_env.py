@@ -13,6 +13,12 @@
    minibatch 64 (SB3's default) vs 1,024; fps = model.num_timesteps / elapsed wall time of learn(),
    with ``torch.set_num_threads(--torch-threads)`` (default 1).
 
+Before timing, the SuperSuit path is checked against the native one (``check``): the same seeds
+(SuperSuit's ``ConcatVecEnv.reset(seed=s)`` gives copy b the seed s + b, as ``PTCVecEnv(seed=s)`` does)
+and the same actions must give bit-identical observations and dones, and rewards equal up to SuperSuit's
+float32 cast, on the benchmark's scenario and on one with 5-step episodes, uniform initial states and a
+random disturbance (auto-resets and per-copy random streams). A mismatch is reported in the notes.
+
 SuperSuit is a benchmark-only dependency (``pip install supersuit==3.11.0``); without it that half is
 skipped with a message. Breakage met on the SuperSuit path (e.g. ``seed``) is reported, not raised.
 """
@@ -55,7 +61,7 @@ def make_native() -> PTCVecEnv:
     return venv
 
 
-def make_supersuit(notes: list[str]):
+def make_supersuit(notes: list[str], scenario: dict[str, Any] = SCENARIO):
     """The SuperSuit path, or None (with a note) if SuperSuit is missing or breaks."""
     try:
         import supersuit as ss
@@ -63,7 +69,7 @@ def make_supersuit(notes: list[str]):
         notes.append("supersuit not installed: SuperSuit half skipped (pip install supersuit==3.11.0)")
         return None
     try:
-        vec = ss.pettingzoo_env_to_vec_env_v1(ptc_env.parallel_env(**SCENARIO))
+        vec = ss.pettingzoo_env_to_vec_env_v1(ptc_env.parallel_env(**scenario))
         venv = ss.concat_vec_envs_v1(vec, num_vec_envs=N_ENVS, num_cpus=0, base_class="stable_baselines3")
     except Exception as exc:  # noqa: BLE001 - a benchmark reports, it does not crash
         notes.append(f"supersuit: building the vec env failed: {type(exc).__name__}: {exc}")
@@ -85,6 +91,47 @@ def make_supersuit(notes: list[str]):
         notes.append(f"supersuit: reset() failed: {type(exc).__name__}: {exc}")
         return None
     return venv
+
+
+CHECK_SCENARIOS = {
+    "benchmark": SCENARIO,
+    "5-step episodes": dict(
+        scenario="paper_g2", dt=1e-3, max_cycles=5, initial_state="uniform", disturbance="bounded_random"
+    ),
+}
+
+
+def check_supersuit(steps: int, notes: list[str]) -> dict[str, Any]:
+    """SuperSuit against the native VecEnv on the same seeds and actions (module docstring)."""
+    out: dict[str, Any] = {}
+    rng = np.random.default_rng(1)
+    for label, scenario in CHECK_SCENARIOS.items():
+        native = PTCVecEnv(n_envs=N_ENVS, seed=0, **scenario)
+        ss = make_supersuit([], scenario)
+        if ss is None:
+            return out
+        # SB3VecEnvWrapper.reset() drops the seed: seed the ConcatVecEnv beneath it (copy b gets 0 + b).
+        ok_obs = np.array_equal(native.reset(), ss.venv.reset(seed=0)[0])
+        ok_done = ok_rew = True
+        resets = 0
+        for _ in range(steps):
+            a = rng.uniform(-1.0, 1.0, (native.num_envs, 1))
+            o1, r1, d1, _ = native.step(a)
+            o2, r2, d2, _ = ss.step(a)
+            ok_obs &= np.array_equal(o1, o2)
+            ok_done &= np.array_equal(d1, d2)
+            ok_rew &= np.array_equal(r1.astype(np.float32), r2)
+            resets += int(d1.sum()) // 8
+        out[label] = {
+            "steps": steps,
+            "episode resets": resets,
+            "observations bit-identical": bool(ok_obs),
+            "dones identical": bool(ok_done),
+            "rewards equal as float32": bool(ok_rew),
+        }
+        if not (ok_obs and ok_done and ok_rew):
+            notes.append(f"supersuit: differs from the native VecEnv on {label}: {out[label]}")
+    return out
 
 
 def bench_raw(repeats: int, native_steps: int, ss_steps: int, notes: list[str]) -> dict[str, Any]:
@@ -160,6 +207,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--native-steps", type=int, default=2000, help="VecEnv steps per native run (x 1,024 slots)")
     parser.add_argument("--supersuit-steps", type=int, default=200, help="VecEnv steps per SuperSuit run")
+    parser.add_argument("--check-steps", type=int, default=50, help="steps of the SuperSuit/native comparison")
     parser.add_argument("--ppo-timesteps", type=int, default=32_768)
     parser.add_argument("--no-ppo", action="store_true")
     parser.add_argument(
@@ -178,6 +226,7 @@ def main() -> None:
             "numpy": np.__version__,
         },
     }
+    results["check"] = check_supersuit(args.check_steps, notes)
     results["raw"] = bench_raw(args.repeats, args.native_steps, args.supersuit_steps, notes)
     if not args.no_ppo:
         results["ppo"] = bench_ppo(args.ppo_timesteps, (64, 1024), args.torch_threads, notes)
@@ -190,6 +239,8 @@ def main() -> None:
     print(f"|{'-' * (width + 2)}|-------|")
     for k, v in rows:
         print(f"| {k:<{width}} | {_fmt(v)} |")
+    for label, check in results["check"].items():
+        print(f"check against SuperSuit ({label}): {check}")
     for note in notes:
         print(f"note: {note}")
     args.out.mkdir(parents=True, exist_ok=True)
