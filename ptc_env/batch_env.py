@@ -35,6 +35,8 @@ from .scenarios import EnvConfig, build_sim
 
 __all__ = ["BatchEnv"]
 
+_sum = np.add.reduce  # without ndarray.sum's Python wrapper: this runs every step
+
 
 class BatchEnv:
     """B environments of one :class:`~ptc_env.scenarios.EnvConfig` under the episode rules (module docstring).
@@ -61,6 +63,8 @@ class BatchEnv:
         self.n_clipped = np.zeros((B, N), dtype=np.int64)
         self.err2 = np.zeros((B, N))  # ||e_i^f||^2 after the last reset or step
         self.any_diverged = False  # whether the last step ended some environment's episode by divergence
+        self._none_diverged = np.zeros(B, dtype=bool)
+        self._none_diverged.setflags(write=False)  # returned by every step without divergence: shared
         self._probe_reward()
 
     def _probe_reward(self) -> None:
@@ -107,7 +111,7 @@ class BatchEnv:
         v, or a in [-1, 1] when ``normalize_actions``).
 
         Returns ``(obs (B, N, d), rewards (B, N), terminated (B,), truncated (B,))``; ``terminated`` is
-        divergence."""
+        divergence (a read-only array when no environment diverged)."""
         cfg, sim = self.config, self.sim
         a = actions if type(actions) is np.ndarray else np.asarray(actions)
         if a.dtype.kind not in "fiu":
@@ -138,7 +142,7 @@ class BatchEnv:
             truncated = sim.steps >= self.max_steps
             truncated &= ~diverged
             return obs, r, diverged, truncated
-        return obs, r, np.zeros(self.n_envs, dtype=bool), sim.steps >= self.max_steps
+        return obs, r, self._none_diverged, sim.steps >= self.max_steps
 
     def _outputs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
         """``(err2, rewards, obs, all finite)`` after a step."""
@@ -146,7 +150,7 @@ class BatchEnv:
         err2 = squared_norms(sim.e)
         r = compute_reward(cfg.reward, sim.e, sim.v, sim.t, cfg.t_f, cfg.dt, err2)
         obs = self.observe()
-        return err2, r, obs, math.isfinite(float(r.sum()) + float(obs.sum()))
+        return err2, r, obs, math.isfinite(float(_sum(r, None)) + float(_sum(obs, None)))
 
     # ------------------------------------------------------------------ infos
     def agent_infos(self, env_id: int, diverged: bool = False) -> list[dict[str, Any]]:

@@ -48,6 +48,7 @@ exactly as the original would.
 
 from __future__ import annotations
 
+import operator
 import warnings
 from typing import Any
 
@@ -65,6 +66,9 @@ __all__ = ["PrescribedTimeConsensusEnv", "ENV_NAME"]
 
 ENV_NAME = "ptc_consensus_v0"
 _OPTIONS = ("initial_state",)
+_NDARRAY = {np.ndarray}
+_REAL_DTYPES = {np.dtype(t) for t in ("float64", "float32", "float16", "int64", "int32", "int16", "int8")}
+_dtype = operator.attrgetter("dtype")
 
 
 class PrescribedTimeConsensusEnv(ParallelEnv):
@@ -155,9 +159,12 @@ class PrescribedTimeConsensusEnv(ParallelEnv):
         if len(actions) != len(agents):
             extra = sorted(map(str, set(actions) - set(agents)))
             raise ValueError(f"actions for unknown or finished agent(s) {extra}; live agents: {agents}")
-        if all(type(x) is np.ndarray and x.size == 1 and x.dtype.kind in "fiu" for x in vals):
+        # The common case in two C-level passes: numpy arrays only, of real dtypes only.
+        if set(map(type, vals)) == _NDARRAY and set(map(_dtype, vals)) <= _REAL_DTYPES:
             try:
-                return np.array(vals, dtype=float).reshape(1, len(agents))
+                a = np.array(vals, dtype=float)
+                if a.size == len(agents):
+                    return a.reshape(1, len(agents))
             except ValueError:  # size-1 arrays of different shapes, e.g. (1,) and (1, 1)
                 pass
         bad = [agent for agent, x in zip(agents, vals, strict=True) if not _is_real_scalar(x)]

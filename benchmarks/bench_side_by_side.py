@@ -1,0 +1,101 @@
+"""Throughput of this tree against another checkout of the project, side by side in one run.
+
+    git worktree add /tmp/base <commit>
+    python benchmarks/bench_side_by_side.py --baseline /tmp/base [--rounds 5] [--out results/bench]
+
+Each round runs the same measurement code, in a fresh subprocess per tree, alternating the trees so
+that a busy machine slows both alike; the table gives the medians and the ratio this / baseline.
+
+* ParallelEnv: paper_g2 (N = 8, n = 3), one physics step per control step, prebuilt action dict;
+* PTCVecEnv: paper_g2 at dt = 1e-3, B = 128 (1,024 slots), zero actions;
+* rollout: one tbg_linear episode prefix on paper_g2 (dt = 1e-4) through ``ptc_env.rollout`` with the
+  policy itself, per control step (the array path where the tree has it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+from pathlib import Path
+
+PROBE = r"""
+import sys, time, json
+sys.path.insert(0, sys.argv[1])
+import numpy as np
+import ptc_env
+from baselines.registry import make_policy
+from baselines.rl.vec_env import PTCVecEnv
+
+def parallel_env(steps=20000):
+    env = ptc_env.parallel_env(scenario="paper_g2")
+    env.reset(seed=0)
+    actions = {a: np.zeros(1) for a in env.possible_agents}
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        env.step(actions)
+    return steps / (time.perf_counter() - t0)
+
+def vec_env(B=128, steps=300):
+    v = PTCVecEnv(n_envs=B, seed=0, scenario="paper_g2", dt=1e-3, action_bound=10.0, normalize_actions=True)
+    v.reset()
+    a = np.zeros((v.num_envs, 1))
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        v.step(a)
+    return v.num_envs * steps / (time.perf_counter() - t0)
+
+def rollout(steps=10000):
+    env = ptc_env.parallel_env(scenario="paper_g2")
+    policy = make_policy("tbg_linear", env)
+    t0 = time.perf_counter()
+    ptc_env.rollout(env, policy, seed=0, max_steps=steps)
+    return (time.perf_counter() - t0) / steps * 1e6
+
+print(json.dumps({"parallel_env": parallel_env(), "vec_env": vec_env(), "rollout_us": rollout()}))
+"""
+
+METRICS = {
+    "parallel_env": "ParallelEnv env.step/s",
+    "vec_env": "PTCVecEnv agent-steps/s (1,024 slots)",
+    "rollout_us": "rollout tbg_linear, us per control step",
+}
+
+
+def measure(tree: Path) -> dict[str, float]:
+    out = subprocess.run([sys.executable, "-c", PROBE, str(tree)], capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--baseline", required=True, help="path of the other checkout (e.g. a git worktree)")
+    p.add_argument("--rounds", type=int, default=5)
+    p.add_argument("--out", default="results/bench")
+    args = p.parse_args(argv)
+    here, base = Path(__file__).resolve().parents[1], Path(args.baseline).resolve()
+    if not (base / "ptc_env").is_dir():
+        print(f"error: --baseline {base} has no ptc_env/ package", file=sys.stderr)
+        return 2
+    runs: dict[str, list[dict[str, float]]] = {"this": [], "baseline": []}
+    for k in range(args.rounds):
+        for name, tree in (("baseline", base), ("this", here)) if k % 2 == 0 else (("this", here), ("baseline", base)):
+            runs[name].append(measure(tree))
+        print(f"round {k + 1}/{args.rounds} done", file=sys.stderr)
+    med = {name: {m: statistics.median(r[m] for r in rs) for m in METRICS} for name, rs in runs.items()}
+    print("| what | baseline | this | this / baseline |\n|---|---:|---:|---:|")
+    for m, label in METRICS.items():
+        b, t = med["baseline"][m], med["this"][m]
+        print(f"| {label} | {b:,.1f} | {t:,.1f} | {t / b:.2f} |")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "side_by_side.json"
+    path.write_text(json.dumps({"baseline": str(base), "medians": med, "runs": runs}, indent=2))
+    print(f"\nwrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
