@@ -102,6 +102,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
         seed=args.seed,
         tol=args.tol,
         out=Path(args.out),
+        workers=args.workers,
         **scenario_config(args),
     )
     print(metrics.format_table(result.rows, index_name="policy [disturbance]"))
@@ -121,6 +122,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         only=args.only,
         figures_dir=None if args.figures_dir is None else Path(args.figures_dir),
+        workers=args.workers,
     )
     if args.no_progress:  # with progress on, reproduce() has already listed the files
         print(f"wrote {len(files)} files under {args.out}/ (f_summary.md, numerics.json, README.md, *.csv, *.png)")
@@ -187,6 +189,12 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 # ------------------------------------------------------------------ parser
+def _add_workers(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--workers", type=int, help="processes running independent runs (default: 2, or 1 on one core; 1: in-process)"
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``ptc-env`` parser: every subcommand and flag; ``args.func(args)`` runs the command."""
     from .harness.reproduce import EXPERIMENTS  # light: the experiments' names
@@ -207,6 +215,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--policies", nargs="*", choices=list_policies(), help="default: all")
     p.add_argument("--disturbances", nargs="+", default=["none", "paper"])
     p.add_argument("--out", default="results/compare")
+    _add_workers(p)
     p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser(
@@ -219,6 +228,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--only", nargs="+", choices=[e[0] for e in EXPERIMENTS], help="run only these experiments")
     p.add_argument("--figures-dir", help="also write the key figures here (e.g. docs/figures)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar and no file list")
+    _add_workers(p)
     p.set_defaults(func=cmd_reproduce)
 
     p = sub.add_parser("train", help="train PPO / SAC / TD3 (shared policy over all followers); writes a run folder")

@@ -1,8 +1,10 @@
 """Run scripted policies on one scenario and collect the benchmark's metrics: the main job.
 
-:func:`run_policy` is the project's one runner (one seeded episode of a registered policy); every
-harness module goes through it. :func:`objective_error` is the one place that decides what a policy is
-judged on: the paper's ||e^f(t)|| for leader-following protocols, the followers' disagreement
+:func:`run_policy` is the project's one runner (one seeded episode of a registered policy) and
+:func:`run_episodes` its batched form (one episode per seed or initial state, run together through
+:func:`ptc_env.rollouts`); every harness module goes through them. :func:`parallel_map` spreads
+independent jobs over worker processes. :func:`objective_error` is the one place that decides what a
+policy is judged on: the paper's ||e^f(t)|| for leader-following protocols, the followers' disagreement
 d_i = sum_j a_ij (x_j - x_i) for a leaderless one (``Policy.leaderless``: it agrees on some x*, not on
 the leader), both read with the benchmark's own :func:`ptc_env.metrics.summarize`.
 """
@@ -10,10 +12,12 @@ the leader), both read with the benchmark's own :func:`ptc_env.metrics.summarize
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
-from dataclasses import dataclass
+import os
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -25,7 +29,19 @@ from ptc_env.trajectory import Trajectory
 from ..registry import POLICIES, fields_for, make_policy
 from .io import write_csv
 
-__all__ = ["run_policy", "compare", "CompareResult", "objective", "objective_error"]
+__all__ = [
+    "run_policy",
+    "run_episodes",
+    "parallel_map",
+    "default_workers",
+    "compare",
+    "CompareResult",
+    "objective",
+    "objective_error",
+]
+
+J = TypeVar("J")
+R = TypeVar("R")
 
 
 def run_policy(name: str, *, seed: int = 0, gains: dict[str, Any] | None = None, **config: Any) -> Trajectory:
@@ -34,6 +50,52 @@ def run_policy(name: str, *, seed: int = 0, gains: dict[str, Any] | None = None,
     env = ptc_env.parallel_env(**config)
     policy = make_policy(name, env, **(gains or {}))
     return ptc_env.rollout(env, policy, seed=seed)
+
+
+def run_episodes(
+    name: str,
+    seeds: Sequence[int],
+    *,
+    initial_states: Sequence[np.ndarray | None] | None = None,
+    gains: dict[str, Any] | None = None,
+    reduce: Callable[[Trajectory], R] | None = None,
+    max_batch: int | None = None,
+    **config: Any,
+) -> list[Trajectory] | list[R]:
+    """Episode k of policy ``name``: ``run_policy(name, seed=seeds[k], **config)``, with x(0) =
+    ``initial_states[k]`` where given; all of them in one :func:`ptc_env.rollouts` batch (``reduce`` and
+    ``max_batch`` as there). Element k equals the single run bit for bit (a scripted policy's rows are
+    independent)."""
+    config.setdefault("observation_fields", fields_for([name]))
+    env = ptc_env.parallel_env(**config)
+    policy = make_policy(name, env, **(gains or {}))
+    options = None
+    if initial_states is not None:
+        options = [None if x is None else {"initial_state": np.asarray(x, dtype=float)} for x in initial_states]
+    return ptc_env.rollouts(env, policy, list(seeds), options=options, reduce=reduce, max_batch=max_batch)
+
+
+def default_workers() -> int:
+    """Two worker processes where there are two cores or more, else one."""
+    return max(1, min(2, os.cpu_count() or 1))
+
+
+def parallel_map(fn: Callable[[J], R], jobs: Iterable[J], workers: int | None = None) -> Iterator[tuple[int, R]]:
+    """``(index, fn(job))`` for every job, in completion order: in this process when ``workers`` is 1 (or
+    there is one job), else on a pool of ``workers`` processes (default :func:`default_workers`). ``fn``
+    and the jobs must be picklable; jobs are submitted in the given order (put the longest first)."""
+    jobs = list(jobs)
+    workers = default_workers() if workers is None else int(workers)
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1; got {workers}")
+    if workers == 1 or len(jobs) <= 1:
+        for i, job in enumerate(jobs):
+            yield i, fn(job)
+        return
+    with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
+        futures = {pool.submit(fn, job): i for i, job in enumerate(jobs)}
+        for fut in as_completed(futures):
+            yield futures[fut], fut.result()
 
 
 def objective(policy: str) -> str:
@@ -62,9 +124,47 @@ def _summary(name: str, traj: Trajectory, tol: float, scenario: str, config: dic
 
 @dataclass
 class CompareResult:
+    """``rows``: the metrics per ``"policy [disturbance]"``, in run order; ``trajectories``: the runs'
+    trajectories when ``compare(keep_trajectories=True)``; ``files``: what was written."""
+
     rows: dict[str, dict[str, float]]
-    trajectories: dict[str, Trajectory]
-    files: list[Path]
+    trajectories: dict[str, Trajectory] = field(default_factory=dict)
+    files: list[Path] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class _CompareJob:
+    name: str
+    disturbance: str
+    seed: int
+    scenario: str
+    tol: float
+    config: dict[str, Any]
+    out: Path | None
+    keep: bool
+
+    @property
+    def key(self) -> str:
+        return f"{self.name} [{self.disturbance}]"
+
+
+def _compare_run(job: _CompareJob) -> tuple[dict[str, float], list[Path], Trajectory | None]:
+    """One run of :func:`compare`: its metrics row, its npz and figure (written here, in the worker, so
+    that the trajectory does not travel back unless it is kept)."""
+    traj = run_policy(job.name, seed=job.seed, scenario=job.scenario, disturbance=job.disturbance, **job.config)
+    row = _summary(job.name, traj, job.tol, job.scenario, job.config)
+    files: list[Path] = []
+    if job.out is not None:
+        stem = job.key.replace(" [", "__").rstrip("]")
+        files.append(traj.save_npz(job.out / "trajectories" / f"{stem}.npz"))
+        try:
+            from ptc_env.render import plot_trajectory, save_figure
+        except ImportError:  # matplotlib is the plots extra
+            pass
+        else:
+            title = f"{job.key} on {job.scenario}"
+            files.append(save_figure(plot_trajectory(traj, title=title), job.out / "figures" / f"{stem}.png"))
+    return row, files, traj if job.keep else None
 
 
 def compare(
@@ -76,22 +176,31 @@ def compare(
     tol: float = 1e-4,
     out: Path | None = None,
     progress: bool = True,
+    workers: int | None = None,
+    keep_trajectories: bool = False,
     **config: Any,
 ) -> CompareResult:
-    """Every policy x disturbance on ``scenario`` with the same seed; metrics per run, files under ``out``."""
+    """Every policy x disturbance on ``scenario`` with the same seed; metrics per run, files under ``out``.
+
+    The runs are independent: they run on ``workers`` processes (default :func:`default_workers`; 1 runs
+    them in this process), each writing its own trajectory npz and figure; the rows do not depend on
+    ``workers``. ``keep_trajectories`` also returns every trajectory (about 35 MB each at dt = 1e-4).
+    """
     names = list(POLICIES) if policies is None else list(policies)
-    rows: dict[str, dict[str, float]] = {}
-    trajs: dict[str, Trajectory] = {}
-    runs = [(p, d) for d in disturbances for p in names]
-    for name, dist in tqdm(runs, desc=f"compare on {scenario}", disable=not progress):
-        key = f"{name} [{dist}]"
-        traj = run_policy(name, seed=seed, scenario=scenario, disturbance=dist, **config)
-        rows[key] = _summary(name, traj, tol, scenario, config)
-        trajs[key] = traj
+    out = None if out is None else Path(out)
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+    keep = keep_trajectories
+    jobs = [_CompareJob(p, d, seed, scenario, tol, dict(config), out, keep) for d in disturbances for p in names]
+    results: list[Any] = [None] * len(jobs)
+    with tqdm(total=len(jobs), desc=f"compare on {scenario}", disable=not progress) as bar:
+        for i, res in parallel_map(_compare_run, jobs, workers):
+            results[i] = res
+            bar.update()
+    rows = {job.key: res[0] for job, res in zip(jobs, results, strict=True)}
+    trajs = {job.key: res[2] for job, res in zip(jobs, results, strict=True) if res[2] is not None}
     files: list[Path] = []
     if out is not None:
-        out = Path(out)
-        out.mkdir(parents=True, exist_ok=True)
         files.append(out / "summary.md")
         files[-1].write_text(metrics.format_table(rows, index_name="policy [disturbance]") + "\n")
         files.append(out / "summary.json")
@@ -101,15 +210,6 @@ def compare(
             p, d = k.rsplit(" [", 1)
             table.append({"policy": p, "disturbance": d.rstrip("]"), **r})
         files.append(write_csv(out / "summary.csv", table))
-        try:
-            from ptc_env.render import plot_trajectory, save_figure
-        except ImportError:  # matplotlib is the plots extra
-            plot_trajectory = None
-        for key, traj in trajs.items():
-            stem = key.replace(" [", "__").rstrip("]")
-            files.append(traj.save_npz(out / "trajectories" / f"{stem}.npz"))
-            if plot_trajectory is not None:
-                files.append(
-                    save_figure(plot_trajectory(traj, title=f"{key} on {scenario}"), out / "figures" / f"{stem}.png")
-                )
+        for res in results:
+            files += res[1]
     return CompareResult(rows, trajs, files)

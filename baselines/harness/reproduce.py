@@ -14,8 +14,10 @@ also written to ``numerics.json`` and ``README.md`` in the output folder and as 
 * (f) ``f_summary.*``: every scripted policy on G1 and G2, the paper's protocols with and without
   the disturbance, the comparators without.
 
-Every episode goes through :func:`baselines.harness.compare.run_policy` (via :class:`.runs.Runner`,
-which simulates each distinct run once). Module-level imports are light (the CLI reads
+Every episode goes through :func:`baselines.harness.compare.run_episodes` (via :class:`.runs.Runner`,
+which simulates each distinct run once, batches the runs that differ only by their initial state - the
+(c) sweep - and runs independent batches on ``workers`` processes; only the runs of (a) and (b) bring
+their trajectories back, for the figures). Module-level imports are light (the CLI reads
 :data:`EXPERIMENTS` for its choices); numpy, matplotlib and the policies are loaded when
 :func:`reproduce` runs.
 """
@@ -47,6 +49,9 @@ COMPARATORS = (
 SWEEP_C = ("tbg_linear", "tbg_robust", "tbg_continuous", "prescribed_time_tvg", "specified_time_mp", "fixed_time")
 SWEEP_DE = ("tbg_linear", "prescribed_time_tvg", "specified_time_mp")
 B_RUNS = (("prescribed_time_tvg", "paper_g1"), ("specified_time_mp", "paper_g2"), ("fixed_time", "paper_g1"))
+
+#: The experiments whose figures need the runs' trajectories (the others use only the metrics rows).
+TRAJECTORY_EXPERIMENTS = ("a", "b")
 
 #: Figures copied to ``figures_dir`` (the docs): at most a dozen, the paper's figures' counterparts.
 KEY_FIGURES = (
@@ -446,11 +451,14 @@ def reproduce(
     numerics: Numerics | None = None,
     only: Sequence[str] | None = None,
     figures_dir: Path | None = None,
+    workers: int | None = None,
 ) -> list[Path]:
     """Run the experiments (a)-(f) (``only`` picks some), write CSV/Markdown/PNG under ``out``; return the files.
 
     ``quick`` uses :meth:`Numerics.quick_numerics` (dt = 1e-3, three sweep points) unless ``numerics``
-    is given. ``figures_dir`` also receives the :data:`KEY_FIGURES` (for docs/figures).
+    is given. ``figures_dir`` also receives the :data:`KEY_FIGURES` (for docs/figures). ``workers``:
+    processes simulating independent runs (default two where there are two cores; 1 runs in-process);
+    the files do not depend on it (but for the ``wall_s`` columns and the timings).
     """
     import baselines  # noqa: F401 -- registers the policies
 
@@ -461,12 +469,16 @@ def reproduce(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     sink = _Out(out, None if figures_dir is None else Path(figures_dir))
-    total = len({r.key() for _, plan, _ in chosen for r in plan(num)})
+    plans = {name: plan(num) for name, plan, _ in chosen}
+    total = len({r.key() for runs in plans.values() for r in runs})
+    keep = {r.key() for name in TRAJECTORY_EXPERIMENTS for r in plans.get(name, ())}
     load0 = os.getloadavg() if hasattr(os, "getloadavg") else None
     t0 = time.perf_counter()
-    runner = Runner(total, progress=progress)
+    runner = Runner(total, progress=progress, workers=workers)
     timings: dict[str, float] = {}
     try:
+        runner.prefetch([r for runs in plans.values() for r in runs], keep=keep)
+        timings["simulation"] = round(time.perf_counter() - t0, 1)
         for name, _, exp in chosen:
             t1 = time.perf_counter()
             exp(runner, num, sink)

@@ -2,7 +2,12 @@
 
 Why a cache: the summary table (f) contains the runs of the trajectory experiments (a) and (b); a run is
 identified by its policy, scenario, overrides, gains and seed, so it is simulated once. Trajectories
-(25 MB each at dt = 1e-4) are kept only when an experiment asks for them (figures), metrics always.
+(35 MB each at dt = 1e-4) are kept only when an experiment asks for them (figures), metrics always.
+
+:meth:`Runner.prefetch` simulates a whole plan up front: runs that differ only by seed or by a fixed
+initial state form one group, one :func:`~baselines.harness.compare.run_episodes` batch; independent
+groups run on worker processes, which return the rows (and only the trajectories asked for). A row does
+not depend on the grouping or on the number of workers.
 
 Objective of a run: :func:`baselines.harness.compare.objective_error`. The leader-following protocols
 are judged on the paper's ||e^f(t)|| (eq. follower_error). The specified-time comparator (Zhao et al.
@@ -15,8 +20,10 @@ thing for every protocol.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -28,7 +35,7 @@ from ptc_env.scenarios import make_config
 from ptc_env.trajectory import Trajectory
 
 from .._jsonable import json_default
-from .compare import objective, objective_error, run_policy
+from .compare import objective, objective_error, parallel_map, run_episodes, run_policy
 
 __all__ = ["Run", "Runner", "run_metrics"]
 
@@ -58,6 +65,18 @@ class Run:
 
     def config(self) -> dict[str, Any]:
         return {"scenario": self.scenario, **self.overrides}
+
+    def fixed_initial_state(self) -> bool:
+        """Whether x(0) is given as an array (then the run can share a batch with runs that differ only there)."""
+        x0 = self.overrides.get("initial_state")
+        return x0 is not None and not isinstance(x0, str)
+
+    def group_key(self) -> str:
+        """Runs with the same group key differ only by seed or fixed initial state (and ``tol``, ``tags``)."""
+        overrides = dict(self.overrides)
+        if self.fixed_initial_state():
+            overrides["initial_state"] = "fixed"
+        return json.dumps([self.policy, self.scenario, overrides, self.gains], sort_keys=True, default=json_default)
 
 
 def run_metrics(traj: Trajectory, run: Run, adjacency: np.ndarray) -> dict[str, Any]:
@@ -109,14 +128,78 @@ def run_metrics(traj: Trajectory, run: Run, adjacency: np.ndarray) -> dict[str, 
     return row
 
 
-class Runner:
-    """Runs :class:`Run` s through :func:`baselines.harness.compare.run_policy` once each, with one tqdm bar."""
+def _own(traj: Trajectory) -> Trajectory:
+    """A copy that owns its arrays (a batch's trajectories are views of the batch's arrays)."""
+    names = ("t", "x", "x_leader", "e", "v", "rho", "rewards")
+    return dataclasses.replace(traj, **{k: np.array(getattr(traj, k)) for k in names})
 
-    def __init__(self, total: int, *, progress: bool = True) -> None:
+
+def _run_group(job: tuple[list[Run], list[bool]]) -> tuple[list[tuple[dict[str, Any], Trajectory | None]], float]:
+    """Simulate a group of runs (one :func:`run_episodes` batch): each run's row and, where asked, trajectory."""
+    runs, keep = job
+    first = runs[0]
+    adjacency = make_config(**first.config()).graph.adjacency
+    x0s = [r.overrides["initial_state"] if r.fixed_initial_state() else None for r in runs]
+    done: list[tuple[dict[str, Any], Trajectory | None]] = []
+
+    def reduce(traj: Trajectory) -> None:
+        k = len(done)
+        kept = None
+        if keep[k]:
+            kept = traj if len(runs) == 1 else _own(traj)
+        done.append((run_metrics(traj, runs[k], adjacency), kept))
+
+    t0 = time.perf_counter()
+    run_episodes(
+        first.policy,
+        [r.seed for r in runs],
+        initial_states=x0s if any(x is not None for x in x0s) else None,
+        gains=first.gains or None,
+        reduce=reduce,
+        **first.config(),
+    )
+    return done, time.perf_counter() - t0
+
+
+def _cost(runs: Sequence[Run]) -> float:
+    """A rough relative run time of a group: control steps times a per-step cost growing with the rows."""
+    cfg = make_config(**runs[0].config())
+    return cfg.max_steps * (1.0 + len(runs) * cfg.n_followers / 100.0)
+
+
+class Runner:
+    """Runs :class:`Run` s once each, with one tqdm bar: :meth:`prefetch` a plan (batched, on ``workers``
+    processes), then :meth:`get` each run's row (a run not prefetched is simulated then, in-process)."""
+
+    def __init__(self, total: int, *, progress: bool = True, workers: int | None = None) -> None:
         self.bar = tqdm(total=total, desc="reproduce", unit="run", disable=not progress)
         self.rows: dict[str, dict[str, Any]] = {}
         self.trajs: dict[str, Trajectory] = {}
         self.seconds = 0.0
+        self.workers = workers
+
+    def prefetch(self, runs: Sequence[Run], keep: Collection[str] = ()) -> None:
+        """Simulate every run of ``runs`` not yet cached; keep the trajectories of the run keys in ``keep``."""
+        groups: dict[str, list[Run]] = {}
+        seen: set[str] = set()
+        for run in runs:
+            key = run.key()
+            if key in seen or (key in self.rows and (key not in keep or key in self.trajs)):
+                continue
+            seen.add(key)
+            groups.setdefault(run.group_key(), []).append(run)
+        jobs = sorted(groups.values(), key=_cost, reverse=True)  # longest first: the workers end together
+        payload = [(g, [r.key() in keep for r in g]) for g in jobs]
+        for i, (done, wall) in parallel_map(_run_group, payload, self.workers):
+            for run, (row, traj) in zip(jobs[i], done, strict=True):
+                key = run.key()
+                row["wall_s"] = round(wall / len(jobs[i]), 3)
+                if key not in self.rows:
+                    self.bar.update(1)
+                self.rows[key] = row
+                if traj is not None:
+                    self.trajs[key] = traj
+            self.seconds += wall
 
     def get(self, run: Run, *, keep: bool = False) -> tuple[dict[str, Any], Trajectory | None]:
         """The row of ``run`` (with its tags) and, if ``keep``, its trajectory."""
