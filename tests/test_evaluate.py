@@ -7,6 +7,7 @@ import pytest
 
 import ptc_env
 from baselines.harness.evaluate import RandomPolicy, ZeroPolicy, evaluate, parse_scenario
+from ptc_env import metrics
 
 # Coarse and short: 12 control steps per episode.
 FAST = dict(dt=0.1, t_f=1.0, horizon=1.2, integrator="exact", action_bound=10.0)
@@ -109,6 +110,23 @@ def test_random_policy_is_seeded_and_inside_the_box():
     assert np.array_equal(a, q.act(obs)) and np.all(np.abs(a) <= 10.0) and np.ptp(a) > 0
     assert RandomPolicy(ptc_env.parallel_env(scenario="ring", n_followers=4, order=1, dt=0.1)).bound == 10.0
     assert np.array_equal(ZeroPolicy(env).act(obs), np.zeros(4))
+
+
+def test_random_policy_batched_episodes_equal_serial_seeded_ones():
+    env = ptc_env.parallel_env(scenario="ring", n_followers=4, order=1, **FAST)
+    p = RandomPolicy(env)
+    batched = ptc_env.rollouts(env, p, [5, 6, 7])
+    for k, traj in enumerate(batched):
+        q = RandomPolicy(env)
+        q.seed(5 + k)
+        serial = ptc_env.rollout(env, lambda obs, q=q: q(obs), seed=5 + k)  # the dict path, one episode
+        assert np.array_equal(traj.v, serial.v) and np.array_equal(traj.x, serial.x)
+    assert not np.array_equal(batched[0].v, batched[1].v)
+    res = evaluate(["random"], scenario=RING, episodes=3, seed=5, progress=False, **FAST)
+    for e, traj in zip(res.episodes, batched, strict=True):  # the harness replays exactly these episodes
+        assert {k: e[k] for k in ("e_tf", "max_abs_v", "return")} == {
+            k: metrics.summarize(traj)[k] for k in ("e_tf", "max_abs_v", "return")
+        }
 
 
 def test_learned_policy_runs_in_the_harness_on_the_same_episodes_and_on_another_n(tmp_path):

@@ -6,7 +6,8 @@
 or ``evaluate(["tbg_linear", "runs/ppo_x", "zero"], scenario="paper_g2", episodes=20, seed=0, dt=0.1)``.
 
 Episode k of every policy is ``rollout(env, policy, seed=seed + k)`` on an env built from the same
-configuration: the same initial states, disturbance parameters and graph (the observation fields may
+configuration (all episodes of one policy run as :func:`ptc_env.rollouts` batches, which replay exactly
+these episodes): the same initial states, disturbance parameters and graph (the observation fields may
 differ per policy - opt-in fields a comparator needs, or a learned policy's training layout - but they
 do not touch the episode's random stream; the result records every policy's initial states so that this
 is checked, not assumed). Policy specs: a registered scripted name, ``zero`` (v = 0), ``random`` (v
@@ -28,6 +29,7 @@ max_i |v_i(t)| over time, one line per policy).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import warnings
@@ -73,7 +75,10 @@ class ZeroPolicy(Policy):
 class RandomPolicy(Policy):
     """v_i ~ U(-bound, bound) i.i.d. per agent and step; ``bound`` = the env's action_bound, or 10 if that is inf.
 
-    ``seed(s)`` restarts the generator (the harness calls it with the episode's seed)."""
+    ``seed(s)`` restarts the generator. ``seed_episodes(seeds)`` (called by :func:`ptc_env.rollouts` before
+    a batch) gives each episode of the batch its own generator ``default_rng(seeds[b])``, from which that
+    episode's N rows are drawn: episode b of a batch sees what a single episode after ``seed(seeds[b])``
+    sees."""
 
     name = "random"
 
@@ -81,13 +86,23 @@ class RandomPolicy(Policy):
         super().__init__(spec)
         b = self.spec.action_bound if bound is None else bound
         self.bound = float(b) if math.isfinite(b) else 10.0
-        self.rng = np.random.default_rng(seed)
+        self.seed(seed)
 
     def seed(self, seed: int) -> None:
         self.rng = np.random.default_rng(seed)
+        self.rngs: list[np.random.Generator] | None = None
+
+    def seed_episodes(self, seeds: Sequence[int]) -> None:
+        self.rngs = [np.random.default_rng(int(s)) for s in seeds]
 
     def act(self, obs: np.ndarray) -> np.ndarray:
-        return self.rng.uniform(-self.bound, self.bound, obs.shape[0])
+        M = obs.shape[0]
+        if self.rngs is None:
+            return self.rng.uniform(-self.bound, self.bound, M)
+        B = len(self.rngs)
+        if M % B:
+            raise ValueError(f"{M} observation rows do not split into the {B} seeded episodes")
+        return np.concatenate([g.uniform(-self.bound, self.bound, M // B) for g in self.rngs])
 
 
 def _is_path_spec(spec: str) -> bool:
@@ -264,6 +279,35 @@ def _aggregate(eps: list[dict[str, float]]) -> dict[str, float]:
     return agg
 
 
+def _owned(traj: Trajectory) -> Trajectory:
+    """A copy owning its arrays (a batch's trajectories are views that keep the whole batch alive)."""
+    names = ("t", "x", "x_leader", "e", "v", "rho", "rewards")
+    return dataclasses.replace(traj, **{k: np.array(getattr(traj, k)) for k in names})
+
+
+def _episodes(
+    env: Any, policy: Policy, seed: int, episodes: int, tol: float, bar: Any
+) -> tuple[list[dict[str, float]], list[np.ndarray], Trajectory | None]:
+    """Episodes ``seed + k`` of ``policy`` as :func:`ptc_env.rollouts` batches: each episode's metrics and
+    x(0), and episode 0's trajectory (a copy; the others are dropped batch by batch)."""
+    eps: list[dict[str, float]] = []
+    x0s: list[np.ndarray] = []
+    first: list[Trajectory] = []
+
+    def reduce(traj: Trajectory) -> None:
+        if not eps:
+            first.append(_owned(traj))
+        eps.append(metrics.summarize(traj, tol=tol))
+        x0s.append(np.array(traj.x[0]))
+        bar.update()
+
+    # about 35 MB per trajectory at dt = 1e-4 and 8 followers: hold at most ~0.5 GB of them
+    per_episode = env.config.max_steps * env.config.n_followers * (2 * env.config.order + 3) * 8
+    max_batch = int(max(1, min(16, 5e8 // max(per_episode, 1))))
+    ptc_env.rollouts(env, policy, [seed + k for k in range(episodes)], reduce=reduce, max_batch=max_batch)
+    return eps, x0s, first[0] if first else None
+
+
 def evaluate(
     policies: Sequence[str],
     scenario: str | Mapping[str, Any] | Sequence[str | Mapping[str, Any]] = "paper_g2",
@@ -311,14 +355,8 @@ def evaluate(
                 env = ptc_env.parallel_env(**{**base, "observation_fields": policy_fields(str(pspec))})
                 policy = make_eval_policy(str(pspec), env)
                 trained = _trained_dt(policy, env, plabel)
-                eps, x0s = [], []
-                for k in range(episodes):
-                    if hasattr(policy, "seed"):
-                        policy.seed(seed + k)
-                    traj = ptc_env.rollout(env, policy, seed=seed + k)
-                    m = metrics.summarize(traj, tol=tol)
-                    eps.append(m)
-                    x0s.append(traj.x[0].copy())
+                eps, x0s, first = _episodes(env, policy, seed, episodes, tol, bar)
+                for k, m in enumerate(eps):
                     result.episodes.append(
                         {
                             "scenario": s_label,
@@ -329,9 +367,8 @@ def evaluate(
                             **m,
                         }
                     )
-                    if k == 0:
-                        result.trajectories[(s_label, dist, plabel)] = traj
-                    bar.update()
+                if first is not None:
+                    result.trajectories[(s_label, dist, plabel)] = first
                 result.initial_states[(s_label, dist, plabel)] = x0s
                 result.rows.append(
                     {
