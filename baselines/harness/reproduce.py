@@ -16,8 +16,9 @@ also written to ``numerics.json`` and ``README.md`` in the output folder and as 
 
 Every episode goes through :func:`baselines.harness.compare.run_episodes` (via :class:`.runs.Runner`,
 which simulates each distinct run once, batches the runs that differ only by their initial state - the
-(c) sweep - and runs independent batches on ``workers`` processes; only the runs of (a) and (b) bring
-their trajectories back, for the figures). Module-level imports are light (the CLI reads
+(c) sweep - and runs independent batches on ``workers`` processes; the figures of (a) and (b), the only
+ones drawn from trajectories, are drawn where their runs are simulated, so that no trajectory travels
+between processes). Module-level imports are light (the CLI reads
 :data:`EXPERIMENTS` for its choices); numpy, matplotlib and the policies are loaded when
 :func:`reproduce` runs.
 """
@@ -50,7 +51,8 @@ SWEEP_C = ("tbg_linear", "tbg_robust", "tbg_continuous", "prescribed_time_tvg", 
 SWEEP_DE = ("tbg_linear", "prescribed_time_tvg", "specified_time_mp")
 B_RUNS = (("prescribed_time_tvg", "paper_g1"), ("specified_time_mp", "paper_g2"), ("fixed_time", "paper_g1"))
 
-#: The experiments whose figures need the runs' trajectories (the others use only the metrics rows).
+#: The experiments whose figures need the runs' trajectories (the others use only the metrics rows): what
+#: they do with one run's trajectory (``post_a``, ``post_b``) runs where the run is simulated.
 TRAJECTORY_EXPERIMENTS = ("a", "b")
 
 #: Figures copied to ``figures_dir`` (the docs): at most a dozen, the paper's figures' counterparts.
@@ -202,8 +204,8 @@ def plan_a(num: Numerics) -> list:
     ]
 
 
-def exp_a(runner: Any, num: Numerics, out: _Out) -> list[dict[str, Any]]:
-    """Trajectories and sliding surfaces of the robust protocols with the paper's disturbance."""
+def post_a(run: Any, row: dict[str, Any], traj: Any, *, out: Path, figures_dir: Path | None) -> tuple[dict, list]:
+    """(a) for one run, where it was simulated: the sliding surfaces' numbers, two figures, a time series."""
     import numpy as np
 
     import ptc_env
@@ -212,23 +214,40 @@ def exp_a(runner: Any, num: Numerics, out: _Out) -> list[dict[str, Any]]:
 
     from .figures import plot_surfaces, sliding_surfaces
 
+    sink = _Out(out, figures_dir)
+    env = ptc_env.parallel_env(**run.config(), observation_fields=fields_for([run.policy]))
+    s = sliding_surfaces(traj, make_policy(run.policy, env))
+    t = np.asarray(traj.t)
+    extra = {
+        "max_abs_s": float(np.max(np.abs(s))),
+        "max_abs_s_t_ge_3": float(np.max(np.abs(s[t >= 3.0]))),
+        "max_abs_s_t_ge_tf": float(np.max(np.abs(s[t >= traj.t_f]))),
+        "abs_s_0": float(np.max(np.abs(s[0]))),
+    }
+    stem = f"a_{run.policy}_{run.scenario}"
+    label = f"{run.policy} on {run.scenario}, paper disturbance, dt={run.overrides['dt']:g}"
+    sink.figure(plot_trajectory(traj, reference=True, title=label), f"{stem}_trajectory.png")
+    sink.figure(plot_surfaces(traj, s, title=f"sliding surfaces and inputs: {label}"), f"{stem}_surfaces.png")
+    sink.csv(f"{stem}_surfaces.csv", _timeseries_rows(traj, s, max(1, traj.v.shape[0] // 3000)))
+    return extra, sink.files
+
+
+def exp_a(runner: Any, num: Numerics, out: _Out) -> list[dict[str, Any]]:
+    """Trajectories and sliding surfaces of the robust protocols with the paper's disturbance."""
+    return _with_post(runner, plan_a(num), post_a, out, "a_trajectories.csv")
+
+
+def _with_post(runner: Any, runs: list, post: Callable, out: _Out, name: str) -> list[dict[str, Any]]:
+    """The rows of ``runs`` with the columns ``post`` added, its files listed in run order, and one CSV."""
+    from functools import partial
+
     rows = []
-    for run in plan_a(num):
-        row, traj = runner.get(run, keep=True)
-        env = ptc_env.parallel_env(**run.config(), observation_fields=fields_for([run.policy]))
-        s = sliding_surfaces(traj, make_policy(run.policy, env))
-        t = np.asarray(traj.t)
-        row["max_abs_s"] = float(np.max(np.abs(s)))
-        row["max_abs_s_t_ge_3"] = float(np.max(np.abs(s[t >= 3.0])))
-        row["max_abs_s_t_ge_tf"] = float(np.max(np.abs(s[t >= traj.t_f])))
-        row["abs_s_0"] = float(np.max(np.abs(s[0])))
-        rows.append(row)
-        stem = f"a_{run.policy}_{run.scenario}"
-        label = f"{run.policy} on {run.scenario}, paper disturbance, dt={run.overrides['dt']:g}"
-        out.figure(plot_trajectory(traj, reference=True, title=label), f"{stem}_trajectory.png")
-        out.figure(plot_surfaces(traj, s, title=f"sliding surfaces and inputs: {label}"), f"{stem}_surfaces.png")
-        out.csv(f"{stem}_surfaces.csv", _timeseries_rows(traj, s, max(1, traj.v.shape[0] // 3000)))
-    out.csv("a_trajectories.csv", rows)
+    for run in runs:
+        row, _ = runner.get(run, post=partial(post, out=out.out, figures_dir=out.figures_dir))
+        extra, files = runner.posted(run)
+        rows.append({**row, **extra})
+        out.files += files
+    out.csv(name, rows)
     return rows
 
 
@@ -238,24 +257,27 @@ def plan_b(num: Numerics) -> list:
     ]
 
 
-def exp_b(runner: Any, num: Numerics, out: _Out) -> list[dict[str, Any]]:
-    """The comparators' trajectories; the specified-time agreement point against the paper's x*."""
+def post_b(run: Any, row: dict[str, Any], traj: Any, *, out: Path, figures_dir: Path | None) -> tuple[dict, list]:
+    """(b) for one run, where it was simulated: the trajectory figure; the distance of the specified-time
+    comparator's agreement point to the paper's x*."""
     import numpy as np
 
     from ptc_env.render import plot_trajectory
 
-    rows = []
-    for run in plan_b(num):
-        row, traj = runner.get(run, keep=True)
-        if run.policy == "specified_time_mp":
-            mean = np.array([row[f"mean_x{j + 1}_tf"] for j in range(3)])
-            row["x_star_paper"] = json.dumps(list(X_STAR))
-            row["dist_mean_to_x_star"] = float(np.linalg.norm(mean - np.array(X_STAR)))
-        rows.append(row)
-        title = f"{run.policy} on {run.scenario} (reconstruction), no disturbance, dt={run.overrides['dt']:g}"
-        out.figure(plot_trajectory(traj, reference=False, title=title), f"b_{run.policy}_{run.scenario}.png")
-    out.csv("b_comparators.csv", rows)
-    return rows
+    extra: dict[str, Any] = {}
+    if run.policy == "specified_time_mp":
+        mean = np.array([row[f"mean_x{j + 1}_tf"] for j in range(3)])
+        extra["x_star_paper"] = json.dumps(list(X_STAR))
+        extra["dist_mean_to_x_star"] = float(np.linalg.norm(mean - np.array(X_STAR)))
+    sink = _Out(out, figures_dir)
+    title = f"{run.policy} on {run.scenario} (reconstruction), no disturbance, dt={run.overrides['dt']:g}"
+    sink.figure(plot_trajectory(traj, reference=False, title=title), f"b_{run.policy}_{run.scenario}.png")
+    return extra, sink.files
+
+
+def exp_b(runner: Any, num: Numerics, out: _Out) -> list[dict[str, Any]]:
+    """The comparators' trajectories; the specified-time agreement point against the paper's x*."""
+    return _with_post(runner, plan_b(num), post_b, out, "b_comparators.csv")
 
 
 def _x0_states(num: Numerics) -> list[tuple[float, Any]]:
@@ -460,6 +482,8 @@ def reproduce(
     processes simulating independent runs (default two where there are two cores; 1 runs in-process);
     the files do not depend on it (but for the ``wall_s`` columns and the timings).
     """
+    from functools import partial
+
     import baselines  # noqa: F401 -- registers the policies
 
     from .runs import Runner
@@ -471,13 +495,18 @@ def reproduce(
     sink = _Out(out, None if figures_dir is None else Path(figures_dir))
     plans = {name: plan(num) for name, plan, _ in chosen}
     total = len({r.key() for runs in plans.values() for r in runs})
-    keep = {r.key() for name in TRAJECTORY_EXPERIMENTS for r in plans.get(name, ())}
+    posts = {"a": post_a, "b": post_b}
+    post = {
+        r.key(): partial(posts[name], out=out, figures_dir=sink.figures_dir)
+        for name in TRAJECTORY_EXPERIMENTS
+        for r in plans.get(name, ())
+    }
     load0 = os.getloadavg() if hasattr(os, "getloadavg") else None
     t0 = time.perf_counter()
     runner = Runner(total, progress=progress, workers=workers)
     timings: dict[str, float] = {}
     try:
-        runner.prefetch([r for runs in plans.values() for r in runs], keep=keep)
+        runner.prefetch([r for runs in plans.values() for r in runs], post=post)
         timings["simulation"] = round(time.perf_counter() - t0, 1)
         for name, _, exp in chosen:
             t1 = time.perf_counter()

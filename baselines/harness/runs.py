@@ -23,8 +23,9 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
-from collections.abc import Collection, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -35,7 +36,7 @@ from ptc_env.scenarios import make_config
 from ptc_env.trajectory import Trajectory
 
 from .._jsonable import json_default
-from .compare import objective, objective_error, parallel_map, run_episodes, run_policy
+from .compare import objective, objective_error, parallel_map, run_episodes
 
 __all__ = ["Run", "Runner", "run_metrics"]
 
@@ -134,20 +135,40 @@ def _own(traj: Trajectory) -> Trajectory:
     return dataclasses.replace(traj, **{k: np.array(getattr(traj, k)) for k in names})
 
 
-def _run_group(job: tuple[list[Run], list[bool]]) -> tuple[list[tuple[dict[str, Any], Trajectory | None]], float]:
-    """Simulate a group of runs (one :func:`run_episodes` batch): each run's row and, where asked, trajectory."""
-    runs, keep = job
+#: ``post(run, row, traj) -> (extra columns, files)``: what an experiment does with a run's trajectory
+#: (figures, time series), done where the run was simulated so that the trajectory need not travel.
+Post = Callable[[Run, dict[str, Any], Trajectory], tuple[dict[str, Any], list[Path]]]
+
+
+@dataclass
+class _Done:
+    row: dict[str, Any]
+    traj: Trajectory | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+    files: list[Path] = field(default_factory=list)
+
+
+def _run_group(job: tuple[list[Run], list[bool], list[Post | None]]) -> tuple[list[_Done], float]:
+    """Simulate a group of runs (one :func:`run_episodes` batch): each run's row, its ``post`` results and,
+    where asked, its trajectory; and the simulation's wall time (without the ``post`` work)."""
+    runs, keep, posts = job
     first = runs[0]
     adjacency = make_config(**first.config()).graph.adjacency
     x0s = [r.overrides["initial_state"] if r.fixed_initial_state() else None for r in runs]
-    done: list[tuple[dict[str, Any], Trajectory | None]] = []
+    done: list[_Done] = []
+    post_s = 0.0
 
     def reduce(traj: Trajectory) -> None:
+        nonlocal post_s
+        t1 = time.perf_counter()
         k = len(done)
-        kept = None
+        d = _Done(run_metrics(traj, runs[k], adjacency))
+        if posts[k] is not None:
+            d.extra, d.files = posts[k](runs[k], {**d.row, **runs[k].tags}, traj)
         if keep[k]:
-            kept = traj if len(runs) == 1 else _own(traj)
-        done.append((run_metrics(traj, runs[k], adjacency), kept))
+            d.traj = traj if len(runs) == 1 else _own(traj)
+        done.append(d)
+        post_s += time.perf_counter() - t1
 
     t0 = time.perf_counter()
     run_episodes(
@@ -158,7 +179,7 @@ def _run_group(job: tuple[list[Run], list[bool]]) -> tuple[list[tuple[dict[str, 
         reduce=reduce,
         **first.config(),
     )
-    return done, time.perf_counter() - t0
+    return done, time.perf_counter() - t0 - post_s
 
 
 def _cost(runs: Sequence[Run]) -> float:
@@ -175,51 +196,60 @@ class Runner:
         self.bar = tqdm(total=total, desc="reproduce", unit="run", disable=not progress)
         self.rows: dict[str, dict[str, Any]] = {}
         self.trajs: dict[str, Trajectory] = {}
+        self._posted: dict[str, tuple[dict[str, Any], list[Path]]] = {}
         self.seconds = 0.0
         self.workers = workers
 
-    def prefetch(self, runs: Sequence[Run], keep: Collection[str] = ()) -> None:
-        """Simulate every run of ``runs`` not yet cached; keep the trajectories of the run keys in ``keep``."""
+    def prefetch(self, runs: Sequence[Run], keep: Collection[str] = (), post: Mapping[str, Post] | None = None) -> None:
+        """Simulate every run of ``runs`` not yet cached, keeping the trajectories of the run keys in ``keep``
+        and applying ``post[key]`` to the runs that have one (:meth:`posted` returns its results)."""
+        post = post or {}
         groups: dict[str, list[Run]] = {}
         seen: set[str] = set()
         for run in runs:
             key = run.key()
-            if key in seen or (key in self.rows and (key not in keep or key in self.trajs)):
+            if key in seen or not self._missing(key, key in keep, key in post):
                 continue
             seen.add(key)
             groups.setdefault(run.group_key(), []).append(run)
         jobs = sorted(groups.values(), key=_cost, reverse=True)  # longest first: the workers end together
-        payload = [(g, [r.key() in keep for r in g]) for g in jobs]
+        payload = [(g, [r.key() in keep for r in g], [post.get(r.key()) for r in g]) for g in jobs]
         for i, (done, wall) in parallel_map(_run_group, payload, self.workers):
-            for run, (row, traj) in zip(jobs[i], done, strict=True):
-                key = run.key()
-                row["wall_s"] = round(wall / len(jobs[i]), 3)
-                if key not in self.rows:
-                    self.bar.update(1)
-                self.rows[key] = row
-                if traj is not None:
-                    self.trajs[key] = traj
+            for run, d in zip(jobs[i], done, strict=True):
+                self._store(run, d, wall / len(jobs[i]), post=run.key() in post)
             self.seconds += wall
 
-    def get(self, run: Run, *, keep: bool = False) -> tuple[dict[str, Any], Trajectory | None]:
-        """The row of ``run`` (with its tags) and, if ``keep``, its trajectory."""
+    def _missing(self, key: str, keep: bool, post: bool) -> bool:
+        return key not in self.rows or (keep and key not in self.trajs) or (post and key not in self._posted)
+
+    def _store(self, run: Run, d: _Done, wall: float, *, post: bool) -> None:
         key = run.key()
-        if key not in self.rows or (keep and key not in self.trajs):
+        d.row["wall_s"] = round(wall, 3)
+        if key not in self.rows:
+            self.bar.update(1)
+        self.rows[key] = d.row
+        if d.traj is not None:
+            self.trajs[key] = d.traj
+        if post:
+            self._posted[key] = (d.extra, d.files)
+
+    def get(
+        self, run: Run, *, keep: bool = False, post: Post | None = None
+    ) -> tuple[dict[str, Any], Trajectory | None]:
+        """The row of ``run`` (with its tags) and, if ``keep``, its trajectory; simulated here if not cached
+        (applying ``post``, whose results :meth:`posted` returns)."""
+        key = run.key()
+        if self._missing(key, keep, post is not None):
             self.bar.set_postfix_str(f"{run.policy} {run.scenario} {run.tags or ''}"[:60])
-            t0 = time.perf_counter()
-            traj = run_policy(run.policy, seed=run.seed, gains=run.gains or None, **run.config())
-            wall = time.perf_counter() - t0
+            done, wall = _run_group(([run], [keep], [post]))
             self.seconds += wall
-            adjacency = make_config(**run.config()).graph.adjacency
-            row = run_metrics(traj, run, adjacency)
-            row["wall_s"] = round(wall, 3)
-            if key not in self.rows:
-                self.bar.update(1)
-            self.rows[key] = row
-            if keep:
-                self.trajs[key] = traj
+            self._store(run, done[0], wall, post=post is not None)
         row = {**self.rows[key], **run.tags}
         return row, self.trajs.get(key) if keep else None
+
+    def posted(self, run: Run) -> tuple[dict[str, Any], list[Path]]:
+        """What the run's ``post`` returned: (extra columns, files)."""
+        return self._posted[run.key()]
 
     def close(self) -> None:
         self.bar.close()
