@@ -165,3 +165,32 @@ def test_cli_subcommand_registered() -> None:
     with pytest.raises(SystemExit) as exc:
         cli.main(["reproduce", "--help"])
     assert exc.value.code == 0
+
+
+def test_batched_sweep_rows_equal_single_runs_for_any_workers(tmp_path: Path) -> None:
+    """(c) runs its fixed initial states as one rollouts batch per policy, on worker processes: every row
+    equals the row of the run simulated alone, in this process."""
+    from baselines.harness.compare import run_policy
+    from baselines.harness.runs import Runner, run_metrics
+    from ptc_env.scenarios import make_config
+
+    num = R.Numerics(dt_sweep=1e-2, x0_norms=(1.0, 10.0), quick=True)
+    got = {}
+    for workers in (1, 2):
+        R.reproduce(tmp_path / str(workers), numerics=num, only=["c"], progress=False, workers=workers)
+        got[workers] = [
+            {k: v for k, v in r.items() if k != "wall_s"} for r in rows(tmp_path / str(workers), "c_max_v_vs_x0.csv")
+        ]
+    assert got[1] == got[2] and len(got[1]) == len(R.SWEEP_C) * 2
+    runs = R.plan_c(num)
+    runner = Runner(len(runs), progress=False, workers=1)
+    runner.prefetch(runs)
+    assert len({r.group_key() for r in runs}) == len(R.SWEEP_C)  # one batch per policy
+    for run in (runs[0], runs[-1]):
+        alone = run_metrics(
+            run_policy(run.policy, seed=run.seed, gains=run.gains or None, **run.config()),
+            run,
+            make_config(**run.config()).graph.adjacency,
+        )
+        batched = {k: v for k, v in runner.get(run)[0].items() if k != "wall_s"}
+        assert batched == {**alone, **run.tags}
