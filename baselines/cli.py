@@ -128,33 +128,69 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    from .rl.train import train
+    """Train; SIGINT / SIGTERM stop learning at the next step, save a checkpoint and exit 130 / 143 (a second
+    signal stops at once; every file is written atomically either way)."""
+    import signal
 
-    env = scenario_config(args)
-    scenario = env.pop("scenario")
-    if args.action_bound is not None:
-        env["action_bound"] = args.action_bound
-    if args.disturbance is not None:
-        env["disturbance"] = args.disturbance
-    if args.horizon is not None:
-        env["horizon"] = args.horizon
-    hp = _parse_hp(args.hp)
-    train(
-        args.algo,
-        scenario=scenario,
-        timesteps=None if args.timesteps is None else int(float(args.timesteps)),
-        n_envs=args.n_envs,
-        seed=args.seed,
-        out=args.out,
-        residual=args.residual,
-        hyperparams=hp,
-        resume=args.resume,
-        tensorboard=args.tensorboard,
-        progress=not args.no_progress,
-        command=shlex.join(["ptc-env"] + sys.argv[1:]),
-        **env,
-    )
-    return 0
+    received: list[int] = []
+
+    def on_signal(signum: int, frame: Any) -> None:
+        if received:
+            raise KeyboardInterrupt
+        received.append(signum)
+        print(
+            f"\n{signal.Signals(signum).name}: stopping at the next step and saving (send it again to stop now)",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        from .rl.train import train
+
+        env = scenario_config(args)
+        scenario = env.pop("scenario")
+        if args.action_bound is not None:
+            env["action_bound"] = args.action_bound
+        if args.disturbance is not None:
+            env["disturbance"] = args.disturbance
+        if args.horizon is not None:
+            env["horizon"] = args.horizon
+        hp = _parse_hp(args.hp)
+        try:
+            train(
+                args.algo,
+                scenario=scenario,
+                timesteps=None if args.timesteps is None else int(float(args.timesteps)),
+                n_envs=args.n_envs,
+                seed=args.seed,
+                out=args.out,
+                residual=args.residual,
+                hyperparams=hp,
+                resume=args.resume,
+                overwrite=args.overwrite,
+                allow_pickle=args.trust_pickle,
+                stop_requested=lambda: bool(received),
+                tensorboard=args.tensorboard,
+                progress=not args.no_progress,
+                command=shlex.join(["ptc-env"] + sys.argv[1:]),
+                **env,
+            )
+        except FileExistsError as exc:
+            where = exc.filename or args.out
+            why = (
+                "is a file"
+                if Path(where).is_file()
+                else f"is not empty: pass --resume {where} to continue its run, or --overwrite to replace it"
+            )
+            print(f"ptc-env train: error: --out {where} {why}", file=sys.stderr)
+            return 2
+    except KeyboardInterrupt:
+        return 128 + (received[0] if received else signal.SIGINT)
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+    return 128 + received[0] if received else 0
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
@@ -221,7 +257,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true", help="no progress bar and no file list")
     p.set_defaults(func=cmd_reproduce)
 
-    p = sub.add_parser("train", help="train PPO / SAC / TD3 (shared policy over all followers); writes a run folder")
+    p = sub.add_parser(
+        "train",
+        help="train PPO / SAC / TD3 (shared policy over all followers); writes a run folder",
+        description="Train PPO / SAC / TD3 with one policy shared by all followers; writes a run folder. "
+        "Ctrl-C (SIGINT) or SIGTERM saves a checkpoint and exits 130 / 143; --resume continues it. "
+        "--resume loads an SB3 model.zip, which contains cloudpickle data (loading it can run arbitrary "
+        "code): resume only runs from a trusted source.",
+    )
     add_scenario_args(p)
     p.add_argument("--algo", default="ppo", choices=ALGOS)
     p.add_argument("--timesteps", help="total slot-steps (default from the hyperparameter file); accepts 6e6")
@@ -240,16 +283,34 @@ def build_parser() -> argparse.ArgumentParser:
         help="hyperparameter override, e.g. --hp n_steps=64 --hp eval.every=1e5 (repeatable)",
     )
     p.add_argument("--tensorboard", action="store_true", help="TensorBoard logs under OUT/logs (needs tensorboard)")
-    p.add_argument("--resume", help="continue from a checkpoint .zip (its vecnormalize .pkl and the run's config.yaml)")
+    p.add_argument(
+        "--resume",
+        help="continue a run: its folder (the newest checkpoint) or a checkpoint .zip; appends to its logs",
+    )
+    p.add_argument(
+        "--overwrite", action="store_true", help="replace the run in a non-empty --out (else refused, exit 2)"
+    )
+    p.add_argument(
+        "--trust-pickle",
+        action="store_true",
+        help="with --resume: also read an older run's vecnormalize.pkl (a pickle: it can run arbitrary code)",
+    )
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_train)
 
-    p = sub.add_parser("evaluate", help="scripted / zero / random / learned policies on the same seeded episodes")
+    p = sub.add_parser(
+        "evaluate",
+        help="scripted / zero / random / learned policies on the same seeded episodes",
+        description="Scripted / zero / random / learned policies on the same seeded episodes. A learned policy "
+        "is a run folder or model.zip of `ptc-env train`: an SB3 model.zip contains cloudpickle data "
+        "(loading it can run arbitrary code), so evaluate only runs from a trusted source.",
+    )
     p.add_argument(
         "--policy",
         action="append",
         required=True,
-        help="a registered policy, 'zero', 'random', or a run folder / model.zip (repeatable)",
+        help="a registered policy, 'zero', 'random', or a run folder / model.zip (repeatable; trusted "
+        "sources only: model.zip holds cloudpickle data)",
     )
     p.add_argument(
         "--scenario",

@@ -7,7 +7,6 @@ from -21.0 untrained to -3.6 after 3,000 slot-steps and -1.7 after 6,000; the te
 
 from __future__ import annotations
 
-import pickle
 import subprocess
 import sys
 
@@ -22,7 +21,12 @@ from baselines import make_policy  # noqa: E402
 from baselines.rl import PTCVecEnv, ResidualVecEnv  # noqa: E402
 from baselines.rl.hyperparams import ALGOS, algo_class, load_hyperparams  # noqa: E402
 from baselines.rl.learned import LearnedPolicy  # noqa: E402
-from baselines.rl.runs import env_config_from_kwargs, find_run_files, load_run_config  # noqa: E402
+from baselines.rl.runs import (  # noqa: E402
+    env_config_from_kwargs,
+    find_run_files,
+    load_normalization,
+    load_run_config,
+)
 from baselines.rl.train import evaluate_model, train  # noqa: E402
 
 TINY = dict(n_followers=3, order=1, dt=0.1, t_f=1.0, horizon=1.2, integrator="exact", initial_range=(-2.0, 2.0))
@@ -59,7 +63,8 @@ def test_training_improves_the_evaluation_return(run):
     assert last > 0.4 * first  # measured -3.3 at 4,000 steps: the return at least more than halved
     for f in (
         "model.zip",
-        "vecnormalize.pkl",
+        "vecnormalize.json",
+        "best_vecnormalize.json",
         "config.yaml",
         "command.txt",
         "eval.json",
@@ -93,14 +98,11 @@ def test_save_load_round_trip_gives_identical_actions(run):
     """The final evaluation in eval.json used the in-memory model and normalization; the loaded ones replay it."""
     import json
 
-    from stable_baselines3.common.vec_env import VecNormalize
-
     final = json.loads((run / "eval.json").read_text())["final_eval"]
     cfg = load_run_config(run)
     model = algo_class("ppo").load(run / "model.zip", device="cpu")
     raw = PTCVecEnv(env_config_from_kwargs(cfg["env"]["kwargs"]), n_envs=final["episodes"])
-    vn = VecNormalize.load(str(run / "vecnormalize.pkl"), PTCVecEnv(raw.config, n_envs=1))
-    vn.training = False
+    vn = load_normalization(run / "vecnormalize.json").to_vec_normalize(PTCVecEnv(raw.config, n_envs=1), False)
     again = evaluate_model(model, raw, vn, final["seed"])
     assert again["returns"] == final["returns"]
 
@@ -153,15 +155,15 @@ def test_resume_from_a_checkpoint_continues_num_timesteps(tmp_path):
     train("ppo", scenario="ring", timesteps=1152, seed=0, out=out, hyperparams=hp, progress=False, verbose=0, **TINY)
     ckpts = sorted((out / "checkpoints").glob("rl_model_*_steps.zip"), key=lambda p: int(p.stem.split("_")[2]))
     assert [c.name for c in ckpts] == ["rl_model_576_steps.zip", "rl_model_1152_steps.zip"]
-    assert (out / "checkpoints" / "rl_model_vecnormalize_576_steps.pkl").exists()
+    assert (out / "checkpoints" / "rl_model_vecnormalize_576_steps.json").exists()
     train(resume=ckpts[0], timesteps=2304, progress=False, verbose=0)
     model = algo_class("ppo").load(out / "model.zip", device="cpu")
     assert model.num_timesteps == 2304  # 576 from the checkpoint + 3 rollouts of 576
     rows = list(__import__("csv").DictReader(open(out / "evaluations.csv")))
     assert [int(r["timesteps"]) for r in rows] == [0, 576]  # the resumed run evaluates at its start
-    vn = pickle.load(open(out / "vecnormalize.pkl", "rb"))
-    vn0 = pickle.load(open(out / "checkpoints" / "rl_model_vecnormalize_576_steps.pkl", "rb"))
-    assert vn.obs_rms.count > vn0.obs_rms.count  # the normalization continued too
+    vn = load_normalization(out / "vecnormalize.json")
+    vn0 = load_normalization(out / "checkpoints" / "rl_model_vecnormalize_576_steps.json")
+    assert vn.obs_count > vn0.obs_count  # the normalization continued too
     assert len((out / "command.txt").read_text().strip().splitlines()) >= 2
 
 
@@ -256,10 +258,10 @@ def test_hyperparameter_files_are_versioned_and_overridable():
 
 def test_find_run_files_pairs_checkpoints_with_their_normalization(tmp_path):
     (tmp_path / "checkpoints").mkdir()
-    for f in ("config.yaml", "checkpoints/rl_model_96_steps.zip", "checkpoints/rl_model_vecnormalize_96_steps.pkl"):
+    for f in ("config.yaml", "checkpoints/rl_model_96_steps.zip", "checkpoints/rl_model_vecnormalize_96_steps.json"):
         (tmp_path / f).write_text("")
     m, v, c = find_run_files(tmp_path / "checkpoints" / "rl_model_96_steps.zip")
-    assert v.name == "rl_model_vecnormalize_96_steps.pkl" and c == tmp_path / "config.yaml"
+    assert v.name == "rl_model_vecnormalize_96_steps.json" and c == tmp_path / "config.yaml"
     with pytest.raises(FileNotFoundError, match="model.zip"):
         find_run_files(tmp_path)
 

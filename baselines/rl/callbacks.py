@@ -1,4 +1,5 @@
-"""The SB3 callbacks of a training run: a tqdm progress bar and the periodic evaluation on fixed seeds.
+"""The SB3 callbacks and logger of a training run: a tqdm progress bar, the periodic evaluation on fixed
+seeds, atomic checkpoints, stopping on request (a signal handler's flag), and a CSV log that appends.
 
 Imports stable-baselines3 at module level: only :func:`baselines.rl.train.train` imports this module,
 inside the function, so importing the training code stays free of torch.
@@ -8,15 +9,51 @@ from __future__ import annotations
 
 import csv
 import math
+import os
 import time
 from pathlib import Path
 from typing import Any
 
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.logger import CSVOutputFormat
 
 from .evaluation import evaluate_model
+from .runs import Normalization, checkpoint_paths, save_model
 
-__all__ = ["ProgressBar", "PTCEval", "append_csv_row"]
+__all__ = ["ProgressBar", "PTCEval", "Checkpoint", "StopOnRequest", "AppendingCSVOutputFormat", "append_csv_row"]
+
+
+class AppendingCSVOutputFormat(CSVOutputFormat):
+    """SB3's CSV log, continuing an existing file (SB3's own truncates it): the existing header's keys are
+    kept, and new keys widen the header and pad the earlier rows, as SB3 does within one run."""
+
+    def __init__(self, filename: str | Path) -> None:
+        path = Path(filename)
+        keys: list[str] = []
+        if path.exists() and path.stat().st_size > 0:
+            with open(path) as fh:
+                header = fh.readline().rstrip("\n")
+            keys = header.split(",") if header else []
+            with open(path, "rb+") as fh:  # a row cut off by a hard kill: end it, so the next row stays whole
+                fh.seek(-1, os.SEEK_END)
+                if fh.read(1) != b"\n":
+                    fh.write(b"\n")
+        self.file = open(path, "r+" if path.exists() else "w+")
+        self.file.seek(0, os.SEEK_END)
+        self.keys = keys
+        self.separator = ","
+        self.quotechar = '"'
+
+
+def save_checkpoint(model: Any, run: Path, prefix: str = "rl") -> Path:
+    """The model and its normalization statistics as ``run/checkpoints/<prefix>_model_<N>_steps.zip`` (the
+    statistics first; both atomic). Returns the model path."""
+    model_path, stats_path = checkpoint_paths(run, int(model.num_timesteps), prefix)
+    vecnorm = model.get_vec_normalize_env()
+    if vecnorm is not None:
+        Normalization.from_vec_normalize(vecnorm).save(stats_path)
+    save_model(model, model_path)
+    return model_path
 
 
 def append_csv_row(path: Path, row: dict[str, Any]) -> None:
@@ -85,9 +122,9 @@ class PTCEval(BaseCallback):
             self.logger.record(f"eval/{k}", row[k])
         if row["mean_return"] > self.best:
             self.best = row["mean_return"]
-            self.model.save(self.out / "best_model.zip")
             if vecnorm is not None:
-                vecnorm.save(str(self.out / "best_vecnormalize.pkl"))
+                Normalization.from_vec_normalize(vecnorm).save(self.out / "best_vecnormalize.json")
+            save_model(self.model, self.out / "best_model.zip")
         if self.verbose:
             from tqdm.auto import tqdm
 
@@ -100,11 +137,13 @@ class PTCEval(BaseCallback):
     def _on_training_start(self) -> None:
         self._t0 = time.time()
         self._next = self.num_timesteps
-        if self.out.joinpath("evaluations.csv").exists():  # resumed: keep the best so far
+        # Resumed: the best so far of this run folder's evaluations (the folder holds one run: train()
+        # refuses a folder of another run), which is what best_model.zip is.
+        if self.out.joinpath("evaluations.csv").exists() and self.out.joinpath("best_model.zip").exists():
             try:
                 with open(self.out / "evaluations.csv") as fh:
                     self.best = max(float(r["mean_return"]) for r in csv.DictReader(fh))
-            except (ValueError, KeyError):
+            except (ValueError, KeyError, TypeError):
                 pass
         self._evaluate()
         self._next = self.num_timesteps + self.every
@@ -114,3 +153,32 @@ class PTCEval(BaseCallback):
             self._evaluate()
             self._next += self.every * max(1, (self.num_timesteps - self._next) // self.every + 1)
         return True
+
+
+class Checkpoint(BaseCallback):
+    """Every ``every`` timesteps: :func:`save_checkpoint` (atomic; replaces SB3's CheckpointCallback)."""
+
+    def __init__(self, every: int, run: Path) -> None:
+        super().__init__()
+        self.every, self.run = max(int(every), 1), Path(run)
+
+    def _on_training_start(self) -> None:
+        self._next = (self.num_timesteps // self.every + 1) * self.every
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self._next:
+            save_checkpoint(self.model, self.run)
+            self._next = (self.num_timesteps // self.every + 1) * self.every
+        return True
+
+
+class StopOnRequest(BaseCallback):
+    """Stops learning at the next step once ``requested()`` is true (a signal handler's flag, a
+    ``threading.Event``'s ``is_set``); training then saves as usual."""
+
+    def __init__(self, requested: Any) -> None:
+        super().__init__()
+        self.requested = requested
+
+    def _on_step(self) -> bool:
+        return not self.requested()

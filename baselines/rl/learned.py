@@ -1,7 +1,7 @@
 """Learned policies behind the scripted policies' interface, and the residual action a scripted protocol + RL.
 
 :class:`LearnedPolicy` loads a run folder written by :func:`baselines.rl.train.train` (model.zip,
-vecnormalize.pkl, config.yaml) and acts through :class:`~baselines.policy.Policy`: local observation
+vecnormalize.json, config.yaml) and acts through :class:`~baselines.policy.Policy`: local observation
 rows in, auxiliary inputs v out, one row per agent. The network is shared by all agents and sees only
 the agent's own row, so a policy trained on 8 followers runs unchanged on 200 (the distributed
 structure of Section 4 is the parameter sharing); what must match is the observation *layout* (fields
@@ -31,7 +31,7 @@ import numpy as np
 from ..policy import Policy, PolicySpec
 from ..registry import make_policy
 from .hyperparams import algo_class
-from .runs import find_run_files, load_run_config
+from .runs import find_run_files, load_normalization, load_run_config
 
 __all__ = ["LearnedPolicy", "ResidualAction", "ResidualVecEnv"]  # noqa: F822
 
@@ -139,8 +139,13 @@ class LearnedPolicy(Policy):
     Args:
         env_or_spec: the env (or :class:`PolicySpec`) it will act on; its observation layout must equal
             the training layout (same fields in the same order and the same order n), else ValueError.
-        path: run folder (model.zip + vecnormalize.pkl + config.yaml), model path or checkpoint path.
+        path: run folder (model.zip + vecnormalize.json + config.yaml), model path or checkpoint path.
         deterministic: the policy's mean action (default) or a sample.
+        allow_pickle: also read an older run's ``vecnormalize.pkl`` (a pickle, which can run arbitrary code
+            when loaded; with a warning). The statistics are otherwise JSON, read without pickle.
+
+    The model.zip is SB3's format, which holds cloudpickle data (loading it can run arbitrary code): load
+    only run folders from a trusted source.
 
     The saved VecNormalize statistics normalize each row as in training; the network's action in
     [-1, 1] becomes v = action_bound * a with the *training* action_bound (or, for residual runs,
@@ -151,12 +156,12 @@ class LearnedPolicy(Policy):
     name = "learned"
     required_fields: tuple[str, ...] = ("e",)
 
-    def __init__(self, env_or_spec: Any, path: str | Path, deterministic: bool = True) -> None:
+    def __init__(
+        self, env_or_spec: Any, path: str | Path, deterministic: bool = True, allow_pickle: bool = False
+    ) -> None:
         super().__init__(env_or_spec)
-        import pickle
-
         self.path = Path(path)
-        model_path, vecnorm_path, config_path = find_run_files(path)
+        model_path, vecnorm_path, config_path = find_run_files(path, allow_pickle)
         self.run_config = load_run_config(config_path)
         trained = _layout(self.run_config["observation"]["slices"])
         here = _layout(dict(self.spec.slices))
@@ -172,9 +177,7 @@ class LearnedPolicy(Policy):
             )
         self.algo = self.run_config["algo"]
         self.model = _load_model(self.algo, model_path)
-        with open(vecnorm_path, "rb") as fh:
-            self.vecnorm = pickle.load(fh)  # a VecNormalize without its venv: only the statistics are used
-        self.vecnorm.training = False
+        self.vecnorm = load_normalization(vecnorm_path, allow_pickle)  # the statistics, not updated
         self.deterministic = bool(deterministic)
         resolved = self.run_config["env"]["resolved"]
         self.train_bound = float(resolved["action_bound"])

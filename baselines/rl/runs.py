@@ -1,51 +1,333 @@
-"""Run folders of ``baselines.rl.train.train``: finding their files, reading config.yaml, and the env
-configuration's YAML round trip.
+"""Run folders of ``baselines.rl.train.train``: their layout, atomic writes, the normalization statistics
+without pickle, reading config.yaml, and the env configuration's YAML round trip.
 
-A run folder holds model.zip, vecnormalize.pkl and config.yaml (plus logs and checkpoints); the env is
-saved as the keyword arguments of :func:`ptc_env.make_config` (``_kwargs_for_yaml``) and rebuilt from them
-(:func:`env_config_from_kwargs`); ``_resolved`` records what the env actually was, ``_versions`` the
-package versions. Module-level imports are light.
+A run folder (``RUN_FILES`` and ``RUN_DIRS`` name what training writes there)::
+
+    config.yaml                 the resolved setup (rewritten on resume)
+    command.txt                 one line per training command (appended on resume)
+    model.zip                   the final model: of the last run that finished, or of the newest
+                                interrupted one while none has finished
+    vecnormalize.json           its normalization statistics
+    eval.json                   its final evaluation (only written when a run finishes)
+    model.prev.zip, vecnormalize.prev.json, eval.prev.json
+                                the previous final model, kept when a resumed run finishes
+    best_model.zip, best_vecnormalize.json
+                                the best periodic evaluation of this run folder's runs
+    evaluations.csv             the periodic evaluations (appended on resume)
+    logs/progress.csv           SB3's log (appended on resume); TensorBoard event files if requested
+    checkpoints/rl_model_<N>_steps.zip, checkpoints/rl_model_vecnormalize_<N>_steps.json
+                                periodic checkpoints, one on interruption and one at the end
+
+Every file is written atomically (:func:`atomic_open`: a temporary file in the same folder, then
+``os.replace``), the statistics before their model, so a model file that exists is complete and its
+statistics exist. The statistics are JSON (:class:`Normalization`), read without pickle; an SB3
+``model.zip`` itself holds cloudpickle data (loading it can run code): load only models from a trusted
+source. Old run folders with ``vecnormalize.pkl`` load only with ``allow_pickle=True`` (a warning), or
+convert them once with :func:`convert_pickled_normalization`.
+
+The env is saved as the keyword arguments of :func:`ptc_env.make_config` (``_kwargs_for_yaml``) and rebuilt
+from them (:func:`env_config_from_kwargs`); ``_resolved`` records what the env actually was, ``_versions``
+the package versions. Module-level imports are light.
 """
 
 from __future__ import annotations
 
+import contextlib
+import json
+import os
+import re
+import shutil
 import sys
-from collections.abc import Mapping
-from dataclasses import asdict, fields, is_dataclass
+import tempfile
+import warnings
+from collections.abc import Iterator, Mapping
+from dataclasses import asdict, dataclass, fields, is_dataclass
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 
 from .._jsonable import plain
 
-__all__ = ["find_run_files", "load_run_config", "env_config_from_kwargs"]
+__all__ = [
+    "find_run_files",
+    "find_resume_point",
+    "load_run_config",
+    "env_config_from_kwargs",
+    "Normalization",
+    "load_normalization",
+    "convert_pickled_normalization",
+    "atomic_open",
+    "RUN_FILES",
+    "RUN_DIRS",
+]
+
+RUN_FILES = (
+    "config.yaml",
+    "command.txt",
+    "model.zip",
+    "vecnormalize.json",
+    "eval.json",
+    "model.prev.zip",
+    "vecnormalize.prev.json",
+    "eval.prev.json",
+    "best_model.zip",
+    "best_vecnormalize.json",
+    "evaluations.csv",
+    "vecnormalize.pkl",  # older run folders
+    "best_vecnormalize.pkl",
+)
+RUN_DIRS = ("logs", "checkpoints")
+_CKPT = re.compile(r"^(?P<prefix>.+)_model_(?P<steps>\d+)_steps\.zip$")
+PICKLE_WARNING = (
+    "{path} is a pickle: loading it can run arbitrary code; load it only if it comes from a trusted source "
+    "(convert_pickled_normalization writes the JSON statistics next to it)"
+)
 
 
-def find_run_files(path: str | Path) -> tuple[Path, Path, Path]:
-    """(model.zip, vecnormalize.pkl, config.yaml) of a run folder, a model path or a checkpoint path.
+# ------------------------------------------------------------------ atomic writes
+@contextlib.contextmanager
+def atomic_open(path: str | Path, mode: str = "w") -> Iterator[IO]:
+    """``open(path, mode)`` that replaces ``path`` only when the block completes: writes a temporary file in
+    the same folder, flushes it to disk, then ``os.replace``; on an exception the temporary file is removed
+    and ``path`` is untouched."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, mode) as fh:
+            yield fh
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def atomic_copy(src: Path, dst: Path) -> None:
+    with open(src, "rb") as fi, atomic_open(dst, "wb") as fo:
+        shutil.copyfileobj(fi, fo)
+
+
+def save_model(model: Any, path: Path) -> None:
+    """``model.save`` atomically (SB3 writes to the open file)."""
+    with atomic_open(path, "wb") as fh:
+        model.save(fh)
+
+
+# ------------------------------------------------------------------ normalization statistics
+@dataclass
+class Normalization:
+    """The statistics and settings of an SB3 ``VecNormalize`` (Box observations), as plain numbers.
+
+    ``normalize_obs`` is VecNormalize's own formula; :meth:`to_vec_normalize` rebuilds a VecNormalize around
+    a venv (to resume training), :meth:`from_vec_normalize` reads one. Saved as JSON (floats round-trip
+    exactly)."""
+
+    obs_mean: np.ndarray
+    obs_var: np.ndarray
+    obs_count: float
+    ret_mean: float
+    ret_var: float
+    ret_count: float
+    clip_obs: float
+    clip_reward: float
+    gamma: float
+    epsilon: float
+    norm_obs: bool
+    norm_reward: bool
+    training: bool = False
+
+    FORMAT = "ptc-env/vecnormalize"
+    VERSION = 1
+
+    @classmethod
+    def from_vec_normalize(cls, vn: Any) -> Normalization:
+        if isinstance(vn.obs_rms, dict):
+            raise ValueError("only Box observations are supported (VecNormalize.obs_rms is a dict)")
+        return cls(
+            obs_mean=np.asarray(vn.obs_rms.mean, dtype=np.float64).copy(),
+            obs_var=np.asarray(vn.obs_rms.var, dtype=np.float64).copy(),
+            obs_count=float(vn.obs_rms.count),
+            ret_mean=float(vn.ret_rms.mean),
+            ret_var=float(vn.ret_rms.var),
+            ret_count=float(vn.ret_rms.count),
+            clip_obs=float(vn.clip_obs),
+            clip_reward=float(vn.clip_reward),
+            gamma=float(vn.gamma),
+            epsilon=float(vn.epsilon),
+            norm_obs=bool(vn.norm_obs),
+            norm_reward=bool(vn.norm_reward),
+        )
+
+    def to_vec_normalize(self, venv: Any, training: bool = True) -> Any:
+        from stable_baselines3.common.vec_env import VecNormalize
+
+        vn = VecNormalize(
+            venv,
+            training=training,
+            norm_obs=self.norm_obs,
+            norm_reward=self.norm_reward,
+            clip_obs=self.clip_obs,
+            clip_reward=self.clip_reward,
+            gamma=self.gamma,
+            epsilon=self.epsilon,
+        )
+        if vn.obs_rms.mean.shape != self.obs_mean.shape:
+            raise ValueError(
+                f"normalization statistics of shape {self.obs_mean.shape} for observations of shape "
+                f"{vn.obs_rms.mean.shape}"
+            )
+        vn.obs_rms.mean, vn.obs_rms.var, vn.obs_rms.count = self.obs_mean.copy(), self.obs_var.copy(), self.obs_count
+        vn.ret_rms.mean, vn.ret_rms.var, vn.ret_rms.count = (
+            np.float64(self.ret_mean),
+            np.float64(self.ret_var),
+            self.ret_count,
+        )
+        return vn
+
+    def normalize_obs(self, obs: np.ndarray) -> np.ndarray:
+        if not self.norm_obs:
+            return obs
+        o = np.clip((obs - self.obs_mean) / np.sqrt(self.obs_var + self.epsilon), -self.clip_obs, self.clip_obs)
+        return o.astype(np.float32)
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "format": self.FORMAT,
+            "version": self.VERSION,
+            "obs_rms": {"mean": self.obs_mean.tolist(), "var": self.obs_var.tolist(), "count": self.obs_count},
+            "ret_rms": {"mean": self.ret_mean, "var": self.ret_var, "count": self.ret_count},
+            **{k: getattr(self, k) for k in ("clip_obs", "clip_reward", "gamma", "epsilon", "norm_obs", "norm_reward")},
+        }
+
+    @classmethod
+    def from_json(cls, doc: Mapping[str, Any]) -> Normalization:
+        if doc.get("format") != cls.FORMAT or int(doc.get("version", 0)) > cls.VERSION:
+            raise ValueError(f"not {cls.FORMAT} version <= {cls.VERSION} statistics: {doc.get('format')!r}")
+        o, r = doc["obs_rms"], doc["ret_rms"]
+        return cls(
+            obs_mean=np.asarray(o["mean"], dtype=np.float64),
+            obs_var=np.asarray(o["var"], dtype=np.float64),
+            obs_count=float(o["count"]),
+            ret_mean=float(r["mean"]),
+            ret_var=float(r["var"]),
+            ret_count=float(r["count"]),
+            clip_obs=float(doc["clip_obs"]),
+            clip_reward=float(doc["clip_reward"]),
+            gamma=float(doc["gamma"]),
+            epsilon=float(doc["epsilon"]),
+            norm_obs=bool(doc["norm_obs"]),
+            norm_reward=bool(doc["norm_reward"]),
+        )
+
+    def save(self, path: str | Path) -> Path:
+        """Write the JSON statistics to ``path`` atomically."""
+        with atomic_open(path, "w") as fh:
+            json.dump(self.to_json(), fh, indent=1)
+        return Path(path)
+
+
+def load_normalization(path: str | Path, allow_pickle: bool = False) -> Normalization:
+    """The statistics in ``path``: our JSON; an older ``.pkl`` (a pickled VecNormalize) only with
+    ``allow_pickle=True``, with a warning."""
+    path = Path(path)
+    if path.suffix == ".pkl":
+        if not allow_pickle:
+            raise ValueError(PICKLE_WARNING.format(path=path) + "; pass allow_pickle=True (--trust-pickle) to load it")
+        import pickle
+
+        warnings.warn(PICKLE_WARNING.format(path=path), UserWarning, stacklevel=2)
+        with open(path, "rb") as fh:
+            return Normalization.from_vec_normalize(pickle.load(fh))
+    with open(path) as fh:
+        return Normalization.from_json(json.load(fh))
+
+
+def convert_pickled_normalization(path: str | Path) -> list[Path]:
+    """Write ``*.json`` statistics next to every ``*.pkl`` one of a run folder (or next to one ``.pkl``),
+    so the run loads without pickle. Loads the pickles: use only on run folders from a trusted source."""
+    p = Path(path)
+    pkls = [p] if p.suffix == ".pkl" else sorted([*p.glob("*vecnormalize*.pkl"), *p.glob("checkpoints/*.pkl")])
+    written = []
+    for pkl in pkls:
+        written.append(load_normalization(pkl, allow_pickle=True).save(pkl.with_suffix(".json")))
+    return written
+
+
+# ------------------------------------------------------------------ finding a run's files
+def _statistics_for(model: Path) -> Path:
+    """The statistics file (``.json``) that goes with a model file."""
+    m = _CKPT.match(model.name)
+    if m:  # SB3 CheckpointCallback naming
+        return model.with_name(f"{m['prefix']}_model_vecnormalize_{m['steps']}_steps.json")
+    if model.stem.startswith("best_model"):
+        return model.with_name("best_vecnormalize.json")
+    if model.name == "model.prev.zip":
+        return model.with_name("vecnormalize.prev.json")
+    return model.with_name("vecnormalize.json")
+
+
+def find_run_files(path: str | Path, allow_pickle: bool = False) -> tuple[Path, Path, Path]:
+    """(model.zip, vecnormalize.json, config.yaml) of a run folder, a model path or a checkpoint path.
 
     A checkpoint ``runs/X/checkpoints/rl_model_1000_steps.zip`` pairs with
-    ``rl_model_vecnormalize_1000_steps.pkl`` next to it and with ``runs/X/config.yaml``."""
+    ``rl_model_vecnormalize_1000_steps.json`` next to it and with ``runs/X/config.yaml``. Where only an
+    older ``.pkl`` exists, it is returned with ``allow_pickle=True`` and refused otherwise."""
     p = Path(path)
     if p.is_dir():
-        model, vecnorm, run = p / "model.zip", p / "vecnormalize.pkl", p
+        model, run = p / "model.zip", p
     else:
         model = p if p.suffix == ".zip" else p.with_suffix(".zip")
-        stem = model.stem
-        if stem.endswith("_steps") and "_model_" in stem:  # SB3 CheckpointCallback naming
-            prefix, rest = stem.split("_model_", 1)
-            vecnorm = model.with_name(f"{prefix}_model_vecnormalize_{rest}.pkl")
-        elif stem.startswith("best_model"):
-            vecnorm = model.with_name("best_vecnormalize.pkl")
-        else:
-            vecnorm = model.with_name("vecnormalize.pkl")
         run = model.parent.parent if model.parent.name == "checkpoints" else model.parent
+    vecnorm = _statistics_for(model)
     config = run / "config.yaml"
+    pkl = vecnorm.with_suffix(".pkl")
+    if not vecnorm.exists() and pkl.exists():
+        if not allow_pickle:
+            raise ValueError(
+                f"learned policy {str(path)!r}: its normalization statistics are only in {pkl}, a pickle "
+                f"(loading it can run arbitrary code); if it comes from a trusted source, pass "
+                f"allow_pickle=True (--trust-pickle) or convert it once with convert_pickled_normalization"
+            )
+        vecnorm = pkl
     for f in (model, vecnorm, config):
         if not f.exists():
             raise FileNotFoundError(f"learned policy {str(path)!r}: missing {f}")
     return model, vecnorm, config
+
+
+def checkpoint_paths(run: Path, steps: int, prefix: str = "rl") -> tuple[Path, Path]:
+    """(model, statistics) of the checkpoint at ``steps`` in ``run/checkpoints``."""
+    d = Path(run) / "checkpoints"
+    return d / f"{prefix}_model_{steps}_steps.zip", d / f"{prefix}_model_vecnormalize_{steps}_steps.json"
+
+
+def list_checkpoints(run: str | Path, allow_pickle: bool = False) -> list[tuple[int, Path]]:
+    """The complete checkpoints of a run folder (a model and its statistics), as (steps, model path),
+    oldest first."""
+    out = []
+    for f in (Path(run) / "checkpoints").glob("*_model_*_steps.zip"):
+        m = _CKPT.match(f.name)
+        if not m or "vecnormalize" in m["prefix"]:
+            continue
+        stats = _statistics_for(f)
+        if stats.exists() or (allow_pickle and stats.with_suffix(".pkl").exists()):
+            out.append((int(m["steps"]), f))
+    return sorted(out)
+
+
+def find_resume_point(path: str | Path, allow_pickle: bool = False) -> tuple[Path, Path, Path]:
+    """What ``--resume path`` continues from: a checkpoint or model file as given; for a run folder, its
+    newest complete checkpoint (the interrupted and the finished runs write one), else its model.zip."""
+    p = Path(path)
+    if p.is_dir():
+        ckpts = list_checkpoints(p, allow_pickle)
+        if ckpts:
+            return find_run_files(ckpts[-1][1], allow_pickle)
+    return find_run_files(p, allow_pickle)
 
 
 def load_run_config(path: str | Path) -> dict[str, Any]:
@@ -53,7 +335,13 @@ def load_run_config(path: str | Path) -> dict[str, Any]:
     import yaml
 
     p = Path(path)
-    cfg = p if p.suffix in (".yaml", ".yml") else find_run_files(p)[2]
+    if p.suffix in (".yaml", ".yml"):
+        cfg = p
+    else:
+        run = p if p.is_dir() else (p.parent.parent if p.parent.name == "checkpoints" else p.parent)
+        cfg = run / "config.yaml"
+        if not cfg.exists():
+            raise FileNotFoundError(f"learned policy {str(path)!r}: missing {cfg}")
     with open(cfg) as fh:
         return yaml.safe_load(fh)
 

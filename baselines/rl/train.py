@@ -2,6 +2,7 @@
 
     ptc-env train --algo ppo --scenario paper_g2 --timesteps 6e6 --n-envs 16 --seed 0 --out runs/ppo_g2
     ptc-env train --algo ppo --residual tbg_linear --out runs/ppo_res        # learn a correction to a protocol
+    ptc-env train --resume runs/ppo_g2 --timesteps 8e6                      # continue its newest checkpoint
     ptc-env train --resume runs/ppo_g2/checkpoints/rl_model_1000000_steps.zip --timesteps 8e6
 
 or ``train("ppo", scenario="paper_g2", timesteps=..., out="runs/x", **env_config) -> Path``.
@@ -14,9 +15,14 @@ file's ``env`` section (the physical default is inf: no saturation, as in the pa
 Hyperparameters come from the versioned ``hyperparams/<algo>.yaml`` (``default`` section, then the
 scenario's section, then ``hyperparams=...``, then the env keyword arguments); the resolved values, the
 rebuildable env keyword arguments, the observation layout and the package versions go into the run's
-``config.yaml``. Every run folder holds model.zip, vecnormalize.pkl, config.yaml, command.txt,
-evaluations.csv / eval.json (periodic and final deterministic evaluations on fixed seeds), logs/ (SB3's
-progress.csv, TensorBoard if requested and installed), checkpoints/ and best_model.zip.
+``config.yaml``. The run folder's layout is in :mod:`baselines.rl.runs`; one folder holds one run (and its
+resumptions): a non-empty ``out`` is refused unless resuming it or ``overwrite=True``.
+
+Interruption: ``stop_requested`` (a callable; the command line sets it from SIGINT / SIGTERM) stops learning
+at the next step, and ``KeyboardInterrupt`` during learning is caught, saved from and re-raised; either way
+a checkpoint is written (and model.zip + vecnormalize.json while the folder holds no finished run), and
+``--resume`` continues from it. Every file is written atomically. ``train()`` installs no signal handler,
+so it runs from any thread.
 
 Torch runs on one thread by default: the simulator and the learner each want a core, and for these
 small networks a second torch thread does not pay for the core it takes from the simulator (see
@@ -28,18 +34,55 @@ from __future__ import annotations
 import json
 import math
 import shlex
+import shutil
 import sys
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
 from .._jsonable import plain
 from .evaluation import evaluate_model
 from .hyperparams import _algo_kwargs, _deep_merge, _nest, algo_class, load_hyperparams
-from .runs import _kwargs_for_yaml, _resolved, _versions, env_config_from_kwargs, find_run_files, load_run_config
+from .runs import (
+    RUN_DIRS,
+    RUN_FILES,
+    _kwargs_for_yaml,
+    _resolved,
+    _versions,
+    atomic_copy,
+    atomic_open,
+    env_config_from_kwargs,
+    find_resume_point,
+    load_normalization,
+    load_run_config,
+)
 
-__all__ = ["train", "make_train_env", "evaluate_model"]
+__all__ = ["train", "make_train_env", "evaluate_model", "prepare_out"]
+
+
+def prepare_out(out: Path, *, resuming_here: bool = False, overwrite: bool = False) -> None:
+    """Make ``out`` ready for a run: created if missing; a non-empty folder is refused (FileExistsError)
+    unless the run resumes there or ``overwrite`` (which removes the run files and folders of
+    :mod:`baselines.rl.runs` first and keeps anything else)."""
+    if out.exists() and not out.is_dir():
+        exc = FileExistsError(f"out={str(out)!r} is a file, not a run folder")
+        exc.filename = str(out)
+        raise exc
+    if out.is_dir() and any(out.iterdir()) and not resuming_here:
+        if not overwrite:
+            exc = FileExistsError(
+                f"out={str(out)!r} is not empty; resume the run there (resume={str(out)!r}) or replace it "
+                f"(overwrite=True)"
+            )
+            exc.filename = str(out)
+            raise exc
+        for name in RUN_FILES:
+            (out / name).unlink(missing_ok=True)
+        for name in RUN_DIRS:
+            if (out / name).is_dir():
+                shutil.rmtree(out / name)
+    out.mkdir(parents=True, exist_ok=True)
 
 
 def make_train_env(config, n_envs: int, seed: int | None, residual: Mapping[str, Any] | None = None):
@@ -64,6 +107,9 @@ def train(
     hyperparams: Mapping[str, Any] | None = None,
     *,
     resume: str | Path | None = None,
+    overwrite: bool = False,
+    allow_pickle: bool = False,
+    stop_requested: Callable[[], bool] | None = None,
     tensorboard: bool = False,
     progress: bool = True,
     verbose: int = 1,
@@ -77,32 +123,36 @@ def train(
         algo: ``ppo``, ``sac`` or ``td3``.
         scenario: a ptc-env scenario (default: the hyperparameter file's ``default_scenario``).
         timesteps: total slot-steps (SB3 timesteps = control steps x B x N); when resuming, the total to
-            reach (the run continues from the checkpoint's count).
+            reach (the run continues from the checkpoint's count; nothing is done if it is reached).
         n_envs: B (default from the file).
         seed: seeds torch / numpy / SB3 (``set_random_seed``) and the envs (env b gets seed + b).
-        out: the run folder (default ``runs/<algo>_<scenario>``; the checkpoint's run when resuming).
+        out: the run folder (default ``runs/<algo>_<scenario>``; the checkpoint's run when resuming). A
+            non-empty folder raises FileExistsError unless the run resumes there or ``overwrite``.
         residual: a scripted policy name: learn a correction to it (see :mod:`baselines.rl.learned`).
         hyperparams: overrides, nested (``{"algo": {"n_steps": 64}}``) or flat / dotted
             (``{"n_steps": 64, "eval.every": 1000}``); plain names go to the SB3 constructor.
-        resume: a checkpoint (``checkpoints/rl_model_X_steps.zip``) or run folder: load the model and its
-            normalization and continue ``learn(reset_num_timesteps=False)``; algo, env and hyperparameters
-            come from the saved config.yaml.
+        resume: a checkpoint (``checkpoints/rl_model_X_steps.zip``) or run folder (its newest checkpoint):
+            load the model and its normalization and continue ``learn(reset_num_timesteps=False)``; algo,
+            env and hyperparameters come from the saved config.yaml. logs/progress.csv and evaluations.csv
+            are appended to; the final model.zip / vecnormalize.json / eval.json are replaced only when the
+            resumed run finishes, the previous ones kept as model.prev.zip / vecnormalize.prev.json /
+            eval.prev.json. The model.zip is SB3's format, which holds cloudpickle data: resume only from a
+            trusted source.
+        overwrite: remove the run files of a non-empty ``out`` first (see :func:`prepare_out`).
+        allow_pickle: when resuming, read an older run's ``vecnormalize.pkl`` (a pickle; with a warning).
+        stop_requested: polled every step; once true, learning stops and the run saves a checkpoint (and
+            model.zip + vecnormalize.json while the folder holds no finished run), without a final
+            evaluation.
         tensorboard: also log to ``out/logs`` for TensorBoard (skipped with a message if not installed).
         env_config: env options on top of the file's ``env`` section (``dt``, ``action_bound``,
             ``disturbance``, ``reward`` (a RewardConfig or a dict of weights), ...).
     """
-    import torch
-    import yaml
-    from stable_baselines3.common.logger import configure
-    from stable_baselines3.common.utils import set_random_seed
-    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
-
-    from .callbacks import ProgressBar, PTCEval
-
     t_start = time.time()
     resume_files = None
     if resume is not None:
-        resume_files = find_run_files(resume)
+        if overwrite and out is None:
+            raise ValueError("resume with overwrite=True needs another out: it would remove the run it resumes")
+        resume_files = find_resume_point(resume, allow_pickle)
         saved = load_run_config(resume_files[2])
         if algo != saved["algo"] and algo != "ppo":
             raise ValueError(f"--resume: the checkpoint is a {saved['algo']} run, not {algo}")
@@ -118,6 +168,9 @@ def train(
         n_envs = n_envs or saved["n_envs"]
         run_dir = resume_files[2].parent
         out = Path(out) if out is not None else run_dir
+        resuming_here = out.resolve() == run_dir.resolve()
+        if resuming_here and overwrite:
+            raise ValueError(f"overwrite=True would remove the run {str(run_dir)!r} that is resumed")
     else:
         hp = load_hyperparams(algo, scenario, hyperparams)
         env_kwargs = {
@@ -133,6 +186,7 @@ def train(
                 "gains": plain(dict(residual_gains or {})),
             }
         out = Path(out) if out is not None else Path("runs") / f"{algo}_{hp['scenario']}"
+        resuming_here = False
     if res_cfg:
         from ..registry import fields_for
 
@@ -143,8 +197,18 @@ def train(
     cfg = env_config_from_kwargs(env_kwargs)
     if not (cfg.normalize_actions and math.isfinite(cfg.action_bound)):
         raise ValueError("training needs normalize_actions=True and a finite action_bound (e.g. action_bound=10)")
+    stats = load_normalization(resume_files[1], allow_pickle) if resume_files is not None else None
+    prepare_out(out, resuming_here=resuming_here, overwrite=overwrite)
 
-    out.mkdir(parents=True, exist_ok=True)
+    import torch
+    import yaml
+    from stable_baselines3.common.logger import Logger, make_output_format
+    from stable_baselines3.common.utils import set_random_seed
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    from .callbacks import AppendingCSVOutputFormat, Checkpoint, ProgressBar, PTCEval, StopOnRequest, save_checkpoint
+    from .runs import Normalization, save_model
+
     torch.set_num_threads(int(hp.get("torch_threads", 1)))
     set_random_seed(seed)
 
@@ -154,9 +218,16 @@ def train(
     cls = algo_class(algo)
     algo_hp = dict(hp["algo"])
     if resume_files is not None:
-        venv = VecNormalize.load(str(resume_files[1]), venv)
-        venv.training = True
+        venv = stats.to_vec_normalize(venv, training=True)
         model = cls.load(str(resume_files[0]), env=venv, device="cpu")
+        if model.num_timesteps >= timesteps:
+            if verbose:
+                print(
+                    f"{resume_files[0]} is at {model.num_timesteps} timesteps, the target is {timesteps}: nothing "
+                    f"to train (pass a larger timesteps)"
+                )
+            venv.close()
+            return out
     else:
         venv = VecNormalize(
             venv,
@@ -174,15 +245,16 @@ def train(
             verbose=0,
             **_algo_kwargs(algo_hp, venv.num_envs),
         )
-    formats = ["csv"]
+    (out / "logs").mkdir(exist_ok=True)
+    formats = [AppendingCSVOutputFormat(out / "logs" / "progress.csv")]  # SB3's configure() truncates it
     if tensorboard:
         try:
             import torch.utils.tensorboard  # noqa: F401
 
-            formats.append("tensorboard")
+            formats.append(make_output_format("tensorboard", str(out / "logs")))
         except ImportError:
             print("(tensorboard is not installed: no TensorBoard logs; pip install tensorboard)")
-    model.set_logger(configure(str(out / "logs"), formats))
+    model.set_logger(Logger(str(out / "logs"), formats))
 
     layout = raw.observation_layout if hasattr(raw, "observation_layout") else raw.venv.observation_layout
     run_config = {
@@ -202,9 +274,10 @@ def train(
         "hyperparams_file": hp.get("file"),
         "hyperparams_version": hp.get("version"),
         "versions": _versions(),
-        "resumed_from": str(resume) if resume is not None else None,
+        "resumed_from": str(resume_files[0]) if resume_files is not None else None,
     }
-    (out / "config.yaml").write_text(yaml.safe_dump(plain(run_config), sort_keys=False))
+    with atomic_open(out / "config.yaml") as fh:
+        fh.write(yaml.safe_dump(plain(run_config), sort_keys=False))
     if command is None:
         command = (
             shlex.join(sys.argv)
@@ -214,39 +287,57 @@ def train(
                 f"train({algo!r}, scenario={cfg.scenario!r}, timesteps={timesteps}, "
                 f"n_envs={n_envs}, seed={seed}, out={str(out)!r}, residual={residual!r}, "
                 f"hyperparams={dict(hyperparams or {})!r}"
+                + (f", resume={str(resume)!r}" if resume is not None else "")
                 + "".join(f", {k}={v!r}" for k, v in env_config.items())
                 + ")"
             )
         )
-    with open(out / "command.txt", "a" if resume is not None else "w") as fh:
+    with open(out / "command.txt", "a") as fh:
         fh.write(command + "\n")
 
     ev = dict(hp.get("eval") or {})
     eval_raw = make_train_env(cfg, int(ev.get("episodes", 16)), None, res_cfg)
     evaluator = PTCEval(eval_raw, int(ev.get("seed", 10_000)), int(float(ev.get("every", 250_000))), out, verbose)
     callbacks = [evaluator]
+    if stop_requested is not None:
+        callbacks.insert(0, StopOnRequest(stop_requested))
     ckpt_every = int(float(hp.get("checkpoint_every", 0) or 0))
     if ckpt_every > 0:
-        from stable_baselines3.common.callbacks import CheckpointCallback
-
-        callbacks.append(
-            CheckpointCallback(
-                max(ckpt_every // venv.num_envs, 1),
-                str(out / "checkpoints"),
-                name_prefix="rl_model",
-                save_vecnormalize=True,
-            )
-        )
-    remaining = timesteps - model.num_timesteps if resume_files is not None else timesteps
+        callbacks.append(Checkpoint(ckpt_every, out))
     if progress:
         callbacks.append(ProgressBar(timesteps))
     t0 = time.time()
     start_steps = model.num_timesteps
-    if remaining > 0:
-        model.learn(remaining, callback=callbacks, reset_num_timesteps=resume_files is None)
+    remaining = timesteps - model.num_timesteps
+
+    def save_interrupted(why: str) -> None:
+        ckpt = save_checkpoint(model, out)
+        saved = [str(ckpt)]
+        if not (out / "eval.json").exists():  # no finished run here: model.zip is the newest interrupted one
+            Normalization.from_vec_normalize(venv).save(out / "vecnormalize.json")
+            save_model(model, out / "model.zip")
+            saved.append(str(out / "model.zip"))
+        model.logger.close()
+        print(
+            f"{why} at {model.num_timesteps} of {timesteps} timesteps: saved {' and '.join(saved)}; continue with "
+            f"--resume {out}",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    try:
+        if remaining > 0 and not (stop_requested is not None and stop_requested()):
+            model.learn(remaining, callback=callbacks, reset_num_timesteps=resume_files is None)
+    except KeyboardInterrupt:
+        save_interrupted("interrupted")
+        venv.close()
+        raise
     train_s = time.time() - t0
-    model.save(out / "model.zip")
-    venv.save(str(out / "vecnormalize.pkl"))
+    if model.num_timesteps < timesteps and stop_requested is not None and stop_requested():
+        save_interrupted("stopped")
+        venv.close()
+        return out
+
     final = evaluate_model(model, eval_raw, venv, int(ev.get("seed", 10_000)))
     summary = {
         "final_eval": final,
@@ -255,8 +346,22 @@ def train(
         "train_seconds": round(train_s, 2),
         "total_seconds": round(time.time() - t_start, 2),
         "fps": round((model.num_timesteps - start_steps) / max(train_s, 1e-9), 1),
+        "resumed_from": run_config["resumed_from"],
     }
-    (out / "eval.json").write_text(json.dumps(summary, indent=2))
+    save_checkpoint(model, out)  # --resume of the folder continues from here
+    if (out / "eval.json").exists():  # a resumed run finished: keep the previous final model
+        for cur, prev in (
+            ("model.zip", "model.prev.zip"),
+            ("vecnormalize.json", "vecnormalize.prev.json"),
+            ("eval.json", "eval.prev.json"),
+        ):
+            if (out / cur).exists():
+                atomic_copy(out / cur, out / prev)
+    Normalization.from_vec_normalize(venv).save(out / "vecnormalize.json")
+    save_model(model, out / "model.zip")
+    with atomic_open(out / "eval.json") as fh:
+        json.dump(summary, fh, indent=2)
+    model.logger.close()
     if verbose:
         print(
             f"trained {algo} for {model.num_timesteps} timesteps in {train_s:.0f} s ({summary['fps']:.0f} steps/s); "
