@@ -86,6 +86,10 @@ PICKLE_WARNING = (
 
 
 # ------------------------------------------------------------------ atomic writes
+_UMASK = os.umask(0o022)
+os.umask(_UMASK)
+
+
 @contextlib.contextmanager
 def atomic_open(path: str | Path, mode: str = "w") -> Iterator[IO]:
     """``open(path, mode)`` that replaces ``path`` only when the block completes: writes a temporary file in
@@ -95,6 +99,7 @@ def atomic_open(path: str | Path, mode: str = "w") -> Iterator[IO]:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        os.fchmod(fd, 0o666 & ~_UMASK)  # as open() would create it (mkstemp makes it private)
         with os.fdopen(fd, mode) as fh:
             yield fh
             fh.flush()
