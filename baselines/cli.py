@@ -177,7 +177,7 @@ def cmd_train(args: argparse.Namespace) -> int:
                 **env,
             )
         except FileExistsError as exc:
-            where = exc.filename or args.out
+            where = getattr(exc, "out", None) or args.out
             why = (
                 "is a file"
                 if Path(where).is_file()

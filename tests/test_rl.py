@@ -7,6 +7,8 @@ from -21.0 untrained to -3.6 after 3,000 slot-steps and -1.7 after 6,000; the te
 
 from __future__ import annotations
 
+import csv
+import json
 import subprocess
 import sys
 
@@ -23,6 +25,7 @@ from baselines.rl.hyperparams import ALGOS, algo_class, load_hyperparams  # noqa
 from baselines.rl.learned import LearnedPolicy  # noqa: E402
 from baselines.rl.runs import (  # noqa: E402
     env_config_from_kwargs,
+    find_resume_point,
     find_run_files,
     load_normalization,
     load_run_config,
@@ -149,6 +152,11 @@ def test_learned_policy_runs_on_a_larger_ring_through_rollout(run):
     assert traj.v.shape == (12, 40) and np.all(np.abs(traj.v) <= 10.0) and not traj.diverged
 
 
+def _csv_rows(path):
+    with open(path) as fh:
+        return list(csv.reader(fh))
+
+
 def test_resume_from_a_checkpoint_continues_num_timesteps(tmp_path):
     out = tmp_path / "ppo_resume"
     hp = {**HP, "checkpoint_every": 576, "eval.every": 100000}
@@ -156,15 +164,39 @@ def test_resume_from_a_checkpoint_continues_num_timesteps(tmp_path):
     ckpts = sorted((out / "checkpoints").glob("rl_model_*_steps.zip"), key=lambda p: int(p.stem.split("_")[2]))
     assert [c.name for c in ckpts] == ["rl_model_576_steps.zip", "rl_model_1152_steps.zip"]
     assert (out / "checkpoints" / "rl_model_vecnormalize_576_steps.json").exists()
+    final_model, final_eval = (out / "model.zip").read_bytes(), (out / "eval.json").read_text()
+    progress = _csv_rows(out / "logs" / "progress.csv")
+    assert len(progress) == 3  # a header and one row per rollout
+
+    # Resumed from the older checkpoint and stopped: a new checkpoint, the finished run's final files untouched.
+    calls = []
+    stop = lambda: len(calls) > 30 or calls.append(1)  # noqa: E731  (False 31 times: before learning, 30 steps)
+    train(resume=ckpts[0], timesteps=2304, progress=False, verbose=0, stop_requested=stop)
+    assert (out / "model.zip").read_bytes() == final_model and (out / "eval.json").read_text() == final_eval
+    stopped = out / "checkpoints" / "rl_model_1320_steps.zip"  # 576 + 31 steps of 24 slots
+    assert algo_class("ppo").load(stopped, device="cpu").num_timesteps == 1320
+    progress2 = _csv_rows(out / "logs" / "progress.csv")
+    assert progress2[: len(progress)] == progress  # appended, not truncated
+
     train(resume=ckpts[0], timesteps=2304, progress=False, verbose=0)
     model = algo_class("ppo").load(out / "model.zip", device="cpu")
     assert model.num_timesteps == 2304  # 576 from the checkpoint + 3 rollouts of 576
-    rows = list(__import__("csv").DictReader(open(out / "evaluations.csv")))
-    assert [int(r["timesteps"]) for r in rows] == [0, 576]  # the resumed run evaluates at its start
+    assert (out / "model.prev.zip").read_bytes() == final_model and (out / "eval.prev.json").read_text() == final_eval
+    assert json.loads((out / "eval.json").read_text())["num_timesteps"] == 2304
+    rows = list(csv.DictReader(open(out / "evaluations.csv")))
+    assert [int(r["timesteps"]) for r in rows] == [0, 576, 576]  # each resumed run evaluates at its start
+    progress3 = _csv_rows(out / "logs" / "progress.csv")
+    assert [r[: len(progress2[0])] for r in progress3[: len(progress2)]] == progress2 and len(progress3) == len(
+        progress2
+    ) + 3
     vn = load_normalization(out / "vecnormalize.json")
     vn0 = load_normalization(out / "checkpoints" / "rl_model_vecnormalize_576_steps.json")
     assert vn.obs_count > vn0.obs_count  # the normalization continued too
-    assert len((out / "command.txt").read_text().strip().splitlines()) >= 2
+    assert len((out / "command.txt").read_text().strip().splitlines()) >= 3
+    # A run folder resumes from its newest checkpoint; reaching the target already does nothing.
+    assert find_resume_point(out)[0].name == "rl_model_2304_steps.zip"
+    train(resume=out, timesteps=2304, progress=False, verbose=0)
+    assert (out / "model.prev.zip").read_bytes() == final_model
 
 
 @pytest.mark.parametrize("base", ["tbg_linear", "tbg_robust"])
@@ -273,3 +305,138 @@ def test_the_cli_does_not_import_torch():
     )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert res.stdout.split() == ["False", "False"]
+
+
+# ---------------------------------------------------------------------- run folders: one run, atomic, no pickle
+SMALL = {**HP, "n_steps": 12, "batch_size": 144, "n_epochs": 1, "eval.every": 144, "eval.episodes": 4}
+
+
+def _small(out, **kw):
+    return train(
+        "ppo", scenario="ring", timesteps=288, out=out, hyperparams=SMALL, progress=False, verbose=0, **{**TINY, **kw}
+    )
+
+
+def test_a_non_empty_out_is_refused_unless_overwrite(tmp_path, capsys):
+    from baselines.cli import main
+
+    out = _small(tmp_path / "run", seed=0)
+    with pytest.raises(FileExistsError, match="not empty"):
+        _small(out, seed=1)
+    argv = ["train", "--scenario", "ring", "--out", str(out), "--no-progress"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and f"--out {out}" in err and "--overwrite" in err and "--resume" in err
+    (out / "notes.txt").write_text("mine")
+    _small(out, seed=1, overwrite=True)
+    assert (out / "notes.txt").read_text() == "mine"  # only the run's own files are removed
+    rows = list(csv.DictReader(open(out / "evaluations.csv")))
+    assert [int(r["timesteps"]) for r in rows] == [0, 144, 288]  # run 2's evaluations only
+    assert load_run_config(out)["seed"] == 1
+    # best_model.zip is run 2's best: replaying it gives the best return of evaluations.csv
+    cfg = load_run_config(out)
+    raw = PTCVecEnv(env_config_from_kwargs(cfg["env"]["kwargs"]), n_envs=4)
+    best = algo_class("ppo").load(out / "best_model.zip", device="cpu")
+    stats = load_normalization(out / "best_vecnormalize.json")
+    again = evaluate_model(best, raw, stats, cfg["hyperparams"]["eval"]["seed"])
+    assert again["mean_return"] == max(float(r["mean_return"]) for r in rows)
+
+
+def test_normalization_is_json_and_pickles_load_only_on_request(run, tmp_path, monkeypatch):
+    import pickle
+    import shutil
+
+    from baselines.rl.runs import Normalization, convert_pickled_normalization
+
+    assert not list(run.rglob("*.pkl"))
+    stats = load_normalization(run / "vecnormalize.json")
+    vn = stats.to_vec_normalize(PTCVecEnv(env_config_from_kwargs(load_run_config(run)["env"]["kwargs"]), n_envs=1))
+    obs = np.random.default_rng(0).normal(scale=5.0, size=(7, vn.observation_space.shape[0]))
+    assert np.array_equal(stats.normalize_obs(obs), vn.normalize_obs(obs))  # VecNormalize's own formula
+    assert Normalization.from_vec_normalize(vn).to_json() == stats.to_json()
+
+    # An older run folder: the statistics only as a pickled VecNormalize.
+    old = tmp_path / "old"
+    shutil.copytree(run, old, ignore=shutil.ignore_patterns("checkpoints", "*vecnormalize*"))
+    vn.venv = None  # what VecNormalize.save pickles
+    (old / "vecnormalize.pkl").write_bytes(pickle.dumps(vn))
+    env = tiny_env()
+    with pytest.raises(ValueError, match="pickle"):
+        LearnedPolicy(env, old)
+    with pytest.raises(ValueError, match="pickle"):
+        train(resume=old, timesteps=10**6, progress=False, verbose=0)
+    with pytest.warns(UserWarning, match="arbitrary code"):
+        legacy = LearnedPolicy(env, old, allow_pickle=True)
+    assert np.array_equal(legacy.act(obs), LearnedPolicy(env, run).act(obs))
+    with pytest.warns(UserWarning):
+        assert convert_pickled_normalization(old) == [old / "vecnormalize.json"]
+    monkeypatch.setattr(pickle, "load", lambda *a, **k: pytest.fail("pickle.load called"))
+    assert np.array_equal(LearnedPolicy(env, old).act(obs), legacy.act(obs))
+
+
+def test_atomic_writes_leave_the_old_file_on_failure(tmp_path):
+    from baselines.rl.runs import atomic_open, save_model
+
+    target = tmp_path / "model.zip"
+    target.write_bytes(b"old")
+
+    class Broken:
+        def save(self, fh):
+            fh.write(b"partial")
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        save_model(Broken(), target)
+    with pytest.raises(RuntimeError):
+        with atomic_open(target, "wb") as fh:
+            fh.write(b"partial")
+            raise RuntimeError
+    assert target.read_bytes() == b"old" and sorted(p.name for p in tmp_path.iterdir()) == ["model.zip"]
+
+
+def test_keyboard_interrupt_in_train_saves_a_checkpoint_and_reraises(tmp_path, capsys):
+    calls = []
+
+    def ctrl_c():
+        calls.append(1)
+        if len(calls) > 20:
+            raise KeyboardInterrupt
+        return False
+
+    out = tmp_path / "run"
+    with pytest.raises(KeyboardInterrupt):
+        train(
+            "ppo",
+            scenario="ring",
+            timesteps=10**6,
+            out=out,
+            hyperparams=SMALL,
+            progress=False,
+            verbose=0,
+            stop_requested=ctrl_c,
+            **TINY,
+        )
+    assert "continue with --resume" in capsys.readouterr().err
+    ((steps, ckpt),) = [(int(p.stem.split("_")[2]), p) for p in (out / "checkpoints").glob("rl_model_*_steps.zip")]
+    assert steps == 20 * 24 and algo_class("ppo").load(ckpt, device="cpu").num_timesteps == steps
+    assert algo_class("ppo").load(out / "model.zip", device="cpu").num_timesteps == steps
+    assert not (out / "eval.json").exists() and not list(out.rglob("*.tmp"))
+    LearnedPolicy(tiny_env(), out)  # the interrupted run's model.zip and statistics work as a policy
+
+
+def test_train_runs_off_the_main_thread(tmp_path):
+    import threading
+
+    result = {}
+
+    def work():
+        try:
+            result["out"] = _small(tmp_path / "thread")
+        except BaseException as exc:  # reported below
+            result["error"] = exc
+
+    t = threading.Thread(target=work)
+    t.start()
+    t.join(120)
+    assert "error" not in result, result.get("error")
+    assert (result["out"] / "eval.json").exists() and (result["out"] / "model.zip").exists()

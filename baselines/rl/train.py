@@ -67,7 +67,7 @@ def prepare_out(out: Path, *, resuming_here: bool = False, overwrite: bool = Fal
     :mod:`baselines.rl.runs` first and keeps anything else)."""
     if out.exists() and not out.is_dir():
         exc = FileExistsError(f"out={str(out)!r} is a file, not a run folder")
-        exc.filename = str(out)
+        exc.out = str(out)  # type: ignore[attr-defined]
         raise exc
     if out.is_dir() and any(out.iterdir()) and not resuming_here:
         if not overwrite:
@@ -75,7 +75,7 @@ def prepare_out(out: Path, *, resuming_here: bool = False, overwrite: bool = Fal
                 f"out={str(out)!r} is not empty; resume the run there (resume={str(out)!r}) or replace it "
                 f"(overwrite=True)"
             )
-            exc.filename = str(out)
+            exc.out = str(out)  # type: ignore[attr-defined]
             raise exc
         for name in RUN_FILES:
             (out / name).unlink(missing_ok=True)
