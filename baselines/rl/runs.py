@@ -16,7 +16,8 @@ A run folder (``RUN_FILES`` and ``RUN_DIRS`` name what training writes there)::
     evaluations.csv             the periodic evaluations (appended on resume)
     logs/progress.csv           SB3's log (appended on resume); TensorBoard event files if requested
     checkpoints/rl_model_<N>_steps.zip, checkpoints/rl_model_vecnormalize_<N>_steps.json
-                                periodic checkpoints, one on interruption and one at the end
+                                periodic checkpoints, one on interruption and one at the end (a run
+                                resumed from an older checkpoint replaces those of the same step count)
 
 Every file is written atomically (:func:`atomic_open`: a temporary file in the same folder, then
 ``os.replace``), the statistics before their model, so a model file that exists is complete and its
