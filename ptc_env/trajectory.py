@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+import os
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -51,23 +53,30 @@ class Trajectory:
         return self.v.shape[0]
 
     def save_npz(self, path: str | Path) -> Path:
-        """All arrays and the scalars in one compressed ``.npz``."""
+        """All arrays and the scalars in one ``.npz`` (``np.load`` reads it), written atomically (a temporary
+        file, then a rename). Stored uncompressed: float64 states deflate by only about a fifth, at a cost
+        that would dominate writing a long episode."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(
-            path,
-            t=self.t,
-            x=self.x,
-            x_leader=self.x_leader,
-            e=self.e,
-            v=self.v,
-            rho=self.rho,
-            rewards=self.rewards,
-            t_f=self.t_f,
-            dt=self.dt,
-            agents=np.array(self.agents),
-            diverged=self.diverged,
-        )
+        arrays = {
+            "t": self.t,
+            "x": self.x,
+            "x_leader": self.x_leader,
+            "e": self.e,
+            "v": self.v,
+            "rho": self.rho,
+            "rewards": self.rewards,
+            "t_f": np.asarray(self.t_f),
+            "dt": np.asarray(self.dt),
+            "agents": np.array(self.agents),
+            "diverged": np.asarray(self.diverged),
+        }
+        tmp = path.with_name(path.name + ".tmp")
+        with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_STORED) as zf:
+            for name, arr in arrays.items():
+                with zf.open(f"{name}.npy", "w", force_zip64=True) as fh:
+                    np.lib.format.write_array(fh, np.asanyarray(arr), allow_pickle=False)
+        os.replace(tmp, path)
         return path
 
     @classmethod

@@ -18,7 +18,7 @@ def _same(a: dict, b: dict) -> bool:
 
 
 def test_compare_rows_do_not_depend_on_the_workers(tmp_path):
-    names = ["tbg_robust", "specified_time_mp"]
+    names = ["tbg_robust", "specified_time_mp", "tbg_linear"]  # three policies: batches of 2 and 1
     kw = dict(scenario="paper_g2", disturbances=("none", "paper"), progress=False, **COARSE)
     one = compare(names, out=tmp_path / "one", workers=1, **kw)
     two = compare(names, out=tmp_path / "two", workers=2, keep_trajectories=True, **kw)
@@ -29,6 +29,12 @@ def test_compare_rows_do_not_depend_on_the_workers(tmp_path):
     assert (tmp_path / "one" / "summary.csv").read_text() == (tmp_path / "two" / "summary.csv").read_text()
     assert not one.trajectories and set(two.trajectories) == set(two.rows)
     assert two.trajectories["tbg_robust [none]"].v.shape[0] == 600
+    # the policies share a simulator; each run still equals its own single run
+    for d in ("none", "paper"):
+        for p in names:
+            single = run_policy(p, seed=0, scenario="paper_g2", disturbance=d, **COARSE)
+            for name in ("x", "e", "v", "rewards"):
+                assert np.array_equal(getattr(two.trajectories[f"{p} [{d}]"], name), getattr(single, name)), (p, d)
 
 
 def test_run_episodes_equals_run_policy_per_seed_and_initial_state():

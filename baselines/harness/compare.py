@@ -134,7 +134,9 @@ class CompareResult:
 
 @dataclass(frozen=True)
 class _CompareJob:
-    name: str
+    """Policies ``names`` on one disturbance: one batch, one environment per policy, the same seed."""
+
+    names: tuple[str, ...]
     disturbance: str
     seed: int
     scenario: str
@@ -143,28 +145,36 @@ class _CompareJob:
     out: Path | None
     keep: bool
 
-    @property
-    def key(self) -> str:
-        return f"{self.name} [{self.disturbance}]"
+    def key(self, name: str) -> str:
+        return f"{name} [{self.disturbance}]"
 
 
-def _compare_run(job: _CompareJob) -> tuple[dict[str, float], list[Path], Trajectory | None]:
-    """One run of :func:`compare`: its metrics row, its npz and figure (written here, in the worker, so
-    that the trajectory does not travel back unless it is kept)."""
-    traj = run_policy(job.name, seed=job.seed, scenario=job.scenario, disturbance=job.disturbance, **job.config)
-    row = _summary(job.name, traj, job.tol, job.scenario, job.config)
-    files: list[Path] = []
-    if job.out is not None:
-        stem = job.key.replace(" [", "__").rstrip("]")
-        files.append(traj.save_npz(job.out / "trajectories" / f"{stem}.npz"))
-        try:
-            from ptc_env.render import plot_trajectory, save_figure
-        except ImportError:  # matplotlib is the plots extra
-            pass
-        else:
-            title = f"{job.key} on {job.scenario}"
-            files.append(save_figure(plot_trajectory(traj, title=title), job.out / "figures" / f"{stem}.png"))
-    return row, files, traj if job.keep else None
+def _compare_run(job: _CompareJob) -> list[tuple[dict[str, float], list[Path], Trajectory | None]]:
+    """The runs of one job of :func:`compare`: per policy its metrics row, npz and figure (written here, in
+    the worker, so that trajectories do not travel back unless they are kept). The policies share one
+    simulator (``ptc_env.rollouts`` with one policy per environment) on the union of their observation
+    fields; each run equals its own ``run_policy`` bit for bit."""
+    config = {**job.config, "scenario": job.scenario, "disturbance": job.disturbance}
+    config.setdefault("observation_fields", fields_for(list(job.names)))
+    env = ptc_env.parallel_env(**config)
+    policies = [make_policy(name, env) for name in job.names]
+    trajs = ptc_env.rollouts(env, policies, [job.seed] * len(policies))
+    out = []
+    for name, traj in zip(job.names, trajs, strict=True):
+        row = _summary(name, traj, job.tol, job.scenario, job.config)
+        files: list[Path] = []
+        if job.out is not None:
+            stem = job.key(name).replace(" [", "__").rstrip("]")
+            files.append(traj.save_npz(job.out / "trajectories" / f"{stem}.npz"))
+            try:
+                from ptc_env.render import plot_trajectory, save_figure
+            except ImportError:  # matplotlib is the plots extra
+                pass
+            else:
+                title = f"{job.key(name)} on {job.scenario}"
+                files.append(save_figure(plot_trajectory(traj, title=title), job.out / "figures" / f"{stem}.png"))
+        out.append((row, files, traj if job.keep else None))
+    return out
 
 
 def compare(
@@ -191,14 +201,26 @@ def compare(
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
     keep = keep_trajectories
-    jobs = [_CompareJob(p, d, seed, scenario, tol, dict(config), out, keep) for d in disturbances for p in names]
+    n_workers = default_workers() if workers is None else int(workers)
+    # Every disturbance's policies split into as many batches as there are workers: each batch is one
+    # simulator, and the writing of files is shared out too.
+    parts = max(1, min(n_workers, len(names)))
+    chunks = [tuple(names[k::parts]) for k in range(parts)]
+    jobs = [_CompareJob(c, d, seed, scenario, tol, dict(config), out, keep) for d in disturbances for c in chunks if c]
     results: list[Any] = [None] * len(jobs)
-    with tqdm(total=len(jobs), desc=f"compare on {scenario}", disable=not progress) as bar:
+    with tqdm(total=len(names) * len(disturbances), desc=f"compare on {scenario}", disable=not progress) as bar:
         for i, res in parallel_map(_compare_run, jobs, workers):
-            results[i] = res
-            bar.update()
-    rows = {job.key: res[0] for job, res in zip(jobs, results, strict=True)}
-    trajs = {job.key: res[2] for job, res in zip(jobs, results, strict=True) if res[2] is not None}
+            results[i] = dict(zip(jobs[i].names, res, strict=True))
+            bar.update(len(res))
+    ordered = [
+        (job.key(p), results[jobs.index(job)][p])
+        for d in disturbances
+        for p in names
+        for job in jobs
+        if job.disturbance == d and p in job.names
+    ]
+    rows = {key: res[0] for key, res in ordered}
+    trajs = {key: res[2] for key, res in ordered if res[2] is not None}
     files: list[Path] = []
     if out is not None:
         files.append(out / "summary.md")
@@ -210,6 +232,6 @@ def compare(
             p, d = k.rsplit(" [", 1)
             table.append({"policy": p, "disturbance": d.rstrip("]"), **r})
         files.append(write_csv(out / "summary.csv", table))
-        for res in results:
+        for _, res in ordered:
             files += res[1]
     return CompareResult(rows, trajs, files)
