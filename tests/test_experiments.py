@@ -185,7 +185,7 @@ def test_batched_sweep_rows_equal_single_runs_for_any_workers(tmp_path: Path) ->
     runs = R.plan_c(num)
     runner = Runner(len(runs), progress=False, workers=1)
     runner.prefetch(runs)
-    assert len({r.group_key() for r in runs}) == len(R.SWEEP_C)  # one batch per policy
+    assert len({r.group_key() for r in runs}) < len(R.SWEEP_C)  # policies share batches
     for run in (runs[0], runs[-1]):
         alone = run_metrics(
             run_policy(run.policy, seed=run.seed, gains=run.gains or None, **run.config()),

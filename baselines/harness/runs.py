@@ -5,7 +5,7 @@ identified by its policy, scenario, overrides, gains and seed, so it is simulate
 (35 MB each at dt = 1e-4) are kept only when an experiment asks for them (figures), metrics always.
 
 :meth:`Runner.prefetch` simulates a whole plan up front: runs that differ only by seed or by a fixed
-initial state form one group, one :func:`~baselines.harness.compare.run_episodes` batch; independent
+policy, gains, seed or a fixed initial state form one group, one :func:`ptc_env.rollouts` batch; independent
 groups run on worker processes, which return the rows (and only the trajectories asked for). A row does
 not depend on the grouping or on the number of workers.
 
@@ -31,12 +31,15 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
+import ptc_env
 from ptc_env import metrics
 from ptc_env.scenarios import make_config
 from ptc_env.trajectory import Trajectory
 
 from .._jsonable import json_default
-from .compare import objective, objective_error, parallel_map, run_episodes
+from ..policy import Policy
+from ..registry import fields_for, make_policy
+from .compare import objective, objective_error, parallel_map
 
 __all__ = ["Run", "Runner", "run_metrics"]
 
@@ -73,11 +76,12 @@ class Run:
         return x0 is not None and not isinstance(x0, str)
 
     def group_key(self) -> str:
-        """Runs with the same group key differ only by seed or fixed initial state (and ``tol``, ``tags``)."""
+        """Runs with the same group key differ only by policy, gains, seed or fixed initial state (and
+        ``tol``, ``tags``): they share one simulator, one environment each."""
         overrides = dict(self.overrides)
         if self.fixed_initial_state():
             overrides["initial_state"] = "fixed"
-        return json.dumps([self.policy, self.scenario, overrides, self.gains], sort_keys=True, default=json_default)
+        return json.dumps([self.scenario, overrides], sort_keys=True, default=json_default)
 
 
 def run_metrics(traj: Trajectory, run: Run, adjacency: np.ndarray) -> dict[str, Any]:
@@ -149,7 +153,7 @@ class _Done:
 
 
 def _run_group(job: tuple[list[Run], list[bool], list[Post | None]]) -> tuple[list[_Done], float]:
-    """Simulate a group of runs (one :func:`run_episodes` batch): each run's row, its ``post`` results and,
+    """Simulate a group of runs (one :func:`ptc_env.rollouts` batch): each run's row, its ``post`` results and,
     where asked, its trajectory; and the simulation's wall time (without the ``post`` work)."""
     runs, keep, posts = job
     first = runs[0]
@@ -171,14 +175,20 @@ def _run_group(job: tuple[list[Run], list[bool], list[Post | None]]) -> tuple[li
         post_s += time.perf_counter() - t1
 
     t0 = time.perf_counter()
-    run_episodes(
-        first.policy,
-        [r.seed for r in runs],
-        initial_states=x0s if any(x is not None for x in x0s) else None,
-        gains=first.gains or None,
-        reduce=reduce,
-        **first.config(),
-    )
+    # One environment per run, each driven by its own policy (a policy object per distinct policy and
+    # gains, so runs that share it stack their rows) on the union of the policies' observation fields.
+    env = ptc_env.parallel_env(**{**first.config(), "observation_fields": fields_for(sorted({r.policy for r in runs}))})
+    made: dict[str, Policy] = {}
+    policies = []
+    for r in runs:
+        pkey = json.dumps([r.policy, r.gains], sort_keys=True, default=json_default)
+        if pkey not in made:
+            made[pkey] = make_policy(r.policy, env, **r.gains)
+        policies.append(made[pkey])
+    options = None
+    if any(x is not None for x in x0s):
+        options = [None if x is None else {"initial_state": np.asarray(x, dtype=float)} for x in x0s]
+    ptc_env.rollouts(env, policies, [r.seed for r in runs], options=options, reduce=reduce)
     return done, time.perf_counter() - t0 - post_s
 
 
