@@ -214,6 +214,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         tol=args.tol,
         out=Path(args.out),
         figures=not args.no_figures,
+        allow_pickle=args.trust_pickle,
         **cfg,
     )
     print(result.markdown())
@@ -347,6 +348,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--substeps", type=int)
     p.add_argument("--action-bound", type=float, help="actuator bound |v| <= b for every policy")
     p.add_argument("--no-figures", action="store_true")
+    p.add_argument(
+        "--trust-pickle",
+        action="store_true",
+        help="load older run folders whose normalization statistics are pickled (trusted runs only)",
+    )
     p.add_argument("--out", default="results/evaluate")
     p.set_defaults(func=cmd_evaluate)
     return parser

@@ -67,6 +67,7 @@ def main() -> None:
             n_envs=16,
             seed=args.seed,
             out=out / "runs" / "ppo_paper_g2",
+            overwrite=True,  # the example regenerates its runs
             **TRAIN_ENV,
         )
     )
@@ -81,6 +82,7 @@ def main() -> None:
             n_envs=16,
             seed=args.seed,
             out=out / "runs" / f"ppo_residual_{args.residual_base}",
+            overwrite=True,
             residual=args.residual_base,
             hyperparams={"policy_kwargs": {"log_std_init": -2.0}},
             **TRAIN_ENV,

@@ -125,8 +125,10 @@ def policy_fields(spec: str) -> tuple[str, ...]:
     return tuple(load_run_config(spec)["observation"]["fields"])
 
 
-def make_eval_policy(spec: str, env: Any) -> Policy:
-    """The policy named by ``spec`` (scripted name, ``zero``, ``random``, run folder / model path) for ``env``."""
+def make_eval_policy(spec: str, env: Any, *, allow_pickle: bool = False) -> Policy:
+    """The policy named by ``spec`` (scripted name, ``zero``, ``random``, run folder / model path) for ``env``.
+
+    ``allow_pickle`` lets a learned run's old pickled normalization statistics load (trusted runs only)."""
     if spec in POLICIES:
         return make_policy(spec, env)
     if spec == "zero":
@@ -140,7 +142,7 @@ def make_eval_policy(spec: str, env: Any) -> Policy:
         )
     from ..rl.learned import LearnedPolicy
 
-    return LearnedPolicy(env, spec)
+    return LearnedPolicy(env, spec, allow_pickle=allow_pickle)
 
 
 def _label(spec: str) -> str:
@@ -319,6 +321,7 @@ def evaluate(
     out: str | Path | None = None,
     figures: bool = True,
     progress: bool = True,
+    allow_pickle: bool = False,
     **config: Any,
 ) -> EvalResult:
     """Run every policy on episodes ``seed + k``, k < ``episodes``, of every scenario (x disturbance).
@@ -330,6 +333,8 @@ def evaluate(
             or ``"none"``).
         tol: consensus / settling tolerance on ||e^f||.
         out: write the tables and figures there.
+        allow_pickle: let learned runs with pickled normalization statistics (older run folders) load;
+            only for runs from a trusted source.
         config: env options common to every scenario (``dt``, ``t_f``, ``action_bound``, ``integrator``, ...);
             a scenario spec's own overrides win.
     """
@@ -353,7 +358,7 @@ def evaluate(
             base = {**config, **s_cfg, "disturbance": dist}
             for pspec, plabel in zip(policies, labels, strict=True):
                 env = ptc_env.parallel_env(**{**base, "observation_fields": policy_fields(str(pspec))})
-                policy = make_eval_policy(str(pspec), env)
+                policy = make_eval_policy(str(pspec), env, allow_pickle=allow_pickle)
                 trained = _trained_dt(policy, env, plabel)
                 eps, x0s, first = _episodes(env, policy, seed, episodes, tol, bar)
                 for k, m in enumerate(eps):
