@@ -12,6 +12,7 @@ import argparse
 import json
 import shlex
 import sys
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +23,86 @@ from .registry import list_policies
 
 DISTURBANCES = ["none", "paper", "constant", "sinusoid", "bounded_random"]
 _SCENARIO_OPTIONS = ("dt", "integrator", "t_f", "n_followers", "order", "comm_delay", "substeps")
+
+
+# ------------------------------------------------------------------ errors and option types
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors: ``ptc-env compare: error: argument --tol: ...`` and exit code 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _number(kind: type, lo: float, *, open_lo: bool = False, what: str = "") -> Any:
+    """An argparse type: a ``kind`` number >= lo (> lo if ``open_lo``); the error names the range."""
+    rng = f"{'>' if open_lo else '>='} {lo:g}"
+
+    def parse(text: str) -> Any:
+        try:
+            value = kind(float(text)) if kind is int and "e" in text.lower() else kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be {what or 'a number'} {rng}; got {text!r}") from None
+        if kind is int and float(text) != value:
+            raise argparse.ArgumentTypeError(f"must be an integer {rng}; got {text!r}")
+        if not (value > lo if open_lo else value >= lo) or value != value:
+            raise argparse.ArgumentTypeError(f"must be {what or 'a number'} {rng}; got {text!r}")
+        return value
+
+    parse.__name__ = kind.__name__
+    return parse
+
+
+_POSITIVE = _number(float, 0.0, open_lo=True, what="a number")
+_COUNT = _number(int, 1, what="an integer")
+_SEED = _number(int, 0, what="an integer")
+
+
+def _check_out(args: argparse.Namespace) -> None:
+    """A results folder: refused if it is a file, not writable, or not empty (unless --overwrite)."""
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise _OptionError(f"--out {out} is a file; name a folder")
+    if out.is_dir() and any(out.iterdir()) and not args.overwrite:
+        raise _OptionError(f"--out {out} is not empty; pass --overwrite to replace its results, or another --out")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".ptc-env-write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise _OptionError(f"--out {out} is not writable ({exc.strerror or exc})") from None
+
+
+class _OptionError(Exception):
+    """A bad command-line value found after parsing: printed as one line, exit code 2."""
+
+
+# Configuration fields as their options, so an error from the library names the flag the user typed.
+_FLAGS = {
+    "t_f": "--t-f",
+    "dt": "--dt",
+    "n_followers": "--n-followers",
+    "order": "--order",
+    "comm_delay": "--comm-delay",
+    "substeps": "--substeps",
+    "integrator": "--integrator",
+    "horizon": "--horizon",
+    "action_bound": "--action-bound",
+    "scenario": "--scenario",
+    "policy": "--policy",
+}
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    first = text.split(" ", 1)[0]
+    if first in _FLAGS:
+        text = f"{_FLAGS[first]}: {text}"
+    elif "unexpected keyword argument" in text:
+        text = f"--hp: {text}"
+    elif "zip" in text.lower() and "file" in text.lower():
+        text = f"--policy / --resume: not a model .zip of ptc-env train ({text})"
+    return text
 
 
 # ------------------------------------------------------------------ shared options
@@ -37,15 +118,15 @@ def scenario_config(args: argparse.Namespace) -> dict:
 
 def add_scenario_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenario", default="paper_g2", choices=ptc_env.list_scenarios())
-    p.add_argument("--dt", type=float, help="control period [s] (paper presets: 1e-4)")
+    p.add_argument("--dt", type=_POSITIVE, help="control period [s], > 0 (paper presets: 1e-4)")
     p.add_argument("--integrator", choices=["euler", "rk4", "exact"])
-    p.add_argument("--t-f", dest="t_f", type=float, help="prescribed time [s] (default 5)")
-    p.add_argument("--n-followers", type=int)
-    p.add_argument("--order", type=int)
-    p.add_argument("--comm-delay", type=int, help="1 = the paper's buffer, 0 = instantaneous")
-    p.add_argument("--substeps", type=int)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--tol", type=float, default=1e-4, help="consensus tolerance on ||e^f||")
+    p.add_argument("--t-f", dest="t_f", type=_POSITIVE, help="prescribed time [s], > 0 (default 5)")
+    p.add_argument("--n-followers", type=int, help="N (the scenario's by default)")
+    p.add_argument("--order", type=int, help="n, the chain length (the scenario's by default)")
+    p.add_argument("--comm-delay", type=int, help="control steps of delay: 1 = the paper's buffer, 0 = instantaneous")
+    p.add_argument("--substeps", type=int, help="physics steps per control step (default 1)")
+    p.add_argument("--seed", type=_SEED, default=0, help="episode seed, an integer >= 0 (default 0)")
+    p.add_argument("--tol", type=_POSITIVE, default=1e-4, help="consensus tolerance on ||e^f||, > 0 (default 1e-4)")
 
 
 def _parse_hp(items: list[str] | None) -> dict[str, Any]:
@@ -55,7 +136,7 @@ def _parse_hp(items: list[str] | None) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for item in items or []:
         if "=" not in item:
-            raise SystemExit(f"--hp expects key=value, got {item!r}")
+            raise _OptionError(f"--hp expects KEY=VALUE; got {item!r}")
         k, v = item.split("=", 1)
         out[k.strip()] = yaml.safe_load(v)
     return out
@@ -65,6 +146,7 @@ def _parse_hp(items: list[str] | None) -> dict[str, Any]:
 def cmd_simulate(args: argparse.Namespace) -> int:
     from .harness.compare import run_policy
 
+    _check_out(args)
     cfg = scenario_config(args)
     traj = run_policy(args.policy, seed=args.seed, disturbance=args.disturbance, **cfg)
     summary = metrics.summarize(traj, tol=args.tol)
@@ -74,7 +156,6 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     print(f"{args.policy} on {args.scenario} (disturbance: {args.disturbance}, seed {args.seed})\n")
     print(metrics.format_table(rows, index_name="agent"))
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     files = [
         traj.save_npz(out / "trajectory.npz"),
         traj.save_csv(out / "trajectory.csv", every=max(1, len(traj.t) // 5000)),
@@ -96,6 +177,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 def cmd_compare(args: argparse.Namespace) -> int:
     from .harness.compare import compare
 
+    _check_out(args)
     result = compare(
         args.policies or None,
         disturbances=args.disturbances,
@@ -116,6 +198,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from .harness.reproduce import reproduce
 
+    _check_out(args)
     files = reproduce(
         Path(args.out),
         quick=args.quick,
@@ -198,6 +281,7 @@ def cmd_train(args: argparse.Namespace) -> int:
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from .harness.evaluate import evaluate
 
+    _check_out(args)
     cfg: dict[str, Any] = {}
     for name in _SCENARIO_OPTIONS + ("action_bound", "horizon"):
         value = getattr(args, name, None)
@@ -228,8 +312,14 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 # ------------------------------------------------------------------ parser
 def _add_workers(p: argparse.ArgumentParser) -> None:
     p.add_argument(
-        "--workers", type=int, help="processes running independent runs (default: 2, or 1 on one core; 1: in-process)"
+        "--workers",
+        type=_COUNT,
+        help="processes running independent runs, >= 1 (default: 2, or 1 on one core; 1: in-process)",
     )
+
+
+def _add_overwrite(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--overwrite", action="store_true", help="write into a non-empty --out (else refused, exit 2)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -237,22 +327,25 @@ def build_parser() -> argparse.ArgumentParser:
     from .harness.reproduce import EXPERIMENTS  # light: the experiments' names
     from .rl.hyperparams import ALGOS  # light: the algorithm names
 
-    parser = argparse.ArgumentParser(prog="ptc-env", description=__doc__.split("\n\n")[0])
-    sub = parser.add_subparsers(dest="command", required=True)
+    parser = _Parser(prog="ptc-env", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--debug", action="store_true", help="show the full traceback of an error")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     p = sub.add_parser("simulate", help="run one policy on a scenario; print metrics, write trajectory + figure")
     add_scenario_args(p)
     p.add_argument("--policy", default="tbg_linear", choices=list_policies())
     p.add_argument("--disturbance", default="none", choices=DISTURBANCES)
-    p.add_argument("--out", default="results/simulate")
+    p.add_argument("--out", default="results/simulate", help="results folder (default results/simulate)")
+    _add_overwrite(p)
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser("compare", help="every scripted policy on one scenario, with and without disturbance")
     add_scenario_args(p)
     p.add_argument("--policies", nargs="*", choices=list_policies(), help="default: all")
     p.add_argument("--disturbances", nargs="+", default=["none", "paper"])
-    p.add_argument("--out", default="results/compare")
+    p.add_argument("--out", default="results/compare", help="results folder (default results/compare)")
     _add_workers(p)
+    _add_overwrite(p)
     p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser(
@@ -266,6 +359,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--figures-dir", help="also write the key figures here (e.g. docs/figures)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar and no file list")
     _add_workers(p)
+    _add_overwrite(p)
     p.set_defaults(func=cmd_reproduce)
 
     p = sub.add_parser(
@@ -278,15 +372,19 @@ def build_parser() -> argparse.ArgumentParser:
     )
     add_scenario_args(p)
     p.add_argument("--algo", default="ppo", choices=ALGOS)
-    p.add_argument("--timesteps", help="total slot-steps (default from the hyperparameter file); accepts 6e6")
-    p.add_argument("--n-envs", type=int, help="B simultaneous environments (num_envs = B * N slots)")
+    p.add_argument(
+        "--timesteps", type=_COUNT, help="total slot-steps, >= 1 (default from the hyperparameter file); accepts 6e6"
+    )
+    p.add_argument("--n-envs", type=_COUNT, help="B simultaneous environments, >= 1 (num_envs = B * N slots)")
     p.add_argument("--out", help="run folder (default runs/<algo>_<scenario>)")
     p.add_argument("--residual", help="learn a correction to this scripted policy (e.g. tbg_robust, tbg_linear)")
     p.add_argument(
-        "--action-bound", type=float, help="actuator bound |v| <= b of the training env (default from the file: 10)"
+        "--action-bound",
+        type=_POSITIVE,
+        help="actuator bound |v| <= b of the training env, > 0 (default from the file: 10)",
     )
     p.add_argument("--disturbance", choices=DISTURBANCES)
-    p.add_argument("--horizon", type=float, help="episode length [s] (default 1.2 t_f)")
+    p.add_argument("--horizon", type=_POSITIVE, help="episode length [s], > 0 (default 1.2 t_f)")
     p.add_argument(
         "--hp",
         action="append",
@@ -333,34 +431,48 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         help="none | paper | constant | sinusoid | bounded_random (repeatable; default none)",
     )
-    p.add_argument("--episodes", type=int, default=20)
-    p.add_argument("--seed", type=int, default=0, help="episode k uses seed + k")
-    p.add_argument("--tol", type=float, default=1e-2, help="settling / success tolerance on ||e^f||")
+    p.add_argument("--episodes", type=_COUNT, default=20, help="episodes per policy, >= 1 (default 20)")
+    p.add_argument("--seed", type=_SEED, default=0, help="episode k uses seed + k, an integer >= 0 (default 0)")
     p.add_argument(
-        "--dt", type=float, help="control period [s] (paper presets: 1e-4; learned runs: see their config.yaml)"
+        "--tol", type=_POSITIVE, default=1e-2, help="settling / success tolerance on ||e^f||, > 0 (default 1e-2)"
+    )
+    p.add_argument(
+        "--dt", type=_POSITIVE, help="control period [s], > 0 (paper presets: 1e-4; learned runs: their config.yaml)"
     )
     p.add_argument("--integrator", choices=["euler", "rk4", "exact"])
-    p.add_argument("--t-f", dest="t_f", type=float)
-    p.add_argument("--horizon", type=float)
-    p.add_argument("--n-followers", type=int)
-    p.add_argument("--order", type=int)
-    p.add_argument("--comm-delay", type=int)
-    p.add_argument("--substeps", type=int)
-    p.add_argument("--action-bound", type=float, help="actuator bound |v| <= b for every policy")
+    p.add_argument("--t-f", dest="t_f", type=_POSITIVE, help="prescribed time [s], > 0 (default 5)")
+    p.add_argument("--horizon", type=_POSITIVE, help="episode length [s], > 0 (default 1.2 t_f)")
+    p.add_argument("--n-followers", type=int, help="N (the scenario's by default)")
+    p.add_argument("--order", type=int, help="n, the chain length (the scenario's by default)")
+    p.add_argument("--comm-delay", type=int, help="control steps of delay: 1 = the paper's buffer, 0 = instantaneous")
+    p.add_argument("--substeps", type=int, help="physics steps per control step (default 1)")
+    p.add_argument("--action-bound", type=_POSITIVE, help="actuator bound |v| <= b for every policy, > 0")
     p.add_argument("--no-figures", action="store_true")
     p.add_argument(
         "--trust-pickle",
         action="store_true",
         help="load older run folders whose normalization statistics are pickled (trusted runs only)",
     )
-    p.add_argument("--out", default="results/evaluate")
+    p.add_argument("--out", default="results/evaluate", help="results folder (default results/evaluate)")
+    _add_overwrite(p)
     p.set_defaults(func=cmd_evaluate)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run a subcommand. An error is one line on stderr naming the option (exit code 2); ``--debug``
+    shows the traceback instead."""
     args = build_parser().parse_args(argv)
-    return args.func(args)
+    try:
+        return args.func(args)
+    except KeyboardInterrupt:
+        print(f"ptc-env {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except (_OptionError, ValueError, TypeError, OSError, zipfile.BadZipFile, KeyError) as exc:
+        if args.debug:
+            raise
+        print(f"ptc-env {args.command}: error: {_one_line(exc)} (--debug shows the traceback)", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -30,6 +30,7 @@ max_i |v_i(t)| over time, one line per policy).
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import math
 import warnings
@@ -350,6 +351,10 @@ def evaluate(
             lab += "'"
         labels.append(lab)
     result = EvalResult(tol=tol)
+    for pspec in policies:  # every spec is checked before any episode runs
+        policy_fields(str(pspec))
+    for spec in specs:
+        parse_scenario(spec)
     total = len(specs) * len(dists) * len(policies) * episodes
     bar = tqdm(total=total, desc="evaluate", unit="ep", disable=not progress)
     for spec in specs:
@@ -428,6 +433,8 @@ def plot_overlays(result: EvalResult, folder: Path) -> list[Path]:
         ax1.set_title(f"{s}, disturbance {d} (episode 0)")
         fig.tight_layout()
         name = f"{s}__{d}".replace("/", "_").replace(":", "_").replace(",", "_").replace("=", "-")
+        if len(name) > 120:  # a long scenario spec: a short, unique file name (file systems cap at 255 bytes)
+            name = f"{name[:100]}__{hashlib.sha1(name.encode()).hexdigest()[:12]}"
         path = folder / f"{name}.png"
         fig.savefig(path, dpi=110)
         plt.close(fig)

@@ -1,0 +1,84 @@
+"""Command-line errors: one line on stderr that names the option and its range, exit code 2."""
+
+from __future__ import annotations
+
+import pytest
+
+from baselines import cli
+
+
+def _run(argv, capsys):
+    try:
+        code = cli.main(argv)
+    except SystemExit as exc:  # argparse's own errors
+        code = exc.code
+    err = capsys.readouterr().err.strip().splitlines()
+    return code, err
+
+
+@pytest.mark.parametrize(
+    "argv,option",
+    [
+        (["simulate", "--t-f", "-5"], "--t-f"),
+        (["simulate", "--dt", "0"], "--dt"),
+        (["simulate", "--order", "200", "--dt", "1e-2"], "--order"),
+        (["simulate", "--n-followers", "0", "--scenario", "ring"], "--n-followers"),
+        (["compare", "--tol", "-1"], "--tol"),
+        (["compare", "--workers", "0"], "--workers"),
+        (["train", "--timesteps", "-5"], "--timesteps"),
+        (["train", "--n-envs", "1.5"], "--n-envs"),
+        (["evaluate", "--policy", "tbg_linear", "--episodes", "0"], "--episodes"),
+        (["evaluate", "--policy", "tbg_linear", "--seed", "-1"], "--seed"),
+        (["evaluate", "--policy", "no_such_policy", "--dt", "0.1"], "no_such_policy"),
+        (["simulate", "--policy", "tbg_linear", "--scenario", "nope"], "--scenario"),
+    ],
+)
+def test_bad_options_are_one_line_naming_the_option(argv, option, capsys, tmp_path):
+    code, err = _run(argv + ["--out", str(tmp_path / "o")] if argv[0] != "train" else argv, capsys)
+    assert code == 2
+    assert len(err) == 1 and option in err[0] and "Traceback" not in err[0], err
+
+
+def test_out_is_checked_before_any_work(tmp_path, capsys):
+    f = tmp_path / "file"
+    f.write_text("x")
+    code, err = _run(["simulate", "--out", str(f)], capsys)
+    assert code == 2 and "--out" in err[0] and "is a file" in err[0]
+    full = tmp_path / "full"
+    full.mkdir()
+    (full / "old.csv").write_text("x")
+    for cmd in (["simulate"], ["compare"], ["reproduce"], ["evaluate", "--policy", "zero"]):
+        code, err = _run(cmd + ["--out", str(full)], capsys)
+        assert code == 2 and "--out" in err[0] and "--overwrite" in err[0], (cmd, err)
+    code, _ = _run(["simulate", "--out", str(full), "--overwrite", "--scenario", "ring", "--dt", "0.1"], capsys)
+    assert code == 0 and (full / "trajectory.npz").exists() and (full / "old.csv").exists()
+
+
+def test_debug_shows_the_traceback(tmp_path):
+    with pytest.raises(ValueError, match="order"):
+        cli.main(["--debug", "simulate", "--order", "200", "--dt", "1e-2", "--out", str(tmp_path / "o")])
+
+
+def test_a_malformed_model_zip_is_one_line(tmp_path, capsys):
+    pytest.importorskip("stable_baselines3")
+    from baselines.rl.train import train
+
+    hp = {"n_envs": 2, "n_steps": 12, "batch_size": 48, "n_epochs": 1, "eval.every": 10**6, "eval.episodes": 2}
+    tiny = dict(n_followers=3, order=2, dt=0.1, t_f=1.0, horizon=1.2)
+    run = train(
+        "ppo", scenario="ring", timesteps=48, out=tmp_path / "run", hyperparams=hp, progress=False, verbose=0, **tiny
+    )
+    (run / "model.zip").write_bytes(b"not a zip")
+    argv = ["evaluate", "--policy", str(run), "--scenario", "ring", "--dt", "0.1", "--out", str(tmp_path / "o")]
+    code, err = _run(argv, capsys)
+    err = [line for line in err if "error" in line]
+    assert code == 2 and len(err) == 1 and "--policy" in err[0] and "Traceback" not in err[0], err
+
+
+def test_a_long_scenario_spec_gets_a_short_file_name(tmp_path, capsys):
+    spec = "ring:" + ",".join(["dt=0.1"] * 60)
+    code, err = _run(
+        ["evaluate", "--policy", "zero", "--scenario", spec, "--episodes", "1", "--out", str(tmp_path / "o")], capsys
+    )
+    assert code == 0, err
+    assert all(len(p.name) < 200 for p in (tmp_path / "o" / "figures").iterdir())
