@@ -77,6 +77,7 @@ __all__ = [
     "MAX_STEPS",
     "MAX_DIVERGENCE_BOUND",
     "MAX_DELAY_BUFFER_BYTES",
+    "MIN_T_F",
 ]
 
 # Table 1 of the paper: rows x_i1, x_i2, x_i3; columns followers 1..8.
@@ -119,6 +120,8 @@ SCENARIOS: dict[str, dict[str, Any]] = {
 MAX_STEPS = 10**8
 MAX_DIVERGENCE_BOUND = 1e150
 MAX_DELAY_BUFFER_BYTES = GIB
+# The observation tau = t / t_f is t times 1 / t_f: below the smallest normal float the reciprocal is inf.
+MIN_T_F = float(np.finfo(float).tiny)
 
 _PAPER_GRAPHS = ("paper_g1", "paper_g2")
 _INITIAL_STATE_NAMES = ("paper", "uniform")
@@ -161,7 +164,8 @@ class EnvConfig:
         agents: nominal agent models: ``"paper"`` (Section 5, n = 3), ``"integrator"`` or :class:`AgentModels`.
         plant: true models if they differ from the nominal ones (model mismatch), else None; the same
             names as ``agents``.
-        t_f: the prescribed time [s], finite and > 0.
+        t_f: the prescribed time [s], finite and > 0; at least the smallest normal float (2.2e-308), so
+            that the observation's 1 / t_f is finite.
         dt: control period [s], finite, > 0 and <= t_f.
         substeps: physics steps per control step, an integer in [1, 10_000] (10_000 substeps of the
             smallest graph already take ~0.1 s per control step).
@@ -425,7 +429,9 @@ FIELD_RULES: dict[str, Callable[[EnvConfig, Any], Any]] = {
     "n_followers": lambda cfg, v: check_int("n_followers", v, 1, MAX_FOLLOWERS),
     "order": lambda cfg, v: check_order(v),
     "graph_seed": lambda cfg, v: check_int("graph_seed", v, 0),
-    "t_f": lambda cfg, v: check_real("t_f", v, 0.0, lo_open=True),
+    "t_f": lambda cfg, v: check_real(
+        "t_f", v, MIN_T_F, allowed=f"a finite number > 0 (>= {MIN_T_F:.6g}, so that 1 / t_f is finite)"
+    ),
     "dt": lambda cfg, v: check_real(
         "dt", v, 0.0, cfg.t_f, lo_open=True, allowed=f"a finite number > 0 and <= t_f = {cfg.t_f:g}"
     ),

@@ -181,6 +181,23 @@ def test_bad_value_names_the_parameter(name, value):
     raises_named(name, **{name: value})
 
 
+@pytest.mark.parametrize("t_f", [5e-324, 1e-310])
+def test_subnormal_t_f_is_rejected(t_f):
+    """1 / t_f was inf: tau = 0 * inf = NaN at reset and every step ended as diverged."""
+    with pytest.raises(ValueError, match=r"t_f must be .*1 / t_f is finite"):
+        make_config("ring", t_f=t_f, dt=t_f)
+
+
+def test_smallest_normal_t_f_gives_finite_observations():
+    from ptc_env.scenarios import MIN_T_F
+
+    env = ptc_env.parallel_env(scenario="ring", n_followers=3, order=2, t_f=MIN_T_F, dt=MIN_T_F)
+    obs, _ = env.reset(seed=0)
+    assert all(np.isfinite(o).all() for o in obs.values())
+    obs, _, term, _, _ = env.step({a: np.zeros(1) for a in env.agents})
+    assert not any(term.values()) and all(np.isfinite(o).all() for o in obs.values())
+
+
 def test_plant_paper_is_resolved():
     cfg = make_config("paper_g2", plant="paper")  # AttributeError before
     assert cfg.plant.name == "paper" and cfg.plant.n_followers == 8
