@@ -48,6 +48,7 @@ exactly as the original would.
 
 from __future__ import annotations
 
+import sys
 import warnings
 from typing import Any
 
@@ -247,8 +248,10 @@ def _is_real_scalar(x: Any) -> bool:
     """One real number: a Python int/float or a real numeric array of one element (never bool, str, complex)."""
     if isinstance(x, (bool, np.bool_)):
         return False
-    if isinstance(x, (int, float)):
+    if isinstance(x, float):
         return True
+    if isinstance(x, int):  # beyond the float range (10**400) it is no float64 at all
+        return abs(x) <= sys.float_info.max
     if isinstance(x, (np.ndarray, np.generic)):
         return x.size == 1 and x.dtype.kind in "fiu"
     return False
