@@ -58,6 +58,11 @@ class BatchEnv:
         self._sat = (float(info.max), float(info.min))
         self.max_steps = config.max_steps
         self.action_scale = config.action_bound if config.normalize_actions else 1.0
+        # The largest action whose scaled value is finite: > 1 (so that the core still clips and counts it) unless
+        # action_bound is the largest float itself.
+        self._max_action = float(np.finfo(float).max) / self.action_scale
+        while not math.isfinite(self._max_action * self.action_scale):
+            self._max_action = float(np.nextafter(self._max_action, 0.0))
         self.n_clipped = np.zeros((B, N), dtype=np.int64)
         self.err2 = np.zeros((B, N))  # ||e_i^f||^2 after the last reset or step
         self.any_diverged = False  # whether the last step ended some environment's episode by divergence
@@ -95,7 +100,11 @@ class BatchEnv:
         else:
             self.n_clipped[np.asarray(env_ids, dtype=int)] = 0
         self.err2 = squared_norms(sim.e)
-        return self.observe()
+        obs = self.observe()
+        if not math.isfinite(float(obs.sum())):  # an initial error that overflows: saturated, as a step's are
+            with np.errstate(invalid="ignore"):
+                np.nan_to_num(obs, copy=False, nan=0.0, posinf=self._sat[0], neginf=self._sat[1])
+        return obs
 
     def observe(self) -> np.ndarray:
         """Every agent's observation, ``(B, N, d)``: a fresh array (callers may keep it)."""
@@ -112,9 +121,17 @@ class BatchEnv:
         a = actions if type(actions) is np.ndarray else np.asarray(actions)
         if a.dtype.kind not in "fiu":
             raise ValueError(f"actions must be real numbers; got dtype {a.dtype}")
-        if self.action_scale != 1.0:
-            a = a * self.action_scale
-        sim.step(a)
+        if self.action_scale == 1.0:
+            sim.step(a)
+        else:
+            with np.errstate(over="ignore"):  # a finite action beyond max / scale: clipped below, not rejected
+                scaled = a * self.action_scale
+            try:
+                sim.step(scaled)
+            except ValueError:
+                if not np.isfinite(a).all():
+                    raise
+                sim.step(np.clip(a, -self._max_action, self._max_action) * self.action_scale)
         if sim.any_clipped:
             self.n_clipped += sim.clipped
         bad_state = sim.any_diverged(cfg.divergence_bound)

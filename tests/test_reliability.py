@@ -105,6 +105,8 @@ def test_reset_after_divergence_equals_a_fresh_env():
         (np.array(["2020-01-01"], dtype="datetime64[D]"), "follower_1"),
         (np.array([np.nan]), "follower_1"),
         (None, "follower_1"),
+        pytest.param(10**400, "follower_1", id="int-beyond-float"),  # OverflowError before
+        pytest.param(-(10**400), "follower_1", id="negative-int-beyond-float"),
     ],
 )
 def test_one_bad_action_names_its_agent_only(value, match):
@@ -158,3 +160,43 @@ def test_reward_function_is_probed_at_construction(fn, match):
 
     with pytest.raises(ValueError, match=f"reward.fn.*{match}"):
         ptc_env.parallel_env(scenario="ring", n_followers=3, reward=RewardConfig(fn=fn))
+
+
+@pytest.mark.parametrize("bound,value", [(5.0, 1e308), (1e308, 2.0), (1.7e308, -1.5)])
+def test_normalized_actions_whose_scaling_overflows_are_clipped(bound, value):
+    """With normalize_actions a finite action beyond max / action_bound was scaled to inf and rejected as
+    non-finite; it is clipped at the bound and counted like any out-of-box action."""
+    env = ptc_env.parallel_env(
+        scenario="ring", n_followers=3, order=2, dt=1e-2, normalize_actions=True, action_bound=bound
+    )
+    env.reset(seed=0)
+    actions = {a: np.zeros(1) for a in env.agents}
+    actions["follower_0"] = np.array([value])
+    obs, rew, term, trunc, infos = env.step(actions)
+    assert [i["n_clipped"] for i in infos.values()] == [1, 0, 0]
+    assert env.sim.v[0, 0] == np.copysign(bound, value)
+    assert all(np.isfinite(o).all() for o in obs.values()) and all(np.isfinite(list(rew.values())))
+    env.reset(seed=0)
+    actions["follower_0"] = np.array([np.inf])  # a non-finite one is still rejected, by name
+    with pytest.raises(ValueError, match="follower_0"):
+        env.step(actions)
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [
+        dict(initial_state=(np.arange(6).reshape(3, 2) % 2) * 1.7e308),  # e = -(L + M) x overflows
+        dict(leader_state=[1.7e308, 1.7e308], initial_state=np.full((3, 2), -1e300)),
+        dict(initial_range=(-8e307, 8e307)),
+        dict(initial_state=np.full((3, 2), 1e39), obs_dtype="float32", divergence_bound=1e150),
+    ],
+)
+def test_reset_observations_are_finite(kw):
+    """Initial states whose consensus error overflows (float64, or the float32 cast) gave inf observations at
+    reset; they are saturated as a diverging step's are, and the first step ends the episode as diverged."""
+    env = ptc_env.parallel_env(scenario="ring", n_followers=3, order=2, dt=1e-2, **kw)
+    obs, _ = env.reset(seed=0)
+    assert all(np.isfinite(o).all() for o in obs.values())
+    obs, rew, term, trunc, infos = _step_all(env, 0.0)
+    assert all(term.values()) and all(i["diverged"] for i in infos.values())
+    assert all(np.isfinite(o).all() for o in obs.values()) and all(np.isfinite(list(rew.values())))
