@@ -128,10 +128,8 @@ class BatchEnv:
                 scaled = a * self.action_scale
             try:
                 sim.step(scaled)
-            except ValueError:
-                if not np.isfinite(a).all():
-                    raise
-                sim.step(np.clip(a, -self._max_action, self._max_action) * self.action_scale)
+            except ValueError:  # again with the finite actions clipped: the core then names only non-finite ones
+                sim.step(np.where(np.isinf(a), a, np.clip(a, -self._max_action, self._max_action)) * self.action_scale)
         if sim.any_clipped:
             self.n_clipped += sim.clipped
         bad_state = sim.any_diverged(cfg.divergence_bound)

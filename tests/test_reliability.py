@@ -177,9 +177,11 @@ def test_normalized_actions_whose_scaling_overflows_are_clipped(bound, value):
     assert env.sim.v[0, 0] == np.copysign(bound, value)
     assert all(np.isfinite(o).all() for o in obs.values()) and all(np.isfinite(list(rew.values())))
     env.reset(seed=0)
-    actions["follower_0"] = np.array([np.inf])  # a non-finite one is still rejected, by name
-    with pytest.raises(ValueError, match="follower_0"):
-        env.step(actions)
+    for bad in (np.inf, np.nan):  # a non-finite one is still rejected, by name, and only it
+        actions = {"follower_0": np.array([bad]), "follower_1": np.array([value]), "follower_2": np.array([-np.inf])}
+        with pytest.raises(ValueError, match="follower_0") as exc:
+            env.step(actions)
+        assert "follower_1" not in str(exc.value) and "follower_2" in str(exc.value)
 
 
 @pytest.mark.parametrize(
