@@ -48,11 +48,8 @@ exactly as the original would.
 
 from __future__ import annotations
 
-<<<<<<< HEAD
 import operator
-=======
 import sys
->>>>>>> fuzz
 import warnings
 from typing import Any
 
