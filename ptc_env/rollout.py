@@ -13,7 +13,8 @@ A policy is either
   deterministic=True) -> (actions, state)``, mapping the stacked observation rows of all B N agents,
   ``(B N, d)`` with row ``b N + i`` = agent i of environment b, to actions ``(B N, 1)``, row by row; or
 * a *dict policy*: a callable mapping the observation dict of one environment to its action dict (run
-  one environment at a time, through the ParallelEnv's API).
+  one environment at a time, through the ParallelEnv's API; in a list of policies, the array policies
+  still share one batch).
 
 Before each episode (batch) ``policy.reset()`` is called if it exists, and ``policy.seed_episodes(seeds)``
 with the batch's seeds if it exists (per-episode random streams). A policy keeps per-agent memory per row.
@@ -122,19 +123,23 @@ def rollouts(
     x0s = [_x0(o, config) for o in per_seed]
     if max_batch is None:
         max_batch = 16 if reduce is not None else len(seeds)
-    if not all(map(_is_array_policy, policies)):
+    out: list[Any] = [None] * len(seeds)
+    dict_ids = [k for k, p in enumerate(policies) if not _is_array_policy(p)]
+    if dict_ids:  # dict policies run one episode at a time through the ParallelEnv
         single = PrescribedTimeConsensusEnv(config.replace(render_mode=None) if config.render_mode else config)
-        out: list[Any] = []
-        for p, s, o in zip(policies, seeds, per_seed, strict=True):
-            traj = _dict_rollout(single, p, seed=s, options=dict(o) if o else None, max_steps=max_steps)
-            out.append(reduce(traj) if reduce is not None else traj)
-        return out
-    out = []
-    for start in range(0, len(seeds), max_batch):
-        stop = start + max_batch
-        batch = BatchEnv(config, n_envs=len(seeds[start:stop]))
-        trajs = _run(batch, policies[start:stop], seeds[start:stop], x0s[start:stop], max_steps)
-        out += [reduce(t) for t in trajs] if reduce is not None else trajs
+        for k in dict_ids:
+            o = per_seed[k]
+            traj = _dict_rollout(
+                single, policies[k], seed=seeds[k], options=dict(o) if o else None, max_steps=max_steps
+            )
+            out[k] = reduce(traj) if reduce is not None else traj
+    ids = [k for k in range(len(seeds)) if k not in set(dict_ids)]
+    for start in range(0, len(ids), max_batch):
+        chunk = ids[start : start + max_batch]
+        batch = BatchEnv(config, n_envs=len(chunk))
+        trajs = _run(batch, [policies[k] for k in chunk], [seeds[k] for k in chunk], [x0s[k] for k in chunk], max_steps)
+        for k, traj in zip(chunk, trajs, strict=True):
+            out[k] = reduce(traj) if reduce is not None else traj
     return out
 
 

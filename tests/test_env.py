@@ -143,10 +143,17 @@ class TBGLinear:
 def test_reward_ranks_a_prescribed_time_controller_first():
     """On the default scenario, TBG-linear earns a far better return than zero input and random input."""
     env = ptc_env.parallel_env()
-    tbg = ptc_env.rollout(env, TBGLinear(env), seed=0)
-    zero = ptc_env.rollout(env, lambda obs: {a: np.zeros(1) for a in obs}, seed=0)
     rng = np.random.default_rng(0)
-    rand = ptc_env.rollout(env, lambda obs: {a: rng.uniform(-5, 5, 1) for a in obs}, seed=0)
+
+    class Constant:  # array policies: all three share one simulator
+        def __init__(self, draw):
+            self.draw = draw
+
+        def predict(self, obs, state=None, episode_start=None, deterministic=True):
+            return self.draw((obs.shape[0], 1)), state
+
+    policies = [TBGLinear(env), Constant(np.zeros), Constant(lambda shape: rng.uniform(-5, 5, shape))]
+    tbg, zero, rand = ptc_env.rollouts(env, policies, [0, 0, 0])
     r_tbg, r_zero, r_rand = (metrics.episode_return(tr) for tr in (tbg, zero, rand))
     assert r_tbg > 5 * r_zero and r_tbg > 5 * r_rand  # returns are negative
     # and the paper's numbers: consensus at t_f to within the Euler step's O(dt) error (about 7e-4 at 0.1 ms)
