@@ -129,11 +129,16 @@ class TBG:
         self._powers = np.arange(n + 1, dtype=float)
 
     def derivatives(self, t: np.ndarray | float, m: int | None = None) -> np.ndarray:
-        """``h_k^{(j)}(t)`` for j = 0..m (default m = n), shape ``t.shape + (m+1, n)``."""
+        """``h_k^{(j)}(t)`` for j = 0..m (default m = n), shape ``t.shape + (m+1, n)`` (read-only: it may be a
+        broadcast view)."""
         m = self.order if m is None else m
         if not 0 <= m <= self.order:
             raise ValueError(f"m must be in [0, {self.order}]; got {m}")
         t = np.asarray(t, dtype=float)
+        if t.ndim == 1 and t.shape[0] > 2 and t[0] == t[-1] and (t == t[0]).all():
+            # Every row at one time (all agents of environments in lockstep): evaluate two rows, which round
+            # exactly as many do (one row would take another matmul kernel), and broadcast them.
+            return np.broadcast_to(self.derivatives(t[:2], m)[:1], t.shape + (m + 1, self.order))
         s = np.minimum(np.maximum(t / self.t_f, 0.0), 1.0)  # divided: t_f / t_f is exactly 1
         # One matmul per call (cheap enough for every control step of a 60,000-step rollout). For
         # t >= t_f, s = 1 and the factor (1 - s)^{n+1-j} >= 1 of every row is an exact zero.

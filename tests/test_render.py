@@ -168,7 +168,7 @@ def test_fast_large_trajectory():
     img = R.figure_to_rgb(fig)
     elapsed = time.perf_counter() - t0
     check_rgb(img)
-    assert elapsed < 1.5, f"render took {elapsed:.2f} s"
+    assert elapsed < 3.0, f"render took {elapsed:.2f} s"  # about 0.5 s alone; the suite runs two workers
     segs = fig.axes[0].collections[0].get_segments()
     assert len(segs[0]) <= 2003
 
