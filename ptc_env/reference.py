@@ -12,6 +12,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from .core import BatchSim
+from .grid import sample_index
 
 __all__ = ["solve_ivp_reference", "chain_feedback"]
 
@@ -38,7 +39,7 @@ def solve_ivp_reference(
     params = {k: v[:, None] for k, v in sim.disturbance_params(0).items()}
     x = sim.x[0].copy()
     xl = sim.x_leader[0].copy()
-    for k in range(int(round(T / sim.dt))):
+    for k in range(sample_index(T, sim.dt)):
         v = feedback(x - xl)[:, None]
 
         def rhs(t: float, y: np.ndarray) -> np.ndarray:

@@ -33,6 +33,7 @@ from .dynamics import (
     paper_agents,
 )
 from .graphs import Graph
+from .grid import sample_index
 from .observations import DEFAULT_FIELDS, ObservationLayout
 from .reward import RewardConfig
 from .validation import (
@@ -243,7 +244,7 @@ class EnvConfig:
         if self.max_cycles is not None:
             return int(self.max_cycles)
         horizon = 1.2 * self.t_f if self.horizon is None else self.horizon
-        return max(1, int(round(horizon / self.dt)))
+        return max(1, sample_index(horizon, self.dt))  # the first sample at or after the horizon
 
     def replace(self, **changes: Any) -> EnvConfig:
         """A copy with some fields changed, resolved and validated like a new config.

@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ptc_env.tbg import TBG
+from ptc_env.tbg import tracking_error as tbg_tracking_error
 from ptc_env.trajectory import Trajectory
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -29,7 +30,7 @@ def tracking_error(traj: Trajectory) -> np.ndarray:
     """xi_i(t_k) = e_i(t_k) - H(t_k) e_i(0), shape ``(T+1, N, n)``."""
     e = np.asarray(traj.e, dtype=float)
     H = TBG(traj.order, traj.t_f).H(np.asarray(traj.t, dtype=float))  # (T+1, n, n)
-    return e - np.einsum("tjk,ik->tij", H, e[0])
+    return tbg_tracking_error(H[:, None], e, e[0])
 
 
 def sliding_surfaces(traj: Trajectory, policy: Any) -> np.ndarray:
@@ -37,13 +38,13 @@ def sliding_surfaces(traj: Trajectory, policy: Any) -> np.ndarray:
     xi = tracking_error(traj)
     name = getattr(policy, "name", type(policy).__name__)
     if name == "tbg_robust":
-        return xi[..., :-1] @ policy.K_fr + xi[..., -1]
+        return policy.surface(xi)
     if name == "tbg_continuous":
         T1, N, n = xi.shape
         dxi_n = np.empty((T1, N))
         dxi_n[:-1] = np.diff(xi[..., -1], axis=0) / traj.dt
         dxi_n[-1] = dxi_n[-2]
-        return dxi_n + policy.u_eq(xi.reshape(-1, n)).reshape(T1, N)
+        return policy.surface(dxi_n, policy.u_eq(xi))
     raise ValueError(f"no sliding surface for policy {name!r} (tbg_robust or tbg_continuous)")
 
 

@@ -41,17 +41,13 @@ from typing import Any
 import numpy as np
 
 from ptc_env.chain import chain_matrices, zoh
+from ptc_env.grid import sample_index
 from ptc_env.tbg import TBG
 
 from ..registry import register
 from ._common import TBGProtocol
 
 __all__ = ["TBGSampled", "sampled_plan"]
-
-
-def _final_sample(t_f: float, h: float) -> int:
-    r = t_f / h
-    return int(round(r)) if abs(r - round(r)) <= 1e-9 * max(1.0, r) else int(np.ceil(r))
 
 
 def sampled_plan(order: int, t_f: float, h: float, discretization: str = "zoh") -> tuple[np.ndarray, np.ndarray, int]:
@@ -64,7 +60,7 @@ def sampled_plan(order: int, t_f: float, h: float, discretization: str = "zoh") 
         Phi, Gamma = np.eye(n) + h * A, h * B
     else:
         raise ValueError(f"discretization must be 'zoh' or 'euler'; got {discretization!r}")
-    K_f = _final_sample(t_f, h)
+    K_f = sample_index(t_f, h)
     tbg = TBG(n, t_f)
     last = tbg.derivatives(np.arange(K_f + 1) * h)[:, n - 1, :]  # H_{n-1,:}(t_m), m = 0..K_f
     Kbar = np.diff(last, axis=0) / h  # (K_f, n)

@@ -7,6 +7,8 @@ from typing import Any
 
 import numpy as np
 
+from ptc_env.grid import sample_index
+
 __all__ = ["evaluate_model"]
 
 
@@ -18,7 +20,7 @@ def evaluate_model(model: Any, raw_env: Any, vecnorm: Any | None, seed: int) -> 
     N = raw_env.config.n_followers
     B = raw_env.num_envs // N
     cfg = raw_env.config
-    k_f = int(round(cfg.t_f / cfg.dt))
+    k_f = sample_index(cfg.t_f, cfg.dt)  # the sample of t_f, as the metrics read it
     raw_env.seed(seed)
     obs = raw_env.reset()
     ret = np.zeros(B)
