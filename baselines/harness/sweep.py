@@ -104,15 +104,8 @@ _DEFAULTS: dict[str, Any] = {
 }
 _ENV_FIELDS = {f.name for f in dataclasses.fields(EnvConfig)} - {"scenario", "render_mode"}
 _ROW_COLUMNS = ("config_id", "scenario", "policy", "objective", "tol", "episode", "seed", "n_episodes")
-AGGREGATE_METRICS: tuple[str, ...] = (
-    "e_tf",
-    "settling_time",
-    "max_abs_v",
-    "int_v2",
-    "int_abs_v",
-    "total_variation",
-    "return",
-)
+# The real-valued metrics of metrics.summarize (the two verdicts are aggregated as rates).
+AGGREGATE_METRICS: tuple[str, ...] = tuple(k for k in metrics.SUMMARY_KEYS if k not in ("consensus_at_tf", "diverged"))
 _SCALARS = (str, int, float, bool, type(None))
 
 
