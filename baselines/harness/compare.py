@@ -2,7 +2,8 @@
 
 :func:`run_policy` is the project's one runner (one seeded episode of a registered policy) and
 :func:`run_episodes` its batched form (one episode per seed or initial state, run together through
-:func:`ptc_env.rollouts`); every harness module goes through them. :func:`parallel_map` spreads
+:func:`ptc_env.rollouts`); ``compare`` and the reproduction batch further, one environment per policy
+on one simulator (each run still equal to its ``run_policy``). :func:`parallel_map` spreads
 independent jobs over worker processes. :func:`objective_error` is the one place that decides what a
 policy is judged on: the paper's ||e^f(t)|| for leader-following protocols, the followers' disagreement
 d_i = sum_j a_ij (x_j - x_i) for a leaderless one (``Policy.leaderless``: it agrees on some x*, not on
@@ -46,10 +47,7 @@ R = TypeVar("R")
 
 def run_policy(name: str, *, seed: int = 0, gains: dict[str, Any] | None = None, **config: Any) -> Trajectory:
     """One seeded episode of policy ``name`` on an env built from ``config`` (opt-in fields added as needed)."""
-    config.setdefault("observation_fields", fields_for([name]))
-    env = ptc_env.parallel_env(**config)
-    policy = make_policy(name, env, **(gains or {}))
-    return ptc_env.rollout(env, policy, seed=seed)
+    return run_episodes(name, [seed], gains=gains, **config)[0]
 
 
 def run_episodes(

@@ -14,11 +14,11 @@ also written to ``numerics.json`` and ``README.md`` in the output folder and as 
 * (f) ``f_summary.*``: every scripted policy on G1 and G2, the paper's protocols with and without
   the disturbance, the comparators without.
 
-Every episode goes through :func:`baselines.harness.compare.run_episodes` (via :class:`.runs.Runner`,
-which simulates each distinct run once, batches the runs that differ only by their initial state - the
-(c) sweep - and runs independent batches on ``workers`` processes; the figures of (a) and (b), the only
-ones drawn from trajectories, are drawn where their runs are simulated, so that no trajectory travels
-between processes). Module-level imports are light (the CLI reads
+Every episode goes through :func:`ptc_env.rollouts` (via :class:`.runs.Runner`, which simulates each
+distinct run once, batches the runs that differ only by policy, gains, seed or initial state - one
+environment each on one simulator - and runs independent batches on ``workers`` processes; the figures
+of (a) and (b), the only ones drawn from trajectories, are drawn where their runs are simulated, so that
+no trajectory travels between processes). Module-level imports are light (the CLI reads
 :data:`EXPERIMENTS` for its choices); numpy, matplotlib and the policies are loaded when
 :func:`reproduce` runs.
 """
