@@ -53,8 +53,12 @@ def main() -> None:
     parser.add_argument("--executor", choices=("serial", "process", "dask", "ray"), default="serial")
     parser.add_argument("--address", help="a Dask scheduler or Ray cluster address (default: start a local one)")
     parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--out", type=Path, default=Path("results/sweep/rows.csv"), help=".csv or .parquet")
+    parser.add_argument(
+        "--out", type=Path, default=Path("results/sweep/rows.csv"), help="a .csv or .parquet file, or a folder"
+    )
     args = parser.parse_args()
+    if args.out.is_dir() or not args.out.suffix:  # a folder: the rows go into rows.csv there
+        args.out = args.out / "rows.csv"
     configs = grid(
         BASE,
         {"policy": ["tbg_linear", "tbg_robust"], "env.t_f": [3.0, 5.0], "env.disturbance": ["none", "paper"]},
