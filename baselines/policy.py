@@ -99,7 +99,11 @@ class Policy:
         episode_start: np.ndarray | None = None,
         deterministic: bool = True,
     ) -> tuple[np.ndarray, Any]:
-        """stable-baselines3's signature: ``observation`` ``(n_slots, obs_dim)`` -> actions ``(n_slots, 1)``."""
+        """stable-baselines3's signature: ``observation`` ``(n_slots, obs_dim)`` -> actions ``(n_slots, 1)``.
+
+        The ParallelEnv's observation dict is accepted too; it returns the action dict (and ``state``)."""
+        if isinstance(observation, Mapping):
+            return self(observation), state
         obs = np.atleast_2d(np.asarray(observation, dtype=float))
         if episode_start is not None and np.any(episode_start):
             self.reset(np.flatnonzero(episode_start))

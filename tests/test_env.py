@@ -312,3 +312,22 @@ def test_physical_input_is_the_input_transformation():
     g = np.where(np.arange(8) % 2 == 0, -2.0, 1.0)
     np.testing.assert_allclose(env.sim.physical_input()[0], (-f + v) / g, rtol=1e-12)
     np.testing.assert_array_equal(env.sim.applied_action[0], v)
+
+
+def test_versioned_module_and_dict_predict():
+    """PettingZoo's convention: a versioned module with env / parallel_env / raw_env; predict() takes the dict."""
+    from pettingzoo.utils.wrappers import OrderEnforcingWrapper
+
+    from baselines import make_policy
+    from ptc_env import ptc_consensus_v0
+
+    par = ptc_consensus_v0.parallel_env(scenario="ring", dt=1e-2)
+    assert isinstance(par, ptc_env.PrescribedTimeConsensusEnv)
+    assert isinstance(ptc_consensus_v0.env(scenario="ring"), OrderEnforcingWrapper)
+    assert not isinstance(ptc_consensus_v0.raw_env(scenario="ring"), OrderEnforcingWrapper)
+    obs, _ = par.reset(seed=0)
+    policy = make_policy("tbg_linear", par)
+    actions, _ = policy.predict(obs)
+    assert actions.keys() == obs.keys()
+    rows = np.stack([obs[a] for a in par.agents])
+    np.testing.assert_array_equal(np.concatenate(list(actions.values())), policy.predict(rows)[0][:, 0])
