@@ -23,20 +23,13 @@ from pathlib import Path
 
 PROBE = r"""
 import sys, time, json
-sys.path.insert(0, sys.argv[1])
+sys.path.insert(0, sys.argv[1])  # the tree measured: its ptc_env and baselines
+sys.path.insert(1, sys.argv[2])  # this tree's benchmarks: the same measuring code for both trees
 import numpy as np
 import ptc_env
 from baselines.registry import make_policy
 from baselines.rl.vec_env import PTCVecEnv
-
-def parallel_env(steps=20000):
-    env = ptc_env.parallel_env(scenario="paper_g2")
-    env.reset(seed=0)
-    actions = {a: np.zeros(1) for a in env.possible_agents}
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        env.step(actions)
-    return steps / (time.perf_counter() - t0)
+from bench_env import bench_parallel_env as parallel_env
 
 def vec_env(B=128, steps=300):
     v = PTCVecEnv(n_envs=B, seed=0, scenario="paper_g2", dt=1e-3, action_bound=10.0, normalize_actions=True)
@@ -65,7 +58,10 @@ METRICS = {
 
 
 def measure(tree: Path) -> dict[str, float]:
-    out = subprocess.run([sys.executable, "-c", PROBE, str(tree)], capture_output=True, text=True, check=True)
+    here = Path(__file__).resolve().parent
+    out = subprocess.run(
+        [sys.executable, "-c", PROBE, str(tree), str(here)], capture_output=True, text=True, check=True
+    )
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 

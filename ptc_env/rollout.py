@@ -49,7 +49,7 @@ def _is_array_policy(policy: Any) -> bool:
     return callable(getattr(policy, "predict", None))
 
 
-def _x0(options: Mapping[str, Any] | None, config: EnvConfig) -> np.ndarray | None:
+def _x0(options: Mapping[str, Any] | None) -> np.ndarray | None:
     if not options:
         return None
     unknown = sorted(map(str, set(options) - {"initial_state"}))
@@ -120,7 +120,7 @@ def rollouts(
         per_seed = list(options)
         if len(per_seed) != len(seeds):
             raise ValueError(f"options: one entry per seed ({len(seeds)}); got {len(per_seed)}")
-    x0s = [_x0(o, config) for o in per_seed]
+    x0s = [_x0(o) for o in per_seed]
     if max_batch is None:
         max_batch = 16 if reduce is not None else len(seeds)
     out: list[Any] = [None] * len(seeds)
