@@ -18,8 +18,10 @@ from typing import Any
 
 import ptc_env
 from ptc_env import metrics
+from ptc_env.tasks import list_tasks
 
 from .registry import list_policies
+from .rl.learned import FEATURES
 
 DISTURBANCES = ["none", "paper", "constant", "sinusoid", "bounded_random"]
 _SCENARIO_OPTIONS = ("dt", "integrator", "t_f", "n_followers", "order", "comm_delay", "substeps")
@@ -235,6 +237,11 @@ def cmd_train(args: argparse.Namespace) -> int:
 
         env = scenario_config(args)
         scenario = env.pop("scenario")
+        if args.task is not None:
+            given = [f"--{k.replace('_', '-')}" for k in ("scenario", *_SCENARIO_OPTIONS, "action_bound", "disturbance",
+                                                         "horizon") if getattr(args, k, None) is not None]  # fmt: skip
+            if given:
+                raise _OptionError(f"--task {args.task} is frozen: {', '.join(given)} cannot be given with it")
         if args.action_bound is not None:
             env["action_bound"] = args.action_bound
         if args.disturbance is not None:
@@ -259,6 +266,8 @@ def cmd_train(args: argparse.Namespace) -> int:
                 tensorboard=args.tensorboard,
                 progress=not args.no_progress,
                 command=shlex.join(["ptc-env"] + sys.argv[1:]),
+                task=args.task,
+                features=args.features,
                 **env,
             )
         except FileExistsError as exc:
@@ -278,10 +287,87 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 128 + received[0] if received else 0
 
 
+def cmd_tasks(args: argparse.Namespace) -> int:
+    from ptc_env.tasks import get_task
+
+    if args.json:
+        print(json.dumps([get_task(n).as_dict() for n in list_tasks()], indent=2))
+        return 0
+    rows = {}
+    for name in list_tasks():
+        t = get_task(name)
+        c = t.config
+        rows[name] = {
+            "trained on": t.train_task if not t.headline else "(itself)",
+            "episodes": str(t.episodes),
+            "seeds from": str(t.seed),
+            "graph": c["scenario"] + (f" N={c['n_followers']}" if "n_followers" in c else ""),
+            "t_f": f"{c['t_f']:g}",
+            "dt": f"{c['dt']:g}",
+            "physics": f"{c['integrator']}" + (f" x{c['substeps']}" if c.get("substeps", 1) > 1 else ""),
+            "comm_delay": str(c["comm_delay"]),
+            "disturbance": str(c["disturbance"]),
+            "|v| bound": f"{c['action_bound']:g}",
+            "description": t.description,
+        }
+    print(metrics.format_table(rows, index_name="task"))
+    return 0
+
+
+def _run_task(spec: str) -> str | None:
+    """The benchmark task a learned run was trained on (None for a scripted name or a run without one)."""
+    from .harness.benchmark import resolve_policy
+    from .rl.runs import load_run_config
+
+    if spec in list_policies() or spec in ("zero", "random"):
+        return None
+    _, runs = resolve_policy(spec)
+    return (load_run_config(Path(runs[0]) / "config.yaml").get("task") or {}).get("name")
+
+
+def cmd_evaluate_task(args: argparse.Namespace) -> int:
+    from .harness.benchmark import run_benchmark
+
+    given = [f"--{k.replace('_', '-')}" for k in _EVAL_PHYSICS if getattr(args, k, None) is not None]
+    if given:
+        raise _OptionError(f"--task fixes the environment: {', '.join(given)} cannot be given with it")
+    if args.episodes is not None or args.seed is not None:
+        raise _OptionError("--task fixes the evaluation episodes: --episodes / --seed cannot be given with it")
+    out = Path(args.out)
+    for name in args.task:
+        where = out / name if len(args.task) > 1 else out
+        result = run_benchmark(
+            name, args.policy, out=where, figures=not args.no_figures, allow_pickle=args.trust_pickle
+        )
+        print(result.caption() + "\n\n" + result.markdown() + "\n")
+        print(
+            f"wrote {len(result.files)} files under {where} "
+            "(summary.md, summary.csv, summary.json, episodes.csv, figures/)"
+        )
+    return 0
+
+
+_EVAL_PHYSICS = _SCENARIO_OPTIONS + ("scenario", "disturbance", "action_bound", "horizon")
+
+
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from .harness.evaluate import evaluate
 
     _check_out(args)
+    if args.task is None and not args.scenario and args.policy:
+        # a learned run is evaluated on its own training task, never on a silent preset
+        tasks = {t for t in map(_run_task, args.policy) if t is not None}
+        if len(tasks) > 1:
+            raise _OptionError(f"--policy: the runs were trained on different tasks {sorted(tasks)}; pass --task")
+        if tasks and not any(getattr(args, k, None) is not None for k in _EVAL_PHYSICS):
+            args.task = sorted(tasks)
+            print(f"(evaluating on the runs' training task {args.task[0]})")
+    if args.task is not None:
+        return cmd_evaluate_task(args)
+    if not args.policy:
+        raise _OptionError("--policy is required without --task")
+    args.episodes = 20 if args.episodes is None else args.episodes
+    args.seed = 0 if args.seed is None else args.seed
     cfg: dict[str, Any] = {}
     for name in _SCENARIO_OPTIONS + ("action_bound", "horizon"):
         value = getattr(args, name, None)
@@ -371,6 +457,19 @@ def build_parser() -> argparse.ArgumentParser:
         "code): resume only runs from a trusted source.",
     )
     add_scenario_args(p)
+    p.set_defaults(scenario=None)  # the hyperparameter file's default_scenario, unless --task
+    p.add_argument(
+        "--task",
+        choices=list_tasks(),
+        help="train on this frozen benchmark task (ptc-env tasks) instead of a scenario; no physics options then",
+    )
+    p.add_argument(
+        "--features",
+        action="append",
+        choices=list(FEATURES),
+        help="with --residual: a feature of the agent's own history for the network (repeatable; default from the "
+        "hyperparameter file)",
+    )
     p.add_argument("--algo", default="ppo", choices=ALGOS)
     p.add_argument(
         "--timesteps", type=_COUNT, help="total slot-steps, >= 1 (default from the hyperparameter file); accepts 6e6"
@@ -415,11 +514,18 @@ def build_parser() -> argparse.ArgumentParser:
         "(loading it can run arbitrary code), so evaluate only runs from a trusted source.",
     )
     p.add_argument(
+        "--task",
+        action="append",
+        choices=list_tasks(),
+        help="a frozen benchmark task (ptc-env tasks): its env and episodes, IQM and bootstrap CIs (repeatable; "
+        "default: the learned runs' training task, if they have one)",
+    )
+    p.add_argument(
         "--policy",
         action="append",
-        required=True,
-        help="a registered policy, 'zero', 'random', or a run folder / model.zip (repeatable; trusted "
-        "sources only: model.zip holds cloudpickle data)",
+        help="a registered policy, 'zero', 'random', a run folder / model.zip, or (with --task) a folder of run "
+        "folders = the training seeds of one method (repeatable; with --task the default is every TBG protocol "
+        "and local comparator; trusted sources only: model.zip holds cloudpickle data)",
     )
     p.add_argument(
         "--scenario",
@@ -431,8 +537,10 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         help="none | paper | constant | sinusoid | bounded_random (repeatable; default none)",
     )
-    p.add_argument("--episodes", type=_COUNT, default=20, help="episodes per policy, >= 1 (default 20)")
-    p.add_argument("--seed", type=_SEED, default=0, help="episode k uses seed + k, an integer >= 0 (default 0)")
+    p.add_argument("--episodes", type=_COUNT, help="episodes per policy, >= 1 (default 20; a task fixes its own)")
+    p.add_argument(
+        "--seed", type=_SEED, help="episode k uses seed + k, an integer >= 0 (default 0; a task fixes its own)"
+    )
     p.add_argument(
         "--tol", type=_POSITIVE, default=1e-2, help="settling / success tolerance on ||e^f||, > 0 (default 1e-2)"
     )
@@ -456,6 +564,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="results/evaluate", help="results folder (default results/evaluate)")
     _add_overwrite(p)
     p.set_defaults(func=cmd_evaluate)
+
+    p = sub.add_parser(
+        "tasks", help="list the frozen benchmark tasks", description="The benchmark tasks (ptc_env.tasks)."
+    )
+    p.add_argument("--json", action="store_true", help="the full definitions as JSON")
+    p.set_defaults(func=cmd_tasks)
     return parser
 
 

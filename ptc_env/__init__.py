@@ -11,13 +11,14 @@ from __future__ import annotations
 
 from typing import Any
 
-from . import metrics
+from . import metrics, tasks
 from .batch_env import BatchEnv
 from .core import BatchSim
 from .env import ENV_NAME, PrescribedTimeConsensusEnv
 from .graphs import Graph
 from .rollout import rollout, rollouts
 from .scenarios import EnvConfig, list_scenarios, make_config
+from .tasks import Task, get_task, list_tasks
 from .tbg import TBG
 from .trajectory import Trajectory
 
@@ -31,15 +32,19 @@ __all__ = [
     "Graph",
     "PrescribedTimeConsensusEnv",
     "TBG",
+    "Task",
     "Trajectory",
     "env",
+    "get_task",
     "list_scenarios",
+    "list_tasks",
     "make_config",
     "metrics",
     "parallel_env",
     "raw_env",
     "rollout",
     "rollouts",
+    "tasks",
 ]
 
 

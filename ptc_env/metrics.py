@@ -12,7 +12,9 @@ once, as a pure function of a :class:`~ptc_env.trajectory.Trajectory`.  Notation
   control grid).
 
 Functions taking ``per_agent`` return a float for the whole system by default and an array
-of shape ``(N,)`` (one entry per follower, in ``traj.agents`` order) when ``per_agent=True``.
+of shape ``(N,)`` (one entry per follower, in ``traj.agents`` order) when ``per_agent=True``. The input
+metrics take ``signal="v"`` (the auxiliary input, the action) or ``signal="u"`` (the physical input
+u = (v - f)/g, eq. CLtransformation, recorded at the start of each step).
 """
 
 from __future__ import annotations
@@ -35,6 +37,12 @@ __all__ = [
     "index_at",
     "error_at",
     "settling_time",
+    "relative_settling_time",
+    "settling_of_norms",
+    "success",
+    "hold_error",
+    "BENCHMARK_EPS",
+    "eps_name",
     "max_abs_input",
     "input_energy",
     "input_l1",
@@ -144,48 +152,102 @@ def settling_time(traj: Trajectory, tol: float, *, per_agent: bool = False) -> M
     return float(_settling_from_below(t, overall_error_norm(traj) < tol))
 
 
+#: The relative tolerances epsilon of the benchmark's settling time T_s(eps) and success(eps).
+BENCHMARK_EPS: tuple[float, ...] = (1e-2, 1e-4)
+
+
+def eps_name(eps: float) -> str:
+    """The tolerance as it appears in a column name: ``1e-2`` for 0.01, ``5e-3`` for 0.005."""
+    mant, _, exp = f"{float(eps):.0e}".partition("e")
+    return f"{mant}e{int(exp)}"
+
+
+def relative_settling_time(traj: Trajectory, eps: float) -> float:
+    """The benchmark's settling time T_s(eps): the first sample time t_k such that
+    ``||e^f(t_j)|| <= eps ||e^f(0)||`` at every sample j >= k up to the end of the record (the horizon).
+
+    Relative to the initial error so that one eps means the same on every graph size and x(0); ``np.inf``
+    when the last sample is above the threshold, some later norm is non-finite, or the episode diverged.
+    """
+    if traj.diverged:
+        return math.inf
+    return float(settling_of_norms(np.asarray(traj.t, dtype=float), overall_error_norm(traj), eps))
+
+
+def settling_of_norms(t: np.ndarray, norms: np.ndarray, eps: float) -> np.ndarray:
+    """T_s(eps) of error-norm records ``norms`` ``(T+1, ...)`` sampled at ``t`` ``(T+1,)``, along axis 0 (the
+    definition of :func:`relative_settling_time`, for callers that keep only the norms)."""
+    norms = np.asarray(norms, dtype=float)
+    return _settling_from_below(np.asarray(t, dtype=float), norms <= eps * norms[:1])
+
+
+def success(traj: Trajectory, eps: float) -> bool:
+    """success(eps): T_s(eps) <= the first sample at or after t_f (:func:`index_at`), i.e. the error is within
+    ``eps ||e^f(0)||`` at the prescribed time and stays there to the horizon. False if t_f is beyond the record."""
+    try:
+        k = index_at(traj, traj.t_f)
+    except ValueError:
+        return False
+    return bool(relative_settling_time(traj, eps) <= traj.t[k])
+
+
+def hold_error(traj: Trajectory) -> float:
+    """The hold error ``max ||e^f(t_k)||`` over the samples from t_f (:func:`index_at`) to the horizon: how
+    well consensus is kept after it is due. ``inf`` if the episode diverged, nan if t_f is beyond the record."""
+    if traj.diverged:
+        return math.inf
+    try:
+        k = index_at(traj, traj.t_f)
+    except ValueError:
+        return math.nan
+    return float(np.max(overall_error_norm(traj)[k:]))
+
+
 # --------------------------------------------------------------------------- inputs
 
 
-def _inputs_and_steps(traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
-    """``v`` as ``(T, N)`` floats and the step lengths ``h_k`` as ``(T, 1)``."""
-    v = np.asarray(traj.v, dtype=float)
+def _inputs_and_steps(traj: Trajectory, signal: str = "v") -> tuple[np.ndarray, np.ndarray]:
+    """The input ``signal`` (``"v"``, the auxiliary input, or ``"u"``, the physical one; a record without
+    ``u`` has u = v) as ``(T, N)`` floats and the step lengths ``h_k`` as ``(T, 1)``."""
+    if signal not in ("v", "u"):
+        raise ValueError(f"signal must be 'v' or 'u'; got {signal!r}")
+    v = np.asarray(traj.u if signal == "u" and traj.u is not None else traj.v, dtype=float)
     t = np.asarray(traj.t, dtype=float)
     if v.shape[0] != t.shape[0] - 1:
         raise ValueError(f"inconsistent trajectory: v has {v.shape[0]} steps but t has {t.shape[0]} samples")
     return v, np.diff(t)[:, None]
 
 
-def max_abs_input(traj: Trajectory, per_agent: bool = False) -> Metric:
+def max_abs_input(traj: Trajectory, per_agent: bool = False, signal: str = "v") -> Metric:
     """Peak auxiliary input ``max_k |v_{k,i}|`` (overall: also max over agents), the paper's
     ``max(|v|)``.  An empty record gives 0."""
-    v, _ = _inputs_and_steps(traj)
+    v, _ = _inputs_and_steps(traj, signal)
     a = np.abs(v)
     if per_agent:
         return a.max(axis=0, initial=0.0)
     return float(a.max(initial=0.0))
 
 
-def input_energy(traj: Trajectory, per_agent: bool = False) -> Metric:
+def input_energy(traj: Trajectory, per_agent: bool = False, signal: str = "v") -> Metric:
     """Input energy ``int_0^{t_T} v_i(t)^2 dt = sum_k v_{k,i}^2 h_k`` (exact under the
     zero-order hold; ``h_k = dt`` on the control grid).  Overall: sum over agents."""
-    v, h = _inputs_and_steps(traj)
+    v, h = _inputs_and_steps(traj, signal)
     per = np.sum(v * v * h, axis=0)
     return per if per_agent else float(per.sum())
 
 
-def input_l1(traj: Trajectory, per_agent: bool = False) -> Metric:
+def input_l1(traj: Trajectory, per_agent: bool = False, signal: str = "v") -> Metric:
     """Input L1 effort ``int_0^{t_T} |v_i(t)| dt = sum_k |v_{k,i}| h_k`` (zero-order hold).
     Overall: sum over agents."""
-    v, h = _inputs_and_steps(traj)
+    v, h = _inputs_and_steps(traj, signal)
     per = np.sum(np.abs(v) * h, axis=0)
     return per if per_agent else float(per.sum())
 
 
-def total_variation(traj: Trajectory, per_agent: bool = False) -> Metric:
+def total_variation(traj: Trajectory, per_agent: bool = False, signal: str = "v") -> Metric:
     """Total variation (chattering) ``sum_{k=0}^{T-2} |v_{k+1,i} - v_{k,i}|`` of the applied
     input sequence; 0 with fewer than two steps.  Overall: sum over agents."""
-    v, _ = _inputs_and_steps(traj)
+    v, _ = _inputs_and_steps(traj, signal)
     per = np.sum(np.abs(np.diff(v, axis=0)), axis=0)
     return per if per_agent else float(per.sum())
 
@@ -237,11 +299,18 @@ def consensus_reached(traj: Trajectory, tol: float = 1e-4) -> bool:
 
 SUMMARY_KEYS: tuple[str, ...] = (
     "e_tf",
+    "e0",
+    *(f"T_s_{eps_name(e)}" for e in BENCHMARK_EPS),
+    *(f"success_{eps_name(e)}" for e in BENCHMARK_EPS),
+    "hold_error",
     "settling_time",
     "max_abs_v",
     "int_v2",
     "int_abs_v",
     "total_variation",
+    "max_abs_u",
+    "int_u2",
+    "total_variation_u",
     "return",
     "consensus_at_tf",
     "diverged",
@@ -249,31 +318,47 @@ SUMMARY_KEYS: tuple[str, ...] = (
 
 
 def summarize(traj: Trajectory, tol: float = 1e-4) -> dict[str, float]:
-    """System-level metrics of one episode, in this key order:
+    """System-level metrics of one episode, in the order of :data:`SUMMARY_KEYS`:
 
-    ``e_tf``: ``||e^f(t_f)||`` (nan if ``t_f`` is beyond the record);
-    ``settling_time``: :func:`settling_time` to ``tol``;
-    ``max_abs_v``: :func:`max_abs_input`; ``int_v2``: :func:`input_energy`;
-    ``int_abs_v``: :func:`input_l1`; ``total_variation``: :func:`total_variation`;
+    ``e_tf``: ``||e^f(t_f)||`` at the first sample >= t_f (nan if t_f is beyond the record);
+    ``e0``: ``||e^f(0)||``;
+    ``T_s_<eps>``: :func:`relative_settling_time` for each eps of :data:`BENCHMARK_EPS` (``T_s_1e-2``, ...);
+    ``success_<eps>``: 1.0 if :func:`success` at that eps else 0.0;
+    ``hold_error``: :func:`hold_error`;
+    ``settling_time``: the absolute :func:`settling_time` to ``tol`` (the paper's test);
+    ``max_abs_v``, ``int_v2``, ``int_abs_v``, ``total_variation``: :func:`max_abs_input`,
+    :func:`input_energy`, :func:`input_l1`, :func:`total_variation` of v;
+    ``max_abs_u``, ``int_u2``, ``total_variation_u``: the same for the physical input u;
     ``return``: :func:`episode_return`;
-    ``consensus_at_tf``: 1.0 if :func:`consensus_reached` to ``tol`` else 0.0;
+    ``consensus_at_tf``: 1.0 if :func:`consensus_reached` to ``tol`` (absolute) else 0.0;
     ``diverged``: 1.0 if the episode diverged else 0.0.
     """
     try:
         _, e_tf = error_at(traj)
     except ValueError:
         e_tf = math.nan
-    return {
-        "e_tf": float(e_tf),
-        "settling_time": float(settling_time(traj, tol)),
-        "max_abs_v": float(max_abs_input(traj)),
-        "int_v2": float(input_energy(traj)),
-        "int_abs_v": float(input_l1(traj)),
-        "total_variation": float(total_variation(traj)),
-        "return": float(episode_return(traj)),
-        "consensus_at_tf": 1.0 if consensus_reached(traj, tol) else 0.0,
-        "diverged": 1.0 if traj.diverged else 0.0,
-    }
+    out = {"e_tf": float(e_tf), "e0": float(overall_error_norm(traj)[0])}
+    for e in BENCHMARK_EPS:
+        out[f"T_s_{eps_name(e)}"] = relative_settling_time(traj, e)
+    for e in BENCHMARK_EPS:
+        out[f"success_{eps_name(e)}"] = 1.0 if success(traj, e) else 0.0
+    out.update(
+        {
+            "hold_error": hold_error(traj),
+            "settling_time": float(settling_time(traj, tol)),
+            "max_abs_v": float(max_abs_input(traj)),
+            "int_v2": float(input_energy(traj)),
+            "int_abs_v": float(input_l1(traj)),
+            "total_variation": float(total_variation(traj)),
+            "max_abs_u": float(max_abs_input(traj, signal="u")),
+            "int_u2": float(input_energy(traj, signal="u")),
+            "total_variation_u": float(total_variation(traj, signal="u")),
+            "return": float(episode_return(traj)),
+            "consensus_at_tf": 1.0 if consensus_reached(traj, tol) else 0.0,
+            "diverged": 1.0 if traj.diverged else 0.0,
+        }
+    )
+    return out
 
 
 def per_agent_table(traj: Trajectory, tol: float = 1e-4) -> dict[str, np.ndarray]:

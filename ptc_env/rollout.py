@@ -225,6 +225,7 @@ def _run(
             if restart.size:  # keep a diverged environment finite while the others run on
                 obs = batch.reset(restart)
     agents = tuple(f"follower_{i}" for i in range(N))
+    u = _physical_input(sim, x[:, :T], v)
     out = []
     for b in range(B):
         m = int(length[b])
@@ -241,13 +242,26 @@ def _run(
                 dt=cfg.dt,
                 agents=agents,
                 diverged=bool(diverged[b]),
+                u=u[b, :m],
             )
         )
     return out
 
 
+def _physical_input(sim: Any, x: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """u_{k,i} = (v_{k,i} - f_i(x_{k,i})) / g_i(x_{k,i}) (eq. CLtransformation) at the start of each step,
+    ``(B, T, N)`` from states ``x`` ``(B, T, N, n)`` and inputs ``v`` ``(B, T, N)``, with the controller's
+    model (``sim.agents``), the one that turns v into the u the plant receives."""
+    B, T, N, n = x.shape
+    if B * T == 0 or sim.agents.is_integrator:  # f = 0, g = 1: u is v
+        return np.array(v, dtype=float)
+    with np.errstate(all="ignore"):  # a diverged record holds non-finite states
+        f, g = sim.agents.f_g(np.ascontiguousarray(x.transpose(2, 3, 0, 1)).reshape(N, n, B * T))
+        return ((v.transpose(2, 0, 1).reshape(N, B * T) - f) / g).reshape(N, B, T).transpose(1, 2, 0)
+
+
 def _check_record(B: int, T: int, N: int, n: int) -> None:
-    need = 8 * B * ((T + 1) * (2 * N * n + n + 1) + 3 * T * N)
+    need = 8 * B * ((T + 1) * (2 * N * n + n + 1) + 4 * T * N)
     if need > MAX_RECORD_BYTES:
         raise ValueError(
             f"recording {B} episode(s) of {T} steps x {N} agents needs {need / 2**30:.1f} GiB, more than the "
@@ -317,4 +331,5 @@ def _dict_rollout(
         dt=env.config.dt,
         agents=tuple(agents),
         diverged=diverged,
+        u=_physical_input(sim, x[None, :k], v[None, :k])[0],
     )

@@ -26,6 +26,9 @@ class Trajectory:
         dt: the control period.
         agents: agent names, length N.
         diverged: whether the episode ended on a diverging or non-finite state.
+        u: the physical input u_i = (v_i - f_i(x_i))/g_i(x_i) (eq. CLtransformation) at the start of each
+            control step, shape ``(T, N)``; ``None`` when not recorded (the metrics then read u = v, which
+            is exact for the integrator-chain agents).
     """
 
     t: np.ndarray
@@ -39,6 +42,7 @@ class Trajectory:
     dt: float
     agents: tuple[str, ...]
     diverged: bool = False
+    u: np.ndarray | None = None
 
     @property
     def n_followers(self) -> int:
@@ -71,6 +75,8 @@ class Trajectory:
             "agents": np.array(self.agents),
             "diverged": np.asarray(self.diverged),
         }
+        if self.u is not None:
+            arrays["u"] = self.u
         tmp = path.with_name(path.name + ".tmp")
         with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_STORED) as zf:
             for name, arr in arrays.items():
@@ -94,6 +100,7 @@ class Trajectory:
                 dt=float(d["dt"]),
                 agents=tuple(str(a) for a in d["agents"]),
                 diverged=bool(d["diverged"]),
+                u=d["u"] if "u" in d.files else None,
             )
 
     def save_csv(self, path: str | Path, every: int = 1) -> Path:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -304,22 +305,80 @@ def test_tf_beyond_record_not_diverged():
 def test_summarize_keys_and_values():
     tr = _decaying(v=None)
     s = M.summarize(tr)
-    assert list(s) == [
+    assert list(s) == list(M.SUMMARY_KEYS)
+    assert list(s)[:8] == [
         "e_tf",
+        "e0",
+        "T_s_1e-2",
+        "T_s_1e-4",
+        "success_1e-2",
+        "success_1e-4",
+        "hold_error",
         "settling_time",
-        "max_abs_v",
-        "int_v2",
-        "int_abs_v",
-        "total_variation",
-        "return",
-        "consensus_at_tf",
-        "diverged",
     ]
     assert all(isinstance(x, float) for x in s.values())
-    assert s["e_tf"] == 0.0
+    assert s["e_tf"] == 0.0 and s["hold_error"] == 0.0
     assert s["consensus_at_tf"] == 1.0 and s["diverged"] == 0.0
     # overall norm = 2 (1 - t/5) < 1e-4  <=>  t > 5 (1 - 5e-5) = 4.99975 -> first sample 5.0
     assert s["settling_time"] == pytest.approx(5.0)
+    # relative: 2 (1 - t/5) <= eps * 2  <=>  t >= 5 (1 - eps): 4.95 for 1e-2 (the sample there or, by the
+    # rounding of 1 - 4.95/5, the next one), 4.9995 -> 5.0 for 1e-4
+    assert s["e0"] == pytest.approx(2.0)
+    assert 4.95 - 1e-12 <= s["T_s_1e-2"] <= 4.96 + 1e-12 and s["T_s_1e-4"] == pytest.approx(5.0)
+    assert s["success_1e-2"] == 1.0 and s["success_1e-4"] == 1.0
+
+
+def test_relative_settling_success_and_hold_error_closed_form():
+    t = grid(6.0, 0.1)
+    # ||e^f(t)|| = 3 exp(-t): below eps * 3 from t = ln(1/eps) on; a bump of 0.5 at t = 5.5
+    norm = 3.0 * np.exp(-t)
+    norm[55] = 0.5
+    e = np.zeros((t.size, 1, 2))
+    e[:, 0, 0] = norm
+    tr = make_traj(t, e, t_f=5.0)
+    # the bump at 5.5 is above 0.01 * 3 = 0.03: T_s(1e-2) is the sample after it
+    assert M.relative_settling_time(tr, 1e-2) == pytest.approx(5.6)
+    assert not M.success(tr, 1e-2)
+    assert M.hold_error(tr) == pytest.approx(0.5)
+    e[55, 0, 0] = 3.0 * np.exp(-5.5)
+    tr = make_traj(t, e, t_f=5.0)
+    assert M.relative_settling_time(tr, 1e-2) == pytest.approx(np.ceil(10 * np.log(100)) / 10)  # 4.7
+    assert M.success(tr, 1e-2)
+    assert M.relative_settling_time(tr, 1e-4) == math.inf  # 3e-4 needs t >= 9.2 > horizon
+    assert not M.success(tr, 1e-4)
+    assert M.hold_error(tr) == pytest.approx(3.0 * np.exp(-5.0))
+    # t_f beyond the record: no success, nan hold error; a diverged episode: inf everywhere
+    late = make_traj(t, e, t_f=7.0)
+    assert not M.success(late, 1e-2) and math.isnan(M.hold_error(late))
+    bad = make_traj(t, e, t_f=5.0, diverged=True)
+    assert M.relative_settling_time(bad, 1e-2) == math.inf and M.hold_error(bad) == math.inf
+
+
+def test_physical_input_metrics_read_u_and_fall_back_to_v():
+    t = grid(1.0, 0.25)
+    v = np.array([[1.0], [-2.0], [3.0], [0.5]])
+    tr = make_traj(t, None, v=v)
+    for f in (M.max_abs_input, M.input_energy, M.total_variation, M.input_l1):
+        assert f(tr, signal="u") == f(tr)  # no u recorded: u = v
+    tr = dataclasses.replace(tr, u=2.0 * v)
+    assert M.max_abs_input(tr, signal="u") == 6.0
+    assert M.input_energy(tr, signal="u") == pytest.approx(4 * (1 + 4 + 9 + 0.25) * 0.25)
+    assert M.total_variation(tr, signal="u") == pytest.approx(2 * (3 + 5 + 2.5))
+    with pytest.raises(ValueError, match="signal"):
+        M.input_energy(tr, signal="w")
+
+
+def test_recorded_u_is_the_input_transformation_of_the_paper_agents():
+    import ptc_env
+    from baselines.registry import make_policy
+
+    env = ptc_env.parallel_env(scenario="paper_g2", dt=0.05, integrator="exact", comm_delay=0, horizon=6.0)
+    tr = ptc_env.rollout(env, make_policy("tbg_sampled", env), seed=0)
+    f, g = env.sim.agents.f_g(np.ascontiguousarray(tr.x[:-1].transpose(1, 2, 0)))  # (N, T) each
+    np.testing.assert_allclose(tr.u, ((tr.v.T - f) / g).T, rtol=1e-12, atol=1e-12)
+    assert not np.allclose(tr.u, tr.v)  # the paper's agents have nonlinear f_i, g_i
+    d = ptc_env.rollout(env, lambda o: make_policy("tbg_sampled", env)(o), seed=0)
+    assert d.u is not None and d.u.shape == tr.u.shape
 
 
 def test_per_agent_table_consistent_with_overall():
@@ -331,7 +390,7 @@ def test_per_agent_table_consistent_with_overall():
     r = rng.normal(size=(T, 3))
     tr = make_traj(t, e, v=v, rewards=r, t_f=2.0)
     s, p = M.summarize(tr, tol=1e-2), M.per_agent_table(tr, tol=1e-2)
-    assert list(p) == [k for k in M.SUMMARY_KEYS if k not in ("consensus_at_tf", "diverged")]
+    assert set(p) < set(M.SUMMARY_KEYS)
     assert all(arr.shape == (3,) for arr in p.values())
     assert s["max_abs_v"] == pytest.approx(p["max_abs_v"].max())
     for key in ("int_v2", "int_abs_v", "total_variation", "return"):

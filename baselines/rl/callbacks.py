@@ -115,10 +115,11 @@ class PTCEval(BaseCallback):
             "timesteps": int(self.num_timesteps),
             "wall_s": round(time.time() - self._t0, 2),
             **{k: res[k] for k in ("mean_return", "std_return", "mean_e_tf", "median_e_tf", "diverged")},
+            **{k: res[k] for k in res if k.startswith(("success_", "median_T_s_"))},
         }
         self.history.append(row)
         append_csv_row(self.out / "evaluations.csv", row)
-        for k in ("mean_return", "mean_e_tf", "diverged"):
+        for k in ("mean_return", "mean_e_tf", "diverged", "success_1e-2"):
             self.logger.record(f"eval/{k}", row[k])
         if row["mean_return"] > self.best:
             self.best = row["mean_return"]
@@ -131,7 +132,7 @@ class PTCEval(BaseCallback):
             tqdm.write(
                 f"[eval] t={row['timesteps']:>9d}  return {row['mean_return']:10.3f} +- "
                 f"{row['std_return']:.3f}   ||e(t_f)|| median {row['median_e_tf']:.3g}   "
-                f"diverged {row['diverged']:.2f}"
+                f"success(1e-2) {row['success_1e-2']:.2f}   diverged {row['diverged']:.2f}"
             )
 
     def _on_training_start(self) -> None:

@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from ptc_env import metrics
 from ptc_env.grid import sample_index
 
 __all__ = ["evaluate_model"]
@@ -16,31 +17,35 @@ def evaluate_model(model: Any, raw_env: Any, vecnorm: Any | None, seed: int) -> 
     """Deterministic episodes of ``model`` on ``raw_env`` (B = episodes environments, replayed from ``seed``).
 
     Observations are normalized with ``vecnorm``'s current statistics (not updated). Per episode: the
-    return summed over agents (as :func:`ptc_env.metrics.episode_return`), ||e^f(t_f)|| and divergence."""
+    return summed over agents (as :func:`ptc_env.metrics.episode_return`), ||e^f(t_f)||, divergence, and the
+    benchmark's T_s(eps) and success(eps) for eps in :data:`ptc_env.metrics.BENCHMARK_EPS` (the metrics'
+    own definitions on the recorded ||e^f(t_k)||)."""
     N = raw_env.config.n_followers
     B = raw_env.num_envs // N
     cfg = raw_env.config
     k_f = sample_index(cfg.t_f, cfg.dt)  # the sample of t_f, as the metrics read it
+    T = cfg.max_steps
     raw_env.seed(seed)
     obs = raw_env.reset()
     ret = np.zeros(B)
     alive = np.ones(B, dtype=bool)
-    e_tf = np.full(B, np.nan)
-    for k in range(cfg.max_steps):
+    norms = np.full((T + 1, B), np.inf)  # ||e^f(t_k)||; a diverged episode stays inf from its end on
+    norms[0] = _norm(raw_env.sim.e)
+    for k in range(T):
         o = vecnorm.normalize_obs(obs) if vecnorm is not None and vecnorm.norm_obs else obs
         a, _ = model.predict(o, deterministic=True)
         obs, r, done, infos = raw_env.step(a)
         ret += np.where(alive, r.reshape(B, N).sum(axis=1), 0.0)
         done_env = done.reshape(B, N)[:, 0]
-        if k + 1 == k_f:  # ||e^f(t_f)||: the simulator's error, or the episode-end infos of a finished env
-            e = raw_env.sim.e
-            e_tf = np.sqrt((e * e).sum(axis=(1, 2)))
-            for b in np.flatnonzero(done_env):
-                e_tf[b] = math.sqrt(sum(infos[b * N + i]["error_norm"] ** 2 for i in range(N)))
-        alive &= ~(done_env & (k + 1 < cfg.max_steps))  # done before the horizon: diverged
+        now = _norm(raw_env.sim.e)  # a finished env has been reset: read its episode-end infos instead
+        for b in np.flatnonzero(done_env):
+            now[b] = math.sqrt(sum(infos[b * N + i]["error_norm"] ** 2 for i in range(N)))
+        norms[k + 1] = np.where(alive, now, np.inf)
+        alive &= ~(done_env & (k + 1 < T))  # done before the horizon: diverged
     diverged = ~alive
-    e_tf[diverged] = np.inf
-    return {
+    e_tf = np.where(diverged, np.inf, norms[k_f])
+    t = np.arange(T + 1) * cfg.dt
+    out = {
         "episodes": B,
         "seed": seed,
         "mean_return": float(ret.mean()),
@@ -48,6 +53,17 @@ def evaluate_model(model: Any, raw_env: Any, vecnorm: Any | None, seed: int) -> 
         "mean_e_tf": float(np.mean(e_tf)),
         "median_e_tf": float(np.median(e_tf)),
         "diverged": float(diverged.mean()),
-        "returns": ret.tolist(),
-        "e_tf": e_tf.tolist(),
     }
+    with np.errstate(invalid="ignore"):
+        for eps in metrics.BENCHMARK_EPS:
+            ts = np.where(diverged, np.inf, metrics.settling_of_norms(t, norms, eps))
+            name = metrics.eps_name(eps)
+            out[f"success_{name}"] = float(np.mean(ts <= t[k_f]))
+            out[f"median_T_s_{name}"] = float(np.median(ts))
+    out["returns"] = ret.tolist()
+    out["e_tf"] = e_tf.tolist()
+    return out
+
+
+def _norm(e: np.ndarray) -> np.ndarray:
+    return np.sqrt((e * e).sum(axis=(1, 2)))

@@ -1,6 +1,6 @@
 """Hyperparameters of the training runs: the versioned ``hyperparams/<algo>.yaml`` files, merged and resolved.
 
-``load_hyperparams(algo, scenario, overrides)`` resolves ``default`` <- the scenario's section <-
+``load_hyperparams(algo, scenario, overrides)`` resolves ``default`` <- the scenario's (or benchmark task's) section <-
 ``overrides`` (flat, dotted or nested); ``algo_class`` names the SB3 class; ``_algo_kwargs`` turns the
 ``algo`` section into the SB3 constructor's keyword arguments. Module-level imports are light (yaml,
 torch and SB3 are imported by the functions that need them).
@@ -27,6 +27,7 @@ _SECTIONS = (
     "env",
     "normalize",
     "residual_scale",
+    "residual_features",
     "eval",
     "checkpoint_every",
     "algo",
@@ -79,7 +80,9 @@ def load_hyperparams(
         raise ValueError(f"{file}: a hyperparameter file needs 'version' and 'default' keys")
     hp = copy.deepcopy(doc["default"])
     scenario = scenario or hp.get("default_scenario", "paper_g2")
-    hp = _deep_merge(hp, (doc.get("scenarios") or {}).get(scenario) or {})
+    # a benchmark task's section (``tasks:``) or a scenario's (``scenarios:``)
+    section = (doc.get("tasks") or {}).get(scenario) or (doc.get("scenarios") or {}).get(scenario) or {}
+    hp = _deep_merge(hp, section)
     if overrides:
         hp = _deep_merge(hp, _nest(overrides))
     hp["version"] = doc["version"]

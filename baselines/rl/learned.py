@@ -36,6 +36,56 @@ from .runs import find_run_files, load_normalization, load_run_config
 __all__ = ["LearnedPolicy", "ResidualAction", "ResidualVecEnv"]  # noqa: F822
 
 
+#: Features a residual learner may see besides its observation row, computed from the agent's own history.
+FEATURES: tuple[str, ...] = ("disturbance_estimate",)
+
+
+class DisturbanceEstimate:
+    """d̂_i(k) = Γ⁺ (e_i(k) - Φ e_i(k-1) - Γ w_i(k-1)): the one-step prediction residual of the exact
+    zero-order-hold error model e_i(k+1) = Φ e_i(k) + Γ w_i(k) (:func:`ptc_env.chain.zoh`), in units of the
+    input it enters like, i.e. the period-average of the lumped matched disturbance acting on agent i's error.
+
+    Local: w_i(k) = b_i u_l - beta_i v_i + sum_j a_ij v_j is the agent's own virtual input, known from its
+    own action a_i and observation (with ``comm_delay=0`` the env applies v_i = a_i + beta_i^{-1} sum_j a_ij v_j,
+    so w_i = b_i u_l - beta_i a_i exactly; through the buffer, the observed delayed sum stands in for the
+    current one, and the neighbours' change over the step shows up in d̂). 0 at the first step of an episode.
+    """
+
+    size = 1
+
+    def __init__(self, spec: PolicySpec) -> None:
+        from ptc_env.chain import zoh
+
+        self.n = spec.order
+        self.Phi, self.Gamma = zoh(self.n, spec.dt)
+        self.pinv = self.Gamma / float(self.Gamma @ self.Gamma)
+        self.sl = spec.slices
+        self._e: np.ndarray | None = None  # e_i(k-1), (M, n); rows without history are nan
+        self._w: np.ndarray | None = None
+
+    def reset(self, rows: np.ndarray | None = None) -> None:
+        if rows is None or self._e is None:
+            self._e = self._w = None
+        else:
+            self._e[rows] = np.nan
+            self._w[rows] = np.nan
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        e = obs[:, self.sl["e"]]
+        if self._e is None or self._e.shape[0] != obs.shape[0]:
+            return np.zeros((obs.shape[0], 1))
+        r = e - self._e @ self.Phi.T - self._w[:, None] * self.Gamma
+        d = r @ self.pinv
+        return np.where(np.isfinite(d), d, 0.0)[:, None]
+
+    def record(self, obs: np.ndarray, a: np.ndarray) -> None:
+        """Remember e_i(k) and w_i(k) after the action ``a`` (v units, the env's local part) was chosen."""
+        sl = self.sl
+        self._e = np.array(obs[:, sl["e"]], dtype=float)
+        self._w = obs[:, sl["leader_feedforward"].start] + obs[:, sl["neighbour_input"].start]
+        self._w = self._w - obs[:, sl["beta"].start] * np.asarray(a, dtype=float).reshape(-1)
+
+
 class ResidualAction:
     """v = clip(v^scripted(obs) + scale * a, -bound, bound), row by row (see the module docstring).
 
@@ -45,6 +95,7 @@ class ResidualAction:
         scale: the correction's reach in units of v (a in [-1, 1]); 0 gives the protocol exactly.
         bound: the actuator bound of the training env (the core clips there), inf for none.
         gains: the scripted policy's gains.
+        features: names from :data:`FEATURES` appended to what the network sees (:meth:`observe`), in order.
     """
 
     def __init__(
@@ -54,24 +105,42 @@ class ResidualAction:
         scale: float,
         bound: float = float("inf"),
         gains: dict[str, Any] | None = None,
+        features: tuple[str, ...] | list[str] = (),
     ) -> None:
         if not (np.isfinite(scale) and scale >= 0):
             raise ValueError(f"residual_scale must be a finite number >= 0; got {scale!r}")
+        unknown = [f for f in features if f not in FEATURES]
+        if unknown:
+            raise ValueError(f"features: unknown {unknown}; choose from {list(FEATURES)}")
         self.base_name = base
         self.base = make_policy(base, spec, **(gains or {}))
         self.scale = float(scale)
         self.bound = float(bound)
+        self.feature_names = tuple(features)
+        self.features = [DisturbanceEstimate(spec) for f in self.feature_names if f == "disturbance_estimate"]
+        self.n_features = sum(f.size for f in self.features)
 
     def reset(self, rows: np.ndarray | None = None) -> None:
         self.base.reset(rows)
+        for f in self.features:
+            f.reset(rows)
 
     def scripted(self, obs: np.ndarray) -> np.ndarray:
         return np.asarray(self.base.act(obs), dtype=float).reshape(-1)
 
+    def observe(self, obs: np.ndarray) -> np.ndarray:
+        """What the network sees: the observation rows with the features appended, ``(M, d + n_features)``."""
+        if not self.features:
+            return obs
+        return np.hstack([obs] + [f(obs).astype(obs.dtype, copy=False) for f in self.features])
+
     def combine(self, obs: np.ndarray, a: np.ndarray) -> np.ndarray:
         """v ``(M,)`` for raw observation rows ``obs`` ``(M, d)`` and corrections ``a`` ``(M,)``."""
         a = np.clip(np.asarray(a, dtype=float).reshape(-1), -1.0, 1.0)
-        return np.clip(self.scripted(obs) + self.scale * a, -self.bound, self.bound)
+        v = np.clip(self.scripted(obs) + self.scale * a, -self.bound, self.bound)
+        for f in self.features:
+            f.record(obs, v)
+        return v
 
 
 @functools.cache
@@ -85,11 +154,21 @@ def _residual_vec_env_class() -> type:
         The scripted v is computed from the raw (unnormalized) observations the wrapped env returned, so
         this wrapper sits directly on the PTCVecEnv, under VecMonitor / VecNormalize."""
 
-        def __init__(self, venv: Any, base: str, scale: float, gains: dict[str, Any] | None = None) -> None:
+        def __init__(
+            self,
+            venv: Any,
+            base: str,
+            scale: float,
+            gains: dict[str, Any] | None = None,
+            features: tuple[str, ...] | list[str] = (),
+        ) -> None:
             cfg = venv.config
-            super().__init__(venv, action_space=spaces.Box(-1.0, 1.0, (1,), np.float64))
+            residual = ResidualAction(base, PolicySpec.from_env(venv), scale, cfg.action_bound, gains, features)
+            box = venv.observation_space
+            obs_space = spaces.Box(-np.inf, np.inf, (box.shape[0] + residual.n_features,), box.dtype)
+            super().__init__(venv, observation_space=obs_space, action_space=spaces.Box(-1.0, 1.0, (1,), np.float64))
             self.config = cfg
-            self.residual = ResidualAction(base, PolicySpec.from_env(venv), scale, cfg.action_bound, gains)
+            self.residual = residual
             self._obs: np.ndarray | None = None
             # v / bound, as Policy._to_action: the env's a * bound then rounds exactly as for the protocol alone
             self._bound = cfg.action_bound if cfg.normalize_actions else 1.0
@@ -102,7 +181,7 @@ def _residual_vec_env_class() -> type:
             obs = self.venv.reset()
             self.residual.reset()
             self._obs = obs
-            return obs
+            return self.residual.observe(obs)
 
         def step_async(self, actions: np.ndarray) -> None:
             if self._obs is None:
@@ -113,9 +192,16 @@ def _residual_vec_env_class() -> type:
         def step_wait(self):
             obs, rew, done, infos = self.venv.step_wait()
             if done.any():
-                self.residual.reset(np.flatnonzero(done))
+                ended = np.flatnonzero(done)
+                if self.residual.features:  # the terminal observation is seen with the episode's own history
+                    last = np.array(obs)
+                    last[ended] = np.stack([infos[i]["terminal_observation"] for i in ended])
+                    seen = self.residual.observe(last)
+                    for i in ended:
+                        infos[i]["terminal_observation"] = seen[i]
+                self.residual.reset(ended)
             self._obs = obs
-            return obs, rew, done, infos
+            return self.residual.observe(obs), rew, done, infos
 
     return ResidualVecEnv
 
@@ -185,7 +271,12 @@ class LearnedPolicy(Policy):
         self.residual: ResidualAction | None = None
         if res:
             self.residual = ResidualAction(
-                res["base"], self.spec, float(res["scale"]), self.train_bound, res.get("gains") or None
+                res["base"],
+                self.spec,
+                float(res["scale"]),
+                self.train_bound,
+                res.get("gains") or None,
+                tuple(res.get("features") or ()),
             )
         # Not checked against this env's dt: a learned policy is a map of observations, but it was tuned to
         # one control period; the evaluation harness reports train_dt next to the evaluation dt.
@@ -197,6 +288,8 @@ class LearnedPolicy(Policy):
 
     def correction(self, obs: np.ndarray) -> np.ndarray:
         """The network's action a in [-1, 1] for raw observation rows ``(M, d)``."""
+        if self.residual is not None:
+            obs = self.residual.observe(obs)
         o = self.vecnorm.normalize_obs(np.asarray(obs, dtype=np.float64)) if self.vecnorm.norm_obs else obs
         a, _ = self.model.predict(np.asarray(o, dtype=np.float32), deterministic=self.deterministic)
         return np.clip(np.asarray(a, dtype=float).reshape(-1), -1.0, 1.0)

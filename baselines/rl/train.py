@@ -92,7 +92,13 @@ def make_train_env(config, n_envs: int, seed: int | None, residual: Mapping[str,
 
     venv = PTCVecEnv(config, n_envs=n_envs, seed=seed)
     if residual:
-        venv = ResidualVecEnv(venv, residual["base"], float(residual["scale"]), residual.get("gains") or None)
+        venv = ResidualVecEnv(
+            venv,
+            residual["base"],
+            float(residual["scale"]),
+            residual.get("gains") or None,
+            tuple(residual.get("features") or ()),
+        )
     return venv
 
 
@@ -115,6 +121,8 @@ def train(
     verbose: int = 1,
     command: str | None = None,
     residual_gains: Mapping[str, Any] | None = None,
+    task: str | None = None,
+    features: tuple[str, ...] | list[str] | None = None,
     **env_config: Any,
 ) -> Path:
     """Train ``algo`` on ``scenario`` and write the run folder ``out``; returns ``out``.
@@ -144,6 +152,12 @@ def train(
             model.zip + vecnormalize.json while the folder holds no finished run), without a final
             evaluation.
         tensorboard: also log to ``out/logs`` for TensorBoard (skipped with a message if not installed).
+        task: a benchmark task (:mod:`ptc_env.tasks`) to train on instead of a scenario: its frozen env
+            configuration is used as is; the file's ``env`` section and ``env_config`` may set only what a
+            learner chooses (:data:`ptc_env.tasks.FREE_KEYS`: observation fields and dtype, the reward,
+            ``normalize_actions``). The run's config.yaml records the task.
+        features: residual runs only: features of the agent's own history appended to what the network
+            sees (:data:`baselines.rl.learned.FEATURES`; default: the file's ``residual_features``).
         env_config: env options on top of the file's ``env`` section (``dt``, ``action_bound``,
             ``disturbance``, ``reward`` (a RewardConfig or a dict of weights), ...).
     """
@@ -164,6 +178,7 @@ def train(
             _deep_merge(saved["env"]["kwargs"], _kwargs_for_yaml(env_config)) if env_config else saved["env"]["kwargs"]
         )
         res_cfg = saved.get("residual")
+        task_info = saved.get("task")
         seed = saved["seed"] if seed == 0 else seed
         n_envs = n_envs or saved["n_envs"]
         run_dir = resume_files[2].parent
@@ -171,6 +186,24 @@ def train(
         resuming_here = out.resolve() == run_dir.resolve()
         if resuming_here and overwrite:
             raise ValueError(f"overwrite=True would remove the run {str(run_dir)!r} that is resumed")
+    elif task is not None:
+        from ptc_env.tasks import FREE_KEYS, get_task
+
+        if scenario is not None:
+            raise ValueError("give a task or a scenario to train on, not both")
+        the_task = get_task(task)
+        fixed = sorted(set(env_config) - set(FREE_KEYS))
+        if fixed:
+            raise ValueError(f"task {task!r} is frozen: {fixed} cannot be set (only {list(FREE_KEYS)})")
+        hp = load_hyperparams(algo, task, hyperparams)
+        hp_env = {k: v for k, v in (hp.get("env") or {}).items() if k in FREE_KEYS}
+        env_kwargs = {
+            **_kwargs_for_yaml(dict(the_task.config)),
+            "normalize_actions": True,
+            **_kwargs_for_yaml(hp_env),
+            **_kwargs_for_yaml(env_config),
+        }
+        task_info = the_task.as_dict()
     else:
         hp = load_hyperparams(algo, scenario, hyperparams)
         env_kwargs = {
@@ -178,14 +211,19 @@ def train(
             **_kwargs_for_yaml(hp.get("env") or {}),
             **_kwargs_for_yaml(env_config),
         }
+        task_info = None
+    if resume is None:
         res_cfg = None
         if residual:
             res_cfg = {
                 "base": residual,
                 "scale": float(hp.get("residual_scale", 2.0)),
                 "gains": plain(dict(residual_gains or {})),
+                "features": list(features if features is not None else hp.get("residual_features") or ()),
             }
-        out = Path(out) if out is not None else Path("runs") / f"{algo}_{hp['scenario']}"
+        elif features:
+            raise ValueError("features are computed for residual runs only (give residual=...)")
+        out = Path(out) if out is not None else Path("runs") / f"{algo}_{task or hp['scenario']}"
         resuming_here = False
     if res_cfg:
         from ..registry import fields_for
@@ -264,6 +302,7 @@ def train(
         "n_envs": n_envs,
         "num_slots": venv.num_envs,
         "residual": res_cfg,
+        "task": task_info,
         "env": {"kwargs": env_kwargs, "resolved": _resolved(cfg)},
         "observation": {
             "fields": list(layout.fields),
@@ -284,7 +323,9 @@ def train(
             if Path(sys.argv[0]).name in ("ptc-env", "cli.py")
             else (
                 f"# python API ({shlex.join(sys.argv)})\n"
-                f"train({algo!r}, scenario={cfg.scenario!r}, timesteps={timesteps}, "
+                f"train({algo!r}, "
+                + (f"task={task_info['name']!r}, " if task_info else f"scenario={cfg.scenario!r}, ")
+                + f"timesteps={timesteps}, "
                 f"n_envs={n_envs}, seed={seed}, out={str(out)!r}, residual={residual!r}, "
                 f"hyperparams={dict(hyperparams or {})!r}"
                 + (f", resume={str(resume)!r}" if resume is not None else "")

@@ -1,7 +1,9 @@
 # PPO hyperparameters for ptc-env (parameter sharing: every follower of every env is one SB3 slot).
-# Resolution order: default <- scenarios[<scenario>] <- train(hyperparams=...) <- env keyword arguments.
+# Resolution order: default <- tasks[<task>] or scenarios[<scenario>] <- train(hyperparams=...) <- env keyword
+# arguments. On a benchmark task (train --task) only the env keys a learner chooses are read from `env`
+# (observation fields and dtype, reward, normalize_actions); the task fixes the rest.
 # Bump `version` whenever a value changes: it is recorded in every run's config.yaml.
-version: 1
+version: 2
 default:
   default_scenario: paper_g2
   timesteps: 6000000          # ~10 min at the measured ~10-12 k slot-steps/s on 2 cores
@@ -41,3 +43,21 @@ scenarios:
   paper_g1: {}
   ring:
     env: {initial_range: [-2.0, 2.0]}
+tasks:
+  # Residual on tbg_sampled with the one-step disturbance estimate as a feature (train --residual tbg_sampled).
+  consensus_disturbed_v0:
+    timesteps: 1500000
+    n_envs: 16
+    residual_scale: 3.0
+    residual_features: [disturbance_estimate]
+    env:
+      reward: {w_pre: 0.1, w_post: 10.0, w_effort: 0.01}
+    eval: {every: 150000, episodes: 32, seed: 10000}
+  consensus_delayed_v0:
+    timesteps: 1500000
+    n_envs: 16
+    residual_scale: 3.0
+    residual_features: [disturbance_estimate]
+    env:
+      reward: {w_pre: 0.1, w_post: 10.0, w_effort: 0.01}
+    eval: {every: 150000, episodes: 32, seed: 10000}

@@ -1,0 +1,182 @@
+"""Named, versioned benchmark tasks: a frozen environment configuration plus its evaluation protocol.
+
+A task is what a benchmark number refers to. ``get_task("consensus_disturbed_v0")`` gives the env
+configuration every policy is evaluated on, the evaluation episodes (seeds ``seed .. seed + episodes - 1``,
+disjoint from any training seed a run uses by default) and the tolerances eps of the metrics
+T_s(eps) and success(eps) (:mod:`ptc_env.metrics`). Tasks are frozen: the physics cannot be overridden
+(``make_config`` accepts only what a policy chooses about its own view: the observation fields and dtype,
+the render mode, the action convention (``normalize_actions``) and the reward a learner is trained on,
+none of which changes an episode's dynamics or its metrics); changing a task means a new name with the
+next version number.
+
+The headline tasks (trained on) share one base: the paper's graph G2 and its eight third-order agents
+(nonlinear f_i, g_i), x(0) ~ U(-2, 2) per episode, t_f = 5 s, horizon 1.2 t_f, control period 0.05 s with
+zero-order hold, instantaneous communication (``comm_delay=0``: the loop of Remark 3 solved exactly) and
+an actuator bound of 50, loose enough that the TBG protocols do not saturate on these states (clipping
+is counted in the metrics regardless):
+
+* ``consensus_nominal_v0``: no disturbance, exact zero-order-hold physics;
+* ``consensus_disturbed_v0``: the paper's disturbance rho_i = alpha_i (1 + sin 5t), alpha_i ~ U(0, 1) per
+  episode, RK4 physics at h = 1 ms (exact ZOH is exact only for a piecewise-constant input);
+* ``consensus_delayed_v0``: nominal, with neighbours' inputs one control step late (``comm_delay=1``).
+
+Generalization tasks reuse the models trained on their ``base`` task (``train_task``): the disturbed task
+on G1, on rings of 50 and 200 third-order integrator agents, and with t_f = 3 s.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any
+
+from .metrics import BENCHMARK_EPS
+from .scenarios import EnvConfig, make_config
+
+__all__ = ["Task", "TASKS", "FREE_KEYS", "get_task", "list_tasks", "register_task"]
+
+#: What a policy or a learner may choose on a task: its own view and its training signal, not the physics.
+FREE_KEYS: tuple[str, ...] = ("observation_fields", "obs_dtype", "render_mode", "reward", "normalize_actions")
+
+_NAME = re.compile(r"^[a-z][a-z0-9_]*_v(\d+)$")
+
+
+@dataclass(frozen=True)
+class Task:
+    """One benchmark task (see the module docstring).
+
+    Attributes:
+        name: ``<family>_v<version>``; a changed task gets the next version.
+        description: one line for ``ptc-env tasks``.
+        config: the :func:`ptc_env.make_config` keyword arguments of the env (``scenario`` included).
+        episodes: evaluation episodes.
+        seed: the first evaluation seed; episode k is ``reset(seed=seed + k)``.
+        eps: the relative tolerances of T_s(eps) and success(eps); the first is the headline one.
+        train_task: the task whose trained models are evaluated here (itself for a headline task).
+    """
+
+    name: str
+    description: str
+    config: Mapping[str, Any]
+    episodes: int = 100
+    seed: int = 1_000_000
+    eps: tuple[float, ...] = BENCHMARK_EPS
+    train_task: str | None = None
+    _frozen: Mapping[str, Any] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if not _NAME.match(self.name):
+            raise ValueError(f"task name must look like 'family_v0' (lower case, a version suffix); got {self.name!r}")
+        free = sorted(set(self.config) & set(FREE_KEYS))
+        if free:
+            raise ValueError(f"task {self.name!r}: {free} are chosen by the policy, not fixed by the task")
+        object.__setattr__(self, "config", MappingProxyType(dict(self.config)))
+        object.__setattr__(self, "_frozen", self.config)
+        object.__setattr__(self, "train_task", self.train_task or self.name)
+        make_config(**self.config)  # a task that cannot be built fails when it is defined
+
+    @property
+    def version(self) -> int:
+        return int(_NAME.match(self.name).group(1))  # type: ignore[union-attr]
+
+    @property
+    def headline(self) -> bool:
+        """Whether learned methods are trained on this task (else they are evaluated with ``train_task``'s)."""
+        return self.train_task == self.name
+
+    def seeds(self) -> list[int]:
+        """The evaluation seeds, one per episode."""
+        return list(range(self.seed, self.seed + self.episodes))
+
+    def make_config(self, **choices: Any) -> EnvConfig:
+        """The task's :class:`EnvConfig`, with a policy's own choices among :data:`FREE_KEYS`."""
+        fixed = sorted(set(choices) - set(FREE_KEYS))
+        if fixed:
+            raise ValueError(
+                f"task {self.name!r} is frozen: {fixed} cannot be changed (only {list(FREE_KEYS)}); "
+                f"a changed task is a new task (register_task) with its own name"
+            )
+        return make_config(**{**self.config, **choices})
+
+    def parallel_env(self, **choices: Any):
+        """The task's PettingZoo ParallelEnv (see :meth:`make_config`)."""
+        from .env import PrescribedTimeConsensusEnv
+
+        return PrescribedTimeConsensusEnv(self.make_config(**choices))
+
+    def as_dict(self) -> dict[str, Any]:
+        """A plain, JSON-ready description (what a run folder and a result file record)."""
+        return {
+            "name": self.name,
+            "version": self.version,
+            "description": self.description,
+            "config": {k: list(v) if isinstance(v, tuple) else v for k, v in self.config.items()},
+            "episodes": self.episodes,
+            "seed": self.seed,
+            "eps": list(self.eps),
+            "train_task": self.train_task,
+        }
+
+
+TASKS: dict[str, Task] = {}
+
+
+def register_task(task: Task) -> Task:
+    """Add ``task`` to :data:`TASKS`; a name is registered once (a changed task needs a new version)."""
+    if task.name in TASKS:
+        raise ValueError(f"task {task.name!r} is already registered; give the changed task the next version")
+    TASKS[task.name] = task
+    return task
+
+
+def get_task(name: str) -> Task:
+    if name not in TASKS:
+        raise ValueError(f"task must be one of {list(TASKS)}; got {name!r}")
+    return TASKS[name]
+
+
+def list_tasks() -> list[str]:
+    return list(TASKS)
+
+
+_BASE: dict[str, Any] = dict(
+    scenario="paper_g2",
+    t_f=5.0,
+    horizon=6.0,
+    dt=0.05,
+    initial_state="uniform",
+    initial_range=(-2.0, 2.0),
+    comm_delay=0,
+    action_bound=50.0,
+    integrator="exact",
+    disturbance="none",
+)
+_DISTURBED: dict[str, Any] = dict(_BASE, disturbance="paper", integrator="rk4", substeps=50)
+_RING: dict[str, Any] = dict(_DISTURBED, scenario="ring", order=3, initial_range=(-2.0, 2.0))
+
+register_task(Task("consensus_nominal_v0", "paper G2 and agents, x0 ~ U(-2,2), dt 0.05 ZOH, exact physics", _BASE))
+register_task(
+    Task(
+        "consensus_disturbed_v0", "as nominal, with the paper's disturbance alpha_i (1 + sin 5t); RK4 1 ms", _DISTURBED
+    )
+)
+register_task(Task("consensus_delayed_v0", "as nominal, neighbours' inputs one step late (comm_delay=1)",
+                   dict(_BASE, comm_delay=1)))  # fmt: skip
+register_task(
+    Task("consensus_disturbed_g1_v0", "the disturbed task on the paper's graph G1",
+         dict(_DISTURBED, scenario="paper_g1"), train_task="consensus_disturbed_v0")
+)  # fmt: skip
+register_task(
+    Task("consensus_disturbed_ring50_v0", "the disturbed task on a ring of 50 third-order integrators",
+         dict(_RING, n_followers=50), train_task="consensus_disturbed_v0")
+)  # fmt: skip
+register_task(
+    Task("consensus_disturbed_ring200_v0", "the disturbed task on a ring of 200 third-order integrators",
+         dict(_RING, n_followers=200), train_task="consensus_disturbed_v0")
+)  # fmt: skip
+register_task(
+    Task("consensus_disturbed_tf3_v0", "the disturbed task with t_f = 3 s (horizon 3.6 s)",
+         dict(_DISTURBED, t_f=3.0, horizon=3.6), train_task="consensus_disturbed_v0")
+)  # fmt: skip

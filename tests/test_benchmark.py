@@ -1,0 +1,122 @@
+"""The benchmark harness on the frozen tasks: scripted and learned rows, statistics, the CLI and training on a task."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import ptc_env
+from baselines.cli import main
+from baselines.harness.benchmark import resolve_policy, run_benchmark
+from baselines.harness.stats import iqm
+from baselines.policy import PolicySpec
+from baselines.rl.learned import DisturbanceEstimate, ResidualAction
+from ptc_env.disturbances import Constant
+from ptc_env.tasks import get_task
+
+pytest.importorskip("stable_baselines3")
+
+NOMINAL = "consensus_nominal_v0"
+TINY_HP = {
+    "n_envs": 2,
+    "n_steps": 120,
+    "batch_size": 480,
+    "n_epochs": 1,
+    "eval.every": 10**9,
+    "eval.episodes": 2,
+    "checkpoint_every": 0,
+}
+
+
+@pytest.fixture(scope="module")
+def method(tmp_path_factory):
+    from baselines.rl.train import train
+
+    folder = tmp_path_factory.mktemp("runs") / "ppo_residual"
+    for seed in (0, 1):
+        train("ppo", task=NOMINAL, residual="tbg_sampled", features=["disturbance_estimate"], timesteps=1920,
+              seed=seed, out=folder / f"seed{seed}", hyperparams=TINY_HP, progress=False, verbose=0)  # fmt: skip
+    return folder
+
+
+def test_scripted_rows_are_on_the_same_episodes_with_their_statistics(tmp_path):
+    r = run_benchmark(NOMINAL, ["tbg_sampled", "zero"], out=tmp_path, progress=False, n_resamples=200)
+    sampled, zero = r.rows
+    assert sampled["success_1e-2"] == (1.0, 1.0, 1.0) and sampled["success_1e-4"] == (1.0, 1.0, 1.0)
+    assert sampled["e_tf"][0] < 1e-13 and sampled["diverged"] == 0.0 and sampled["saturation"] == 0.0
+    assert zero["success_1e-2"][0] == 0.0 and zero["int_v2"][0] == 0.0
+    eps = [e for e in r.episodes if e["policy"] == "tbg_sampled"]
+    assert len(eps) == get_task(NOMINAL).episodes
+    assert sampled["e_tf"][0] == pytest.approx(iqm([e["e_tf"] for e in eps]))
+    assert [e["e0"] for e in eps] == [e["e0"] for e in r.episodes if e["policy"] == "zero"]  # same x(0)
+    assert sampled["e_tf"][1] <= sampled["e_tf"][0] <= sampled["e_tf"][2]
+    text = (tmp_path / "summary.md").read_text()
+    assert "95 % percentile-bootstrap" in text and "consensus_nominal_v0" in text and "| tbg_sampled | 1 |" in text
+    assert json.loads((tmp_path / "summary.json").read_text())["task"]["name"] == NOMINAL
+    assert (tmp_path / "figures" / f"{NOMINAL}.png").stat().st_size > 10_000
+
+
+def test_a_learned_method_is_its_training_runs(method, tmp_path):
+    label, runs = resolve_policy(str(method))
+    assert label == "ppo_residual" and [p.rsplit("/", 1)[-1] for p in runs] == ["seed0", "seed1"]
+    r = run_benchmark(NOMINAL, [str(method)], out=tmp_path, progress=False, n_resamples=200)
+    (row,) = r.rows
+    assert row["kind"] == "learned" and row["runs"] == 2 and row["trained_on"] == NOMINAL
+    assert len(r.episodes) == 2 * get_task(NOMINAL).episodes
+    assert (tmp_path / "figures" / "learning_ppo_residual.png").is_file()
+    header = (method / "seed0" / "evaluations.csv").read_text().splitlines()[0]
+    assert "success_1e-2" in header and "median_T_s_1e-2" in header
+
+
+def test_evaluate_a_run_without_task_uses_its_training_task(method, tmp_path, capsys):
+    assert main(["evaluate", "--policy", str(method / "seed0"), "--out", str(tmp_path / "e")]) == 0
+    assert f"training task {NOMINAL}" in capsys.readouterr().out
+    assert json.loads((tmp_path / "e" / "summary.json").read_text())["task"]["name"] == NOMINAL
+
+
+def test_a_task_is_frozen_on_the_command_line_and_in_train(tmp_path, capsys):
+    from baselines.rl.train import train
+
+    assert main(["evaluate", "--task", NOMINAL, "--dt", "0.1", "--out", str(tmp_path / "a")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "--dt" in err and "fixes the environment" in err
+    assert main(["train", "--task", NOMINAL, "--dt", "0.1", "--out", str(tmp_path / "b")]) == 2
+    assert "--dt" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="frozen"):
+        train("ppo", task=NOMINAL, out=tmp_path / "c", dt=0.1, progress=False, verbose=0)
+    assert main(["tasks"]) == 0
+    assert "consensus_disturbed_v0" in capsys.readouterr().out
+
+
+def test_disturbance_estimate_is_the_lumped_constant_disturbance():
+    # rho_i = c for all i: agent i's error obeys e^(n) = w_i - (beta_i - sum_j a_ij) c = w_i - b_i c exactly, and
+    # a constant enters like a held input, so the one-step ZOH residual recovers -b_i c to rounding
+    c = 0.7
+    env = ptc_env.parallel_env(scenario="paper_g2", dt=0.05, integrator="exact", comm_delay=0,
+                               disturbance=Constant(c=c), initial_state="uniform")  # fmt: skip
+    res = ResidualAction("tbg_sampled", PolicySpec.from_env(env), 0.0, features=["disturbance_estimate"])
+    obs, _ = env.reset(seed=3)
+    b = env.sim.beta - np.asarray(env.sim.graph.adjacency.sum(axis=1)).ravel()
+    for k in range(5):
+        rows = np.stack([obs[a] for a in env.agents])
+        d = res.observe(rows)[:, -1]
+        if k == 0:
+            assert np.all(d == 0.0)  # no history yet
+        else:
+            np.testing.assert_allclose(d, -b * c, atol=1e-9)
+        v = res.combine(rows, np.zeros(len(rows)))
+        obs, *_ = env.step({a: v[i : i + 1] for i, a in enumerate(env.agents)})
+    res.reset(np.array([0]))
+    assert res.observe(np.stack([obs[a] for a in env.agents]))[0, -1] == 0.0  # a reset row forgets its history
+
+
+def test_the_disturbance_estimate_needs_no_global_information():
+    spec = PolicySpec.from_env(ptc_env.parallel_env(scenario="paper_g2", dt=0.05))
+    est = DisturbanceEstimate(spec)
+    assert set(spec.slices) >= {"e", "beta", "leader_feedforward", "neighbour_input"}
+    assert "leader_relative_state" not in spec.slices
+    with pytest.raises(ValueError, match="features: unknown"):
+        ResidualAction("tbg_sampled", spec, 1.0, features=["oracle"])
+    assert est.size == 1

@@ -1,0 +1,91 @@
+"""The frozen benchmark tasks: their definitions, their freezing, and what a policy may still choose."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import ptc_env
+from ptc_env import metrics
+from ptc_env.reward import RewardConfig
+from ptc_env.tasks import FREE_KEYS, TASKS, Task, get_task, list_tasks, register_task
+
+HEADLINE = ("consensus_nominal_v0", "consensus_disturbed_v0", "consensus_delayed_v0")
+
+
+def test_the_headline_tasks_are_the_specified_configurations():
+    assert set(HEADLINE) <= set(list_tasks())
+    for name in HEADLINE:
+        t = get_task(name)
+        cfg = t.make_config()
+        assert t.headline and t.version == 0 and t.episodes >= 100
+        assert (cfg.scenario, cfg.n_followers, cfg.order, cfg.agents.name) == ("paper_g2", 8, 3, "paper")
+        assert (cfg.t_f, cfg.horizon, cfg.dt, cfg.initial_state, cfg.initial_range) == (
+            5.0,
+            6.0,
+            0.05,
+            "uniform",
+            (-2, 2),
+        )
+        assert cfg.action_bound == 50.0 and math.isfinite(cfg.action_bound)
+    nominal, disturbed, delayed = (get_task(n).make_config() for n in HEADLINE)
+    assert (nominal.integrator, nominal.comm_delay, nominal.disturbance.name) == ("exact", 0, "none")
+    assert (disturbed.integrator, disturbed.dt / disturbed.substeps, disturbed.disturbance.name) == (
+        "rk4",
+        1e-3,
+        "paper",
+    )
+    assert delayed.comm_delay == 1 and delayed.disturbance.name == "none"
+
+
+def test_generalization_tasks_reuse_the_disturbed_models():
+    for name in ("consensus_disturbed_g1_v0", "consensus_disturbed_ring50_v0", "consensus_disturbed_ring200_v0",
+                 "consensus_disturbed_tf3_v0"):  # fmt: skip
+        t = get_task(name)
+        assert not t.headline and t.train_task == "consensus_disturbed_v0" and t.train_task in TASKS
+    assert get_task("consensus_disturbed_ring200_v0").make_config().n_followers == 200
+    assert get_task("consensus_disturbed_tf3_v0").make_config().t_f == 3.0
+
+
+def test_a_task_is_frozen():
+    t = get_task("consensus_nominal_v0")
+    with pytest.raises(ValueError, match=r"frozen: \['dt'\]"):
+        t.make_config(dt=0.01)
+    with pytest.raises(TypeError):
+        t.config["dt"] = 0.01  # read-only mapping
+    with pytest.raises(ValueError, match="already registered"):
+        register_task(Task("consensus_nominal_v0", "changed", dict(t.config, dt=0.01)))
+    with pytest.raises(ValueError, match="version suffix"):
+        Task("consensus_nominal", "no version", dict(t.config))
+    with pytest.raises(ValueError, match="chosen by the policy"):
+        Task("x_v0", "fixes a free key", dict(t.config, observation_fields=("e",)))
+    with pytest.raises(ValueError, match="task must be one of"):
+        get_task("nope_v0")
+
+
+def test_free_choices_do_not_change_the_episode():
+    t = get_task("consensus_disturbed_v0")
+    assert set(FREE_KEYS) >= {"observation_fields", "obs_dtype", "reward", "normalize_actions"}
+    a = ptc_env.rollouts(t.parallel_env(), _Zero(), [t.seed, t.seed + 1])
+    b = ptc_env.rollouts(t.parallel_env(observation_fields=("e", "t"), normalize_actions=True,
+                                        reward=RewardConfig(w_pre=1.0)), _Zero(), [t.seed, t.seed + 1])  # fmt: skip
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x.x, y.x)
+        assert metrics.summarize(x)["e_tf"] == metrics.summarize(y)["e_tf"]
+
+
+def test_evaluation_seeds_and_json():
+    t = get_task("consensus_delayed_v0")
+    assert t.seeds() == list(range(t.seed, t.seed + t.episodes))
+    d = t.as_dict()
+    assert d["name"] == t.name and d["config"]["comm_delay"] == 1 and d["eps"] == [1e-2, 1e-4]
+    import json
+
+    assert json.loads(json.dumps(d)) == d
+
+
+class _Zero:
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        return np.zeros((obs.shape[0], 1)), state
