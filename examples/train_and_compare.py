@@ -1,111 +1,95 @@
-"""Train PPO (one policy shared by all followers) and compare it with the paper's TBG protocols.
+"""The headline benchmark: learned policies against every TBG protocol and local comparator, task by task.
 
-    python examples/train_and_compare.py                     # ~10 min on 2 cores
-    python examples/train_and_compare.py --timesteps 1e6     # a quick look
-    python examples/train_and_compare.py --residual-timesteps 3e6   # also learn a correction to tbg_linear
+    python examples/train_and_compare.py                 # evaluate the shipped runs (benchmarks/results/runs)
+    python examples/train_and_compare.py --train         # retrain them first (3 seeds per method, ~30 min each)
+    python examples/train_and_compare.py --quick         # a reduced version in a few minutes (not benchmark numbers)
 
-Training: paper_g2's graph (8 followers, n = 3) with random initial states U(-2, 2), the control period
-dt = 0.1 (60 steps per episode, t_f = 5, horizon 1.2 t_f), the exact zero-order hold of the chain, the
-paper's one-step buffer, |v| <= 10, and the paper's disturbance alpha_i (1 + sin 5t), alpha_i ~ U(0, 1)
-(so the easy alpha ~ 0 episodes are in the training distribution too). Evaluation: the learned policy,
-tbg_linear (eq. controller_lin), tbg_robust (eq. stc_control) and v = 0 on the same seeded episodes,
-with and without the disturbance, on the training graph and on unseen ones (paper_g1; a ring of 50 and
-of 200 followers; another prescribed time t_f = 3) - the observation is local, so the same network runs
-on any N. Every policy gets the same actuator bound |v| <= 10.
+Learned methods are trained on the headline tasks only (``TRAIN_PLAN``: task -> method -> how), with the
+versioned hyperparameters of ``baselines/rl/hyperparams/ppo.yaml`` (its ``tasks:`` section), seeds 0, 1, 2,
+into ``<runs>/<task>/<method>/seed<k>``; the generalization tasks reuse the models of their ``train_task``.
+Every task is then evaluated with :func:`baselines.harness.benchmark.run_benchmark` on its own frozen
+episodes: ``<out>/<task>/summary.{md,csv,json}``, ``episodes.csv``, ``figures/``, and all tables in
+``<out>/headline.md``.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 from pathlib import Path
 
-from baselines.harness.evaluate import evaluate
-from baselines.rl.train import train
+from baselines.harness.benchmark import default_policies, run_benchmark
+from ptc_env.tasks import TASKS, get_task
 
-TRAIN_ENV = dict(
-    dt=0.1,
-    t_f=5.0,
-    horizon=6.0,
-    integrator="exact",
-    action_bound=10.0,
-    normalize_actions=True,
-    initial_state="uniform",
-    disturbance="paper",
-)
-EVAL_ENV = dict(dt=0.1, t_f=5.0, horizon=6.0, integrator="exact", action_bound=10.0)
-SCENARIOS = [
-    "paper_g2:initial_state=uniform",  # the training graph
-    "paper_g1:initial_state=uniform",  # unseen graph
-    "ring:order=3,n_followers=50,initial_range=[-2,2]",  # unseen graph and N
-    "ring:order=3,n_followers=200,initial_range=[-2,2]",  # N = 200
-    "paper_g2:initial_state=uniform,t_f=3.0,horizon=3.6",  # unseen prescribed time
-]
+#: task -> method name -> train() keyword arguments (the rest comes from the hyperparameter file's task section)
+TRAIN_PLAN: dict[str, dict[str, dict]] = {
+    "consensus_disturbed_v0": {"ppo_residual_tbg_sampled": dict(algo="ppo", residual="tbg_sampled")},
+    "consensus_delayed_v0": {"ppo_residual_tbg_linear": dict(algo="ppo", residual="tbg_linear")},
+}
+SEEDS = (0, 1, 2)
+RUNS = Path(__file__).resolve().parents[1] / "benchmarks" / "results" / "runs"
+
+
+def methods_for(task_name: str, runs: Path) -> list[str]:
+    """The learned method folders trained on ``task_name``'s training task that exist under ``runs``."""
+    train_task = get_task(task_name).train_task
+    return [str(runs / train_task / m) for m in TRAIN_PLAN.get(train_task, {}) if (runs / train_task / m).is_dir()]
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--timesteps", type=float, default=12e6, help="PPO slot-steps (default 12e6: ~8 min on 2 cores)")
-    ap.add_argument("--residual-timesteps", type=float, default=0, help="also train a residual PPO on tbg_linear")
-    ap.add_argument("--residual-base", default="tbg_linear")
-    ap.add_argument("--episodes", type=int, default=20)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--out", default="results/train_and_compare")
-    ap.add_argument("--run", help="skip training: evaluate this existing run folder")
-    ap.add_argument("--residual-run", help="skip the residual training: evaluate this existing residual run folder")
+    ap.add_argument("--train", action="store_true", help="(re)train every method of TRAIN_PLAN first")
+    ap.add_argument("--quick", action="store_true", help="one seed, 60k steps, 20 episodes, the disturbed task only")
+    ap.add_argument("--runs", default=str(RUNS), help=f"the run folders (default {RUNS})")
+    ap.add_argument("--tasks", nargs="*", help="evaluate only these tasks (default: every task)")
+    ap.add_argument("--out", default="results/train_and_compare", help="results folder")
     args = ap.parse_args()
-    out = Path(args.out)
+    out, runs = Path(args.out), Path(args.runs)
+    if args.quick:
+        runs = out / "runs"
+    tasks = args.tasks or (["consensus_disturbed_v0"] if args.quick else list(TASKS))
+    for name in tasks:
+        get_task(name)  # a clear error for a wrong name before anything runs
 
     t0 = time.time()
-    run = (
-        Path(args.run)
-        if args.run
-        else train(
-            "ppo",
-            scenario="paper_g2",
-            timesteps=int(args.timesteps),
-            n_envs=16,
-            seed=args.seed,
-            out=out / "runs" / "ppo_paper_g2",
-            overwrite=True,  # the example regenerates its runs
-            **TRAIN_ENV,
-        )
-    )
-    policies = [str(run)]
-    if args.residual_run:
-        policies.append(args.residual_run)
-    elif args.residual_timesteps > 0:
-        res = train(
-            "ppo",
-            scenario="paper_g2",
-            timesteps=int(args.residual_timesteps),
-            n_envs=16,
-            seed=args.seed,
-            out=out / "runs" / f"ppo_residual_{args.residual_base}",
-            overwrite=True,
-            residual=args.residual_base,
-            hyperparams={"policy_kwargs": {"log_std_init": -2.0}},
-            **TRAIN_ENV,
-        )
-        policies.append(str(res))
+    if args.train or args.quick:
+        from baselines.rl.train import train
+
+        for task_name, plan in TRAIN_PLAN.items():
+            if args.quick and task_name not in tasks:
+                continue
+            for method, kw in plan.items():
+                for seed in SEEDS[:1] if args.quick else SEEDS:
+                    hp = {"eval.every": 20_000, "eval.episodes": 8} if args.quick else None
+                    train(
+                        kw["algo"],
+                        task=task_name,
+                        residual=kw.get("residual"),
+                        timesteps=60_000 if args.quick else None,
+                        seed=seed,
+                        out=runs / task_name / method / f"seed{seed}",
+                        overwrite=True,  # the example regenerates its runs
+                        hyperparams=hp,
+                        progress=False,
+                    )
     t1 = time.time()
-    policies += ["tbg_linear", "tbg_robust", "zero"]
-    result = evaluate(
-        policies,
-        scenario=SCENARIOS,
-        episodes=args.episodes,
-        seed=args.seed,
-        disturbances=["none", "paper"],
-        tol=1e-2,
-        out=out / "comparison",
-        **EVAL_ENV,
+    tables = []
+    for name in tasks:
+        task = get_task(name)
+        if args.quick:
+            task = dataclasses.replace(task, episodes=20)
+        policies = default_policies() + methods_for(name, runs)
+        result = run_benchmark(task, policies, out=out / name)
+        tables.append(f"## {name}\n\n{result.caption()}\n\n{result.markdown()}\n")
+        print(tables[-1])
+    (out / "headline.md").write_text(
+        ("(quick: reduced training and 20 episodes; not the benchmark's numbers)\n\n" if args.quick else "")
+        + "\n".join(tables)
     )
-    t2 = time.time()
-    print(result.markdown())
-    print(f"\ntraining {t1 - t0:.0f} s, evaluation {t2 - t1:.0f} s")
-    print(f"table:   {out / 'comparison' / 'summary.md'} (and summary.csv, episodes.csv)")
-    print(f"figures: {out / 'comparison' / 'figures'}")
-    print(f"run:     {run}")
+    print(f"training {t1 - t0:.0f} s, evaluation {time.time() - t1:.0f} s")
+    print(f"tables:  {out / 'headline.md'} and {out}/<task>/summary.md (summary.csv, episodes.csv)")
+    print(f"figures: {out}/<task>/figures/")
 
 
 if __name__ == "__main__":

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Any
 
@@ -64,7 +64,6 @@ class Task:
     seed: int = 1_000_000
     eps: tuple[float, ...] = BENCHMARK_EPS
     train_task: str | None = None
-    _frozen: Mapping[str, Any] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if not _NAME.match(self.name):
@@ -73,7 +72,6 @@ class Task:
         if free:
             raise ValueError(f"task {self.name!r}: {free} are chosen by the policy, not fixed by the task")
         object.__setattr__(self, "config", MappingProxyType(dict(self.config)))
-        object.__setattr__(self, "_frozen", self.config)
         object.__setattr__(self, "train_task", self.train_task or self.name)
         make_config(**self.config)  # a task that cannot be built fails when it is defined
 
