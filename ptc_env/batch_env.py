@@ -13,7 +13,8 @@ world: it owns what turns a simulator into a benchmark task, for all B environme
   ``-divergence_penalty`` and observations saturated to finite values, so nothing non-finite leaves
   unflagged;
 * truncation after ``config.max_steps`` control steps;
-* the per-agent infos (``t``, ``error_norm``, ``n_clipped``, ``diverged``).
+* the per-agent infos (``t``, ``error_norm``, ``n_clipped``, ``diverged``; with ``comm_dropout > 0`` also
+  ``n_dropped``, the messages lost on the agent's incoming links this episode).
 
 The PettingZoo :class:`~ptc_env.env.PrescribedTimeConsensusEnv` (B = 1, dicts), the SB3 VecEnv
 (B x N slots) and :func:`ptc_env.rollout.rollouts` (one batch of seeded episodes) are converters over
@@ -174,6 +175,12 @@ class BatchEnv:
         norms = np.sqrt(self.err2[env_id]).tolist()
         clipped = self.n_clipped[env_id].tolist()
         diverged = bool(diverged)
+        if self.config.comm_dropout > 0.0:
+            lost = self.sim.dropped_messages[env_id].tolist()
+            return [
+                {"t": t, "error_norm": norms[i], "n_clipped": clipped[i], "diverged": diverged, "n_dropped": lost[i]}
+                for i in range(self.n_followers)
+            ]
         return [
             {"t": t, "error_norm": norms[i], "n_clipped": clipped[i], "diverged": diverged}
             for i in range(self.n_followers)

@@ -19,6 +19,39 @@ Remark 3 is solved exactly. Agent i then observes no neighbour inputs and its ac
 part of v_i it computes locally, v_i = a_i + beta_i^{-1} sum_j a_ij v_j with the same-step v_j,
 i.e. v = (L + M)^{-1} diag(beta) a; a protocol of the form v_i = beta_i^{-1}(sum_j a_ij v_j + r_i)
 runs unchanged in both settings.
+
+Packet dropouts (``comm_dropout = p``, 0 <= p < 1). A link is an ordered pair j -> i with a_ij != 0 (the
+graph's stored entries: a sparse graph has O(nnz) links and O(nnz) per-link state). At every control step
+k each link loses its message with probability p, independently over links, steps and environments:
+delta_ij(k) = 1 (delivered) with probability 1 - p, 0 (lost) otherwise. The receiver keeps the last
+value it received on the link, h_ij, which is 0 until a first message arrives (as the buffer is 0 after a
+reset). The draws come from a generator of each environment seeded from that environment's episode
+generator at reset (after its initial-state and disturbance draws), so a batch of environments with
+seeds s_b equals separate environments with those seeds, bit for bit. ``p = 0`` is exactly the
+simulator without dropouts: nothing is drawn and nothing is added to the step.
+
+* ``comm_delay = d >= 1``: the message on link j -> i at step k is the buffered s_j(k) = v_j(k - d)
+  (0 for k < d); after step k (so for the observation at t_k, k >= 1)
+
+      h_ij(k) = delta_ij(k) s_j(k) + (1 - delta_ij(k)) h_ij(k - 1),   h_ij(0) = 0,
+
+  and agent i observes sum_j a_ij h_ij(k) as ``neighbour_input``. With p = 0, h_ij(k) = s_j(k).
+* ``comm_delay = 0``: the loop of Remark 3 is solved with what was delivered: a lost link uses the last
+  value received instead of the same-step v_j(k),
+
+      v_i(k) = a_i(k) + beta_i^{-1} ( sum_j delta_ij(k) a_ij v_j(k) + sum_j (1 - delta_ij(k)) a_ij h_ij(k - 1) ),
+
+  i.e. (diag(beta) - A_delta(k)) v(k) = diag(beta) a(k) + c(k) with A_delta(k) = [delta_ij(k) a_ij] and
+  c_i(k) = sum_j (1 - delta_ij(k)) a_ij h_ij(k - 1); then h_ij(k) = v_j(k) on delivered links and
+  h_ij(k - 1) on lost ones (h = 0 before the first step). diag(beta) - A_delta is nonsingular for every
+  pattern of losses: it is diagonally dominant (beta_i >= sum_j delta_ij a_ij), and following the
+  leader's spanning tree from any follower reaches either a follower pinned to the leader or one with a
+  lost link, a strictly dominant row. It changes with every step's losses, so each step factorizes it
+  once per environment (a batched dense solve for dense graphs, a sparse LU for sparse ones). Agent i
+  still observes ``neighbour_input`` = 0: the coupling (delivered same-step values and held ones) is
+  added inside the env, so its action stays the local part a_i and a protocol
+  v_i = beta_i^{-1}(sum_j a_ij v_j + r_i) runs unchanged. With an ``action_bound`` the solution is
+  clipped as without losses, and the links hold the clipped (applied) v_j.
 """
 
 from __future__ import annotations
@@ -50,6 +83,7 @@ from .validation import (
     check_action_bound,
     check_action_mode,
     check_comm_delay,
+    check_comm_dropout,
     check_int,
     check_integrator,
     check_order,
@@ -61,6 +95,12 @@ try:  # scipy's CSR kernel Y += A X; the public ``A @ X`` allocates a result tha
     from scipy.sparse._sparsetools import csr_matvecs as _csr_matvecs
 except ImportError:  # pragma: no cover - a scipy without the private module falls back to A @ X
     _csr_matvecs = None
+
+# The lost-message draws are made ahead, in blocks of at most this many booleans (and 1024 steps): one
+# generator call per environment and block, and a block small enough to travel with a copy.
+_DROP_BLOCK_BOOLS = 1 << 22
+# A batched dense loop solve with losses factorizes at most this many matrix entries at once.
+_SOLVE_GROUP_ENTRIES = 1 << 22
 
 __all__ = ["BatchSim", "INTEGRATORS", "ACTION_MODES"]
 
@@ -74,6 +114,14 @@ def _product(M: np.ndarray | sp.csr_array, X: np.ndarray, out: np.ndarray) -> No
         _csr_matvecs(M.shape[0], M.shape[1], X.shape[1], M.indptr, M.indices, M.data, X.reshape(-1), out.reshape(-1))
     else:
         out[...] = M @ X
+
+
+def _link_matrix(graph: Graph) -> sp.csr_array:
+    """The adjacency as a canonical CSR copy (sorted, no stored zeros): its entries are the links j -> i."""
+    A = sp.csr_array(graph.adjacency, dtype=float, copy=True)
+    A.eliminate_zeros()
+    A.sort_indices()
+    return A
 
 
 InitialState = Callable[[np.random.Generator], np.ndarray]
@@ -95,6 +143,8 @@ class BatchSim:
         initial_state: ``(N, n)`` array, or a callable ``rng -> (N, n)`` sampled at each reset.
         comm_delay: control steps between an input being applied and its neighbours seeing it (>= 1),
             or 0 for instantaneous communication (the algebraic loop solved exactly).
+        comm_dropout: probability p in [0, 1) that a link loses its message at a control step (module
+            docstring); 0 disables the mechanism entirely.
         action_mode: ``"v"`` (auxiliary input, default) or ``"u"`` (raw plant input u_i).
         action_bound: actions are clipped to [-action_bound, action_bound]; ``inf`` disables.
         n_envs: B.
@@ -117,12 +167,14 @@ class BatchSim:
         action_mode: Literal["v", "u"] = "v",
         action_bound: float = np.inf,
         n_envs: int = 1,
+        comm_dropout: float = 0.0,
     ) -> None:
         N = graph.n_followers
         order, substeps = check_order(order), check_substeps(substeps)
         dt = check_real("dt", dt, 0.0, lo_open=True)
         integrator, action_mode = check_integrator(integrator), check_action_mode(action_mode)
         comm_delay, action_bound = check_comm_delay(comm_delay), check_action_bound(action_bound)
+        comm_dropout = check_comm_dropout(comm_dropout)
         n_envs = check_int("n_envs", n_envs, 1, MAX_ENVS)
         if comm_delay == 0 and action_mode != "v":
             raise ValueError("comm_delay=0 (the loop solved exactly) needs action_mode='v'")
@@ -202,6 +254,8 @@ class BatchSim:
         self._tmp_w = np.empty((N, B))
         self._params = {key: np.zeros((N, B)) for key in self.disturbance.sample(np.random.default_rng(0), N)}
         self._rngs = [np.random.default_rng() for _ in range(B)]
+        self.comm_dropout = comm_dropout
+        self._init_dropout()
 
     # Views into the buffers. A copy (deepcopy, pickle) would turn every view into an array of its own
     # and the simulator would silently step arrays its read-outs never see, so views are never copied:
@@ -224,6 +278,8 @@ class BatchSim:
         state = {k: v for k, v in self.__dict__.items() if k not in self._VIEWS}
         if self._lu is not None and not isinstance(self._lu, tuple):  # scipy's SuperLU does not pickle
             state["_lu"] = "sparse"
+        if state.get("_loop_mats") is not None:  # scratch of the loop solve with losses: rebuilt when needed
+            state["_loop_mats"] = None
         return state
 
     def __setstate__(self, state: dict) -> None:
@@ -241,6 +297,149 @@ class BatchSim:
         else:
             out = self._lu.solve(self._rhs_buf)
         return out[:, :B]
+
+    # ------------------------------------------------------------ dropouts
+    def _init_dropout(self) -> None:
+        """Per-link state of the lost messages (module docstring); nothing at all when p = 0 or no links."""
+        N, B = self.n_followers, self.n_envs
+        A = _link_matrix(self.graph)
+        n_links = int(A.nnz)
+        self._dropout = self.comm_dropout > 0.0 and n_links > 0
+        if not self._dropout:
+            return
+        indptr = A.indptr
+        # Link l (CSR order: by receiver, then sender) is senders[l] -> receivers[l] with weight a_l.
+        self._link_ptr = np.asarray(indptr, dtype=np.intp)
+        self._link_send = np.asarray(A.indices, dtype=np.intp)
+        self._link_recv = np.repeat(np.arange(N, dtype=np.intp), np.diff(self._link_ptr))
+        self._link_rows = np.flatnonzero(np.diff(self._link_ptr))
+        # (R h)_i = sum over the links into i of a_l h_l, accumulated in the order of A's row i.
+        self._link_R = sp.csr_array(
+            (A.data.copy(), np.arange(n_links, dtype=indptr.dtype), indptr.copy()), shape=(N, n_links)
+        )
+        cols = max(B, 2)  # padded like the neighbours' buffer; the padding column stays 0
+        self._held = np.zeros((n_links, cols))  # h_l: the last value received on link l
+        self._held_new = np.zeros((n_links, cols))
+        self._drop_count = np.zeros((n_links, B), dtype=np.int64)  # messages lost on link l this episode
+        self._last_dropped = np.zeros((n_links, B), dtype=bool)
+        chunk = int(min(1024, max(1, _DROP_BLOCK_BOOLS // (n_links * B))))
+        self._drop_block = np.zeros((chunk, n_links, B), dtype=bool)  # True: lost; row = step
+        self._drop_pos = chunk  # the row the next step uses; chunk: refill first
+        self._drop_rngs = [np.random.default_rng() for _ in range(B)]
+        if self.comm_delay == 0:
+            self._drop_w = np.zeros((n_links, cols))
+            self._drop_c = np.zeros((N, cols))
+            if self.graph.is_sparse:  # diag(beta) - A in CSC, and where each link's entry sits in its data
+                M0 = sp.csc_matrix(self.graph.pinned_laplacian, dtype=float)
+                M0.sort_indices()
+                col_of = np.repeat(np.arange(N, dtype=np.int64), np.diff(M0.indptr))
+                keys = col_of * N + M0.indices.astype(np.int64)
+                self._loop_csc = M0
+                self._link_csc_pos = np.searchsorted(keys, self._link_send.astype(np.int64) * N + self._link_recv)
+            else:
+                self._loop_dense = np.ascontiguousarray(self.graph.pinned_laplacian, dtype=float)
+                self._loop_mats = None  # allocated at the first solve
+
+    def _refill_drops(self, ids: Sequence[int] | np.ndarray, start: int) -> None:
+        """Rows ``start:`` of the draw block for environments ``ids``, each from its own generator in order."""
+        block = self._drop_block
+        rows, n_links = block.shape[0] - start, block.shape[1]
+        if rows <= 0:
+            return
+        u = np.empty((rows, n_links))
+        for b in ids:
+            self._drop_rngs[b].random(out=u)
+            np.less(u, self.comm_dropout, out=block[start:, :, b])
+
+    def _next_drops(self) -> np.ndarray:
+        """This step's losses ``(links, B)`` bool (True: lost), counted per link."""
+        if self._drop_pos == self._drop_block.shape[0]:
+            self._refill_drops(range(self.n_envs), 0)
+            self._drop_pos = 0
+        dropped = self._drop_block[self._drop_pos]
+        self._drop_pos += 1
+        np.add(self._drop_count, dropped, out=self._drop_count)
+        np.copyto(self._last_dropped, dropped)
+        return dropped
+
+    def _deliver(self, values: np.ndarray, dropped: np.ndarray) -> None:
+        """h_l <- values[sender(l)] on the delivered links; ``values`` ``(N, cols)`` or ``(N, B)``."""
+        B = self.n_envs
+        new = self._held_new
+        np.take(values, self._link_send, axis=0, out=new[:, : values.shape[1]], mode="clip")
+        np.copyto(new[:, :B], self._held[:, :B], where=dropped)
+        self._held, self._held_new = new, self._held
+
+    def _solve_loop_dropped(self, dropped: np.ndarray) -> np.ndarray:
+        """v of (diag(beta) - A_delta) v = diag(beta) a + c (module docstring), one factorization per environment."""
+        B, N = self.n_envs, self.n_followers
+        W = self._drop_w
+        W.fill(0.0)
+        np.copyto(W[:, :B], self._held[:, :B], where=dropped)
+        _product(self._link_R, W, self._drop_c)  # c_i = sum over lost links into i of a_l h_l
+        rhs = self._beta[:, None] * self._U + self._drop_c[:, :B]
+        out = np.empty((N, B))
+        lost, env = np.nonzero(dropped)
+        if self.graph.is_sparse:
+            M0 = self._loop_csc
+            for b in range(B):
+                data = M0.data.copy()
+                data[self._link_csc_pos[lost[env == b]]] = 0.0
+                lu = spla.splu(sp.csc_matrix((data, M0.indices, M0.indptr), shape=(N, N)))
+                out[:, b] = lu.solve(np.ascontiguousarray(rhs[:, b]))
+            return out
+        if self._loop_mats is None:  # scratch: copies of diag(beta) - A, one per environment of a group
+            group = min(B, max(1, _SOLVE_GROUP_ENTRIES // (N * N)))
+            self._loop_mats = np.repeat(self._loop_dense[None], group, axis=0)
+        mats = self._loop_mats
+        group = mats.shape[0]
+        rows, cols = self._link_recv[lost], self._link_send[lost]
+        rhs = np.ascontiguousarray(rhs.T)[:, :, None]  # (B, N, 1): one right-hand side per matrix
+        for start in range(0, B, group):
+            stop = min(B, start + group)
+            if group >= B:
+                at = (env, rows, cols)
+            else:
+                sel = (env >= start) & (env < stop)
+                at = (env[sel] - start, rows[sel], cols[sel])
+            mats[at] = 0.0  # the lost links' entries of A_delta
+            try:
+                sol = np.linalg.solve(mats[: stop - start], rhs[start:stop])
+            finally:
+                mats[at] = self._loop_dense[at[1:]]  # back to diag(beta) - A for the next step
+            out[:, start:stop] = sol[:, :, 0].T
+        return out
+
+    @property
+    def links(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(receivers, senders)`` of the links j -> i (a_ij != 0) that ``comm_dropout`` acts on, ``(L,)``
+        each, in the order of :attr:`received` and :attr:`dropped` (by receiver, then sender)."""
+        A = _link_matrix(self.graph)
+        return np.repeat(np.arange(self.n_followers), np.diff(A.indptr)), np.asarray(A.indices, dtype=np.intp)
+
+    @property
+    def received(self) -> np.ndarray:
+        """h_ij, the last value received on each link, ``(B, L)`` (zeros without dropouts: nothing is held)."""
+        if not self._dropout:
+            return np.zeros((self.n_envs, self.links[0].size))
+        return self._held[:, : self.n_envs].T.copy()
+
+    @property
+    def dropped(self) -> np.ndarray:
+        """Which links lost their message at the last step, ``(B, L)`` bool (all False after a reset)."""
+        if not self._dropout:
+            return np.zeros((self.n_envs, self.links[0].size), dtype=bool)
+        return self._last_dropped.T.copy()
+
+    @property
+    def dropped_messages(self) -> np.ndarray:
+        """Messages lost on each follower's incoming links since its episode began, ``(B, N)`` int."""
+        if not self._dropout:
+            return np.zeros((self.n_envs, self.n_followers), dtype=np.int64)
+        out = np.zeros((self.n_followers, self.n_envs), dtype=np.int64)
+        rows = self._link_rows  # followers with incoming links: reduceat needs non-empty segments
+        out[rows] = np.add.reduceat(self._drop_count, self._link_ptr[rows], axis=0)
+        return out.T
 
     # ------------------------------------------------------------------ setup
     def _check_initial_state(self, init: np.ndarray | InitialState | None) -> InitialState:
@@ -290,6 +489,8 @@ class BatchSim:
             self._X[:, :, b] = state
             for key, val in self.disturbance.sample(rng, N).items():
                 self._params[key][:, b] = val
+            if self._dropout:  # this episode's losses: a generator of their own, seeded from the episode's
+                self._drop_rngs[b] = np.random.default_rng(int(rng.integers(2**63)))
         self._XL[:, ids] = self.leader.x0[:, None]
         self._k[ids] = 0
         self._t[ids] = 0.0
@@ -298,6 +499,11 @@ class BatchSim:
             self._vbuf[:, :, ids] = 0.0
         self._V[:, ids] = 0.0
         self._U[:, ids] = 0.0
+        if self._dropout:
+            self._held[:, ids] = 0.0
+            self._drop_count[:, ids] = 0
+            self._last_dropped[:, ids] = False
+            self._refill_drops(ids, self._drop_pos)
         self._clipped[:, ids] = False
         self._any_clipped = self._clipped_dirty = bool(self._clipped.any())
         self._leader_moves = self.leader.u_l is not None or bool(self.order > 1 and self._XL[1:].any())
@@ -309,7 +515,10 @@ class BatchSim:
     def _update_coupling(self) -> None:
         """Consensus errors e_i^f (eq. follower_error) and neighbour input sums: M_e S and A V."""
         _product(self._M, self._S_buf, self._E_buf)
-        _product(self._A, self._slot_buf, self._nbr_buf)
+        if self._dropout and self.comm_delay:  # what was received: sum_j a_ij h_ij
+            _product(self._link_R, self._held, self._nbr_buf)
+        else:
+            _product(self._A, self._slot_buf, self._nbr_buf)
 
     def _disturbance_at(self, t: np.ndarray) -> np.ndarray:
         if self.disturbance.is_zero:
@@ -396,11 +605,17 @@ class BatchSim:
             fn, gn = self.agents.f_g(self._X)
             np.add(fn, gn * self._U, out=self._V)
         elif self.comm_delay == 0:  # (L + M) v = diag(beta) a: the loop of Remark 3, solved exactly
-            self._V[...] = self._solve_loop(self._beta[:, None] * self._U)
+            if self._dropout:  # ... with what was delivered (module docstring)
+                dropped = self._next_drops()
+                self._V[...] = self._solve_loop_dropped(dropped)
+            else:
+                self._V[...] = self._solve_loop(self._beta[:, None] * self._U)
             if self.action_bound < np.inf and float(np.abs(self._V).max()) > self.action_bound:
                 self._clipped |= np.abs(self._V) > self.action_bound
                 self._any_clipped = self._clipped_dirty = True
                 np.clip(self._V, -self.action_bound, self.action_bound, out=self._V)
+            if self._dropout:
+                self._deliver(self._V, dropped)
         if not self.disturbance.is_zero:
             self._rho[...] = self._disturbance_at(self._t)
 
@@ -432,6 +647,8 @@ class BatchSim:
             self._slot[...] = self._vbuf[(self._vpos + 1) % self.comm_delay]
         elif self.comm_delay == 1 and not self._v_is_slot:
             self._slot[...] = self._V
+        if self._dropout and self.comm_delay:  # the buffered values reach the links that did not lose them
+            self._deliver(self._slot_buf, self._next_drops())
         self._update_coupling()
 
     # ------------------------------------------------------------ read-outs
@@ -491,7 +708,8 @@ class BatchSim:
 
     @property
     def neighbour_input(self) -> np.ndarray:
-        """sum_j a_ij v_j(k - comm_delay), what agent i receives from its neighbours, ``(B, N)``."""
+        """sum_j a_ij v_j(k - comm_delay), what agent i receives from its neighbours, ``(B, N)``; with
+        ``comm_dropout``, sum_j a_ij h_ij of the last values received; 0 with ``comm_delay=0``."""
         return self._nbr.T
 
     @property

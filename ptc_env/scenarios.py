@@ -51,6 +51,7 @@ from .validation import (
     check_callable,
     check_choice,
     check_comm_delay,
+    check_comm_dropout,
     check_int,
     check_integrator,
     check_names,
@@ -182,6 +183,13 @@ class EnvConfig:
             instantaneous, the algebraic loop solved exactly, see :mod:`ptc_env.core`); an integer in
             [0, 10_000], and the delay buffer of one environment, ``comm_delay * N`` float64 values, must
             fit in 1 GiB.
+        comm_dropout: packet dropouts, the probability p in [0, 1) that a link j -> i (a_ij != 0) loses its
+            message at a control step, independently per link, step and environment, drawn from the
+            episode's seed. The receiver keeps the last value it received (0 before the first); agent i
+            observes sum_j a_ij of those values as ``neighbour_input`` (comm_delay >= 1: the buffered
+            v_j(k - comm_delay) where delivered), and with comm_delay = 0 the loop is solved with the
+            delivered same-step v_j and the held values of the lost links, the observation staying 0
+            (equations in :mod:`ptc_env.core`). 0 (the default) is the env without dropouts, bit for bit.
         initial_state: ``"paper"`` (Table 1), ``"uniform"`` (U(initial_range) per episode), a finite
             ``(N, n)`` array, or a callable ``rng -> (N, n)`` (probed once with a seeded generator).
         initial_range: the range of ``"uniform"``: a pair of finite numbers low < high whose width is
@@ -214,6 +222,7 @@ class EnvConfig:
     max_cycles: int | None = None
     disturbance: Disturbance = field(default_factory=lambda: make_disturbance("none"))
     comm_delay: int = 1
+    comm_dropout: float = 0.0
     initial_state: Any = "uniform"
     initial_range: tuple[float, float] = (-2.0, 2.0)
     leader_state: np.ndarray | None = None
@@ -443,6 +452,7 @@ FIELD_RULES: dict[str, Callable[[EnvConfig, Any], Any]] = {
     ),
     "max_cycles": lambda cfg, v: check_int("max_cycles", v, 1, MAX_STEPS, allow_none=True),
     "comm_delay": lambda cfg, v: check_comm_delay(v),
+    "comm_dropout": lambda cfg, v: check_comm_dropout(v),
     "action_mode": lambda cfg, v: check_action_mode(v),
     "action_bound": lambda cfg, v: check_action_bound(v),
     "normalize_actions": lambda cfg, v: check_bool("normalize_actions", v),
@@ -549,4 +559,5 @@ def build_sim(config: EnvConfig, n_envs: int = 1) -> BatchSim:
         action_mode=config.action_mode,  # type: ignore[arg-type]
         action_bound=config.action_bound,
         n_envs=n_envs,
+        comm_dropout=config.comm_dropout,
     )

@@ -36,6 +36,7 @@ __all__ = [
     "check_action_bound",
     "check_action_mode",
     "check_comm_delay",
+    "check_comm_dropout",
     "check_integrator",
     "check_order",
     "check_substeps",
@@ -300,6 +301,14 @@ def check_substeps(value: Any) -> int:
 
 def check_comm_delay(value: Any) -> int:
     return check_int("comm_delay", value, 0, MAX_COMM_DELAY)
+
+
+def check_comm_dropout(value: Any) -> float:
+    """The probability that a link loses its message at a control step: a number in [0, 1)."""
+    p = check_real(
+        "comm_dropout", value, 0.0, 1.0, hi_open=True, allowed="a probability in [0, 1) (a number >= 0 and < 1)"
+    )
+    return p + 0.0  # -0.0 is 0.0
 
 
 def check_integrator(value: Any) -> str:
