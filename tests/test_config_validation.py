@@ -117,6 +117,9 @@ def test_config_type_errors_are_value_errors_too():
         ("horizon", True),
         ("max_cycles", True),
         ("comm_delay", True),
+        ("comm_dropout", True),
+        ("comm_dropout", "0.1"),
+        ("comm_dropout", None),
         ("n_followers", np.bool_(True)),
         # strings, None, containers are not numbers
         ("horizon", "5"),
@@ -166,6 +169,8 @@ def test_config_type_errors_are_value_errors_too():
         ("order", 200),  # OverflowError in chain.zoh before
         ("substeps", 10**7),  # 110 s per step before
         ("comm_delay", 10**9),  # MemoryError (59.6 GiB) before
+        ("comm_dropout", 1.0),  # every message lost: not a dropout probability
+        ("comm_dropout", float("nan")),
         ("divergence_bound", float("inf")),  # an inf state was never flagged
         ("divergence_bound", 1e300),  # NaN rewards
         ("divergence_bound", 0.0),
@@ -296,6 +301,8 @@ def test_comm_delay_zero_needs_v_actions():
         ("substeps", 1, 0),
         ("comm_delay", MAX_COMM_DELAY, MAX_COMM_DELAY + 1),
         ("comm_delay", 0, -1),
+        ("comm_dropout", 0.0, -5e-324),
+        ("comm_dropout", float(np.nextafter(1.0, 0.0)), 1.0),
         ("max_cycles", MAX_STEPS, MAX_STEPS + 1),
         ("max_cycles", 1, 0),
         ("divergence_bound", MAX_DIVERGENCE_BOUND, float(np.nextafter(MAX_DIVERGENCE_BOUND, np.inf))),
@@ -451,6 +458,7 @@ NUMERIC_FIELDS = [
     "horizon",
     "max_cycles",
     "comm_delay",
+    "comm_dropout",
     "action_bound",
     "divergence_bound",
     "normalize_actions",

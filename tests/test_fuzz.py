@@ -99,6 +99,10 @@ FIELD_CORPUS: dict[str, tuple[st.SearchStrategy, st.SearchStrategy]] = {
     "horizon": (st.one_of(st.none(), _reals(0.05, 60.0)), _bad(*_BAD_REALS, -5.0, none_ok=True)),
     "max_cycles": (st.one_of(st.none(), _ints(1, 10**8)), _bad(0, 10**8 + 1, *_BAD_INTS, none_ok=True)),
     "comm_delay": (st.one_of(_ints(0, 4), st.just(10**4)), _bad(10**4 + 1, 10**9, *_BAD_INTS)),
+    "comm_dropout": (
+        st.one_of(_reals(0.0, 0.95), st.sampled_from([0, np.float32(0.5), np.int64(0), float(np.nextafter(1.0, 0.0))])),
+        _bad(1.0, 1, 1.5, np.float64(1.0), -0.1, -5e-324, -1, *_BAD_REALS[:5], 10**400),
+    ),
     "disturbance": (
         st.sampled_from(["none", "paper", "constant", "sinusoid", "bounded_random", None]),
         _bad(
@@ -302,6 +306,8 @@ ENV_CONFIGS: list[dict[str, Any]] = [
         disturbance="sinusoid",
     ),  # fmt: skip
     dict(scenario="random_tree", n_followers=5, order=2, dt=0.1, integrator="exact", substeps=2, action_bound=1.0),
+    dict(scenario="paper_g1", order=2, agents="integrator", dt=1e-2, comm_delay=0, comm_dropout=0.3, action_bound=50.0),
+    dict(scenario="ring", n_followers=4, order=2, dt=1e-2, comm_dropout=0.5, normalize_actions=True, action_bound=3.0),
 ]
 _ENVS: dict[int, Any] = {}
 
