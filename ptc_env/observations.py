@@ -22,7 +22,11 @@ FIELDS: dict[str, tuple[str, str]] = {
     "e0": ("n", "initial consensus error e_i^f(0)"),
     "t": ("1", "clock t [s]"),
     "tau": ("1", "normalized clock t / t_f"),
-    "neighbour_input": ("1", "sum_j a_ij v_j of the neighbours' buffered inputs"),
+    "neighbour_input": (
+        "1",
+        "sum_j a_ij v_j of the neighbours' buffered inputs (with comm_dropout: of the last values received on"
+        " each link); 0 with comm_delay=0, where the env adds the coupling itself",
+    ),
     "leader_feedforward": ("1", "b_i u_l(t), nonzero only for the leader's neighbours"),
     "beta": ("1", "beta_i = b_i + sum_j a_ij"),
     "leader_weight": ("1", "b_i"),
