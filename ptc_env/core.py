@@ -30,12 +30,14 @@ generator at reset (after its initial-state and disturbance draws), so a batch o
 seeds s_b equals separate environments with those seeds, bit for bit. ``p = 0`` is exactly the
 simulator without dropouts: nothing is drawn and nothing is added to the step.
 
-* ``comm_delay = d >= 1``: the message on link j -> i at step k is the buffered s_j(k) = v_j(k - d)
-  (0 for k < d); after step k (so for the observation at t_k, k >= 1)
+Below v_j(m) is the input applied over [t_m, t_{m+1}) and delta_ij(k) the draw of the step that ends at
+t_k (comm_delay >= 1) or starts at t_k (comm_delay = 0); one draw per link and step either way.
+
+* ``comm_delay = d >= 1``: at t_k the link j -> i carries the buffered s_j(k) = v_j(k - d) (0 for k < d),
 
       h_ij(k) = delta_ij(k) s_j(k) + (1 - delta_ij(k)) h_ij(k - 1),   h_ij(0) = 0,
 
-  and agent i observes sum_j a_ij h_ij(k) as ``neighbour_input``. With p = 0, h_ij(k) = s_j(k).
+  and agent i observes sum_j a_ij h_ij(k) as ``neighbour_input`` at t_k. With p = 0, h_ij(k) = s_j(k).
 * ``comm_delay = 0``: the loop of Remark 3 is solved with what was delivered: a lost link uses the last
   value received instead of the same-step v_j(k),
 
@@ -43,15 +45,15 @@ simulator without dropouts: nothing is drawn and nothing is added to the step.
 
   i.e. (diag(beta) - A_delta(k)) v(k) = diag(beta) a(k) + c(k) with A_delta(k) = [delta_ij(k) a_ij] and
   c_i(k) = sum_j (1 - delta_ij(k)) a_ij h_ij(k - 1); then h_ij(k) = v_j(k) on delivered links and
-  h_ij(k - 1) on lost ones (h = 0 before the first step). diag(beta) - A_delta is nonsingular for every
-  pattern of losses: it is diagonally dominant (beta_i >= sum_j delta_ij a_ij), and following the
-  leader's spanning tree from any follower reaches either a follower pinned to the leader or one with a
-  lost link, a strictly dominant row. It changes with every step's losses, so each step factorizes it
-  once per environment (a batched dense solve for dense graphs, a sparse LU for sparse ones). Agent i
-  still observes ``neighbour_input`` = 0: the coupling (delivered same-step values and held ones) is
-  added inside the env, so its action stays the local part a_i and a protocol
-  v_i = beta_i^{-1}(sum_j a_ij v_j + r_i) runs unchanged. With an ``action_bound`` the solution is
-  clipped as without losses, and the links hold the clipped (applied) v_j.
+  h_ij(k - 1) on lost ones (h_ij(-1) = 0: nothing received before the first step).
+  diag(beta) - A_delta is nonsingular for every pattern of losses: it is diagonally dominant
+  (beta_i >= sum_j delta_ij a_ij), and following the leader's spanning tree from any follower reaches
+  either a follower pinned to the leader or one with a lost link, a strictly dominant row. It changes
+  with every step's losses, so each step factorizes it once per environment (a batched dense solve for
+  dense graphs, a sparse LU for sparse ones). Agent i still observes ``neighbour_input`` = 0: the
+  coupling (delivered same-step values and held ones) is added inside the env, so its action stays the
+  local part a_i and a protocol v_i = beta_i^{-1}(sum_j a_ij v_j + r_i) runs unchanged. With an
+  ``action_bound`` the solution is clipped as without losses, and the links hold the clipped (applied) v_j.
 """
 
 from __future__ import annotations
@@ -379,15 +381,15 @@ class BatchSim:
         _product(self._link_R, W, self._drop_c)  # c_i = sum over lost links into i of a_l h_l
         rhs = self._beta[:, None] * self._U + self._drop_c[:, :B]
         out = np.empty((N, B))
-        lost, env = np.nonzero(dropped)
         if self.graph.is_sparse:
             M0 = self._loop_csc
             for b in range(B):
                 data = M0.data.copy()
-                data[self._link_csc_pos[lost[env == b]]] = 0.0
+                data[self._link_csc_pos[dropped[:, b]]] = 0.0
                 lu = spla.splu(sp.csc_matrix((data, M0.indices, M0.indptr), shape=(N, N)))
                 out[:, b] = lu.solve(np.ascontiguousarray(rhs[:, b]))
             return out
+        lost, env = np.nonzero(dropped)
         if self._loop_mats is None:  # scratch: copies of diag(beta) - A, one per environment of a group
             group = min(B, max(1, _SOLVE_GROUP_ENTRIES // (N * N)))
             self._loop_mats = np.repeat(self._loop_dense[None], group, axis=0)
