@@ -20,8 +20,10 @@ is counted in the metrics regardless):
   episode, RK4 physics at h = 1 ms (exact ZOH is exact only for a piecewise-constant input);
 * ``consensus_delayed_v0``: nominal, with neighbours' inputs one control step late (``comm_delay=1``).
 
-Generalization tasks reuse the models trained on their ``base`` task (``train_task``): the disturbed task
-on G1, on rings of 50 and 200 third-order integrator agents, and with t_f = 3 s.
+Generalization tasks reuse the models trained on their ``train_task``: the disturbed task on G1, on rings
+of 50 and 200 third-order integrator agents, and with t_f = 3 s; and, for the delayed task's models, two
+steps of delay and packet dropouts (each link loses its message with probability 0.3 at each step, the
+receiver keeping the last value it got; ``comm_dropout``).
 """
 
 from __future__ import annotations
@@ -177,4 +179,12 @@ register_task(
 register_task(
     Task("consensus_disturbed_tf3_v0", "the disturbed task with t_f = 3 s (horizon 3.6 s)",
          dict(_DISTURBED, t_f=3.0, horizon=3.6), train_task="consensus_disturbed_v0")
+)  # fmt: skip
+register_task(
+    Task("consensus_delayed2_v0", "as delayed, two control steps (100 ms) late", dict(_BASE, comm_delay=2),
+         train_task="consensus_delayed_v0")
+)  # fmt: skip
+register_task(
+    Task("consensus_dropout_v0", "as nominal, each link losing its message with probability 0.3 per step",
+         dict(_BASE, comm_dropout=0.3), train_task="consensus_delayed_v0")
 )  # fmt: skip
