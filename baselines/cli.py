@@ -24,7 +24,7 @@ from .registry import list_policies
 from .rl.learned import FEATURES
 
 DISTURBANCES = ["none", "paper", "constant", "sinusoid", "bounded_random"]
-_SCENARIO_OPTIONS = ("dt", "integrator", "t_f", "n_followers", "order", "comm_delay", "substeps")
+_SCENARIO_OPTIONS = ("dt", "integrator", "t_f", "n_followers", "order", "comm_delay", "comm_dropout", "substeps")
 
 
 # ------------------------------------------------------------------ errors and option types
@@ -126,6 +126,7 @@ def add_scenario_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--n-followers", type=int, help="N (the scenario's by default)")
     p.add_argument("--order", type=int, help="n, the chain length (the scenario's by default)")
     p.add_argument("--comm-delay", type=int, help="control steps of delay: 1 = the paper's buffer, 0 = instantaneous")
+    p.add_argument("--comm-dropout", type=float, help="probability in [0, 1) that a link loses its message at a step")
     p.add_argument("--substeps", type=int, help="physics steps per control step (default 1)")
     p.add_argument("--seed", type=_SEED, default=0, help="episode seed, an integer >= 0 (default 0)")
     p.add_argument("--tol", type=_POSITIVE, default=1e-4, help="consensus tolerance on ||e^f||, > 0 (default 1e-4)")
@@ -553,6 +554,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--n-followers", type=int, help="N (the scenario's by default)")
     p.add_argument("--order", type=int, help="n, the chain length (the scenario's by default)")
     p.add_argument("--comm-delay", type=int, help="control steps of delay: 1 = the paper's buffer, 0 = instantaneous")
+    p.add_argument("--comm-dropout", type=float, help="probability in [0, 1) that a link loses its message at a step")
     p.add_argument("--substeps", type=int, help="physics steps per control step (default 1)")
     p.add_argument("--action-bound", type=_POSITIVE, help="actuator bound |v| <= b for every policy, > 0")
     p.add_argument("--no-figures", action="store_true")

@@ -412,6 +412,7 @@ def _resolved(cfg) -> dict[str, Any]:
             "horizon": cfg.horizon,
             "max_steps": cfg.max_steps,
             "comm_delay": cfg.comm_delay,
+            "comm_dropout": cfg.comm_dropout,
             "disturbance": cfg.disturbance.name,
             "initial_state": cfg.initial_state if isinstance(cfg.initial_state, str) else "array/callable",
             "initial_range": list(cfg.initial_range),
