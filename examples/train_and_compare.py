@@ -24,7 +24,18 @@ from ptc_env.tasks import TASKS, get_task
 
 #: task -> method name -> train() keyword arguments (the rest comes from the hyperparameter file's task section)
 TRAIN_PLAN: dict[str, dict[str, dict]] = {
-    "consensus_disturbed_v0": {"ppo_residual_tbg_sampled": dict(algo="ppo", residual="tbg_sampled")},
+    "consensus_disturbed_v0": {
+        "ppo_residual_tbg_sampled": dict(algo="ppo", residual="tbg_sampled"),
+        # the same with a reward on the error after t_f only, a tenth of the effort weight, less exploration
+        "ppo_residual_tbg_sampled_post": dict(
+            algo="ppo",
+            residual="tbg_sampled",
+            hyperparams={
+                "env": {"reward": {"w_pre": 0.0, "w_post": 30.0, "w_effort": 0.001}},
+                "algo": {"policy_kwargs": {"log_std_init": -2.0}},
+            },
+        ),
+    },
     "consensus_delayed_v0": {"ppo_residual_tbg_linear": dict(algo="ppo", residual="tbg_linear")},
 }
 SEEDS = (0, 1, 2)
@@ -61,7 +72,9 @@ def main() -> None:
                 continue
             for method, kw in plan.items():
                 for seed in SEEDS[:1] if args.quick else SEEDS:
-                    hp = {"eval.every": 20_000, "eval.episodes": 8} if args.quick else None
+                    hp = dict(kw.get("hyperparams") or {})
+                    if args.quick:
+                        hp.update({"eval.every": 20_000, "eval.episodes": 8})
                     train(
                         kw["algo"],
                         task=task_name,
@@ -70,7 +83,7 @@ def main() -> None:
                         seed=seed,
                         out=runs / task_name / method / f"seed{seed}",
                         overwrite=True,  # the example regenerates its runs
-                        hyperparams=hp,
+                        hyperparams=hp or None,
                         progress=False,
                     )
     t1 = time.time()
