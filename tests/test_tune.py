@@ -1,0 +1,82 @@
+"""Ray Tune over train(): two tiny trials on the local machine, each a complete run folder. Skipped without
+ray[tune] (its own CI step)."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+
+ray = pytest.importorskip("ray")
+tune = pytest.importorskip("ray.tune")
+pytest.importorskip("stable_baselines3")
+
+from baselines.rl.runs import find_run_files, load_run_config  # noqa: E402
+from baselines.rl.tune import TRIAL_KEYS, check_trial_config, tune_train  # noqa: E402
+
+TINY = {
+    "n_followers": 3,
+    "order": 1,
+    "dt": 0.1,
+    "t_f": 1.0,
+    "horizon": 1.2,
+    "integrator": "exact",
+    "initial_range": [-2.0, 2.0],
+    "action_bound": 10.0,
+}
+HP = {"n_envs": 2, "n_steps": 12, "batch_size": 72, "n_epochs": 2, "eval.every": 10**6, "eval.episodes": 4}
+
+
+@pytest.fixture(scope="module")
+def local_ray():
+    started = not ray.is_initialized()
+    if started:
+        ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)
+    yield
+    if started:
+        ray.shutdown()
+
+
+def test_two_trials_write_run_folders(local_ray, tmp_path):
+    out = tmp_path / "tune_ppo"
+    space = {
+        "scenario": "ring",
+        "timesteps": 144,
+        "seed": 3,
+        "hyperparams": {**HP, "learning_rate": tune.grid_search([3e-4, 1e-3]), "checkpoint_every": 0},
+        "env": TINY,
+    }
+    grid = tune_train(space, out=out, verbose=0)
+    assert len(grid) == 2 and not grid.errors, grid.errors
+    rows = list(csv.DictReader(open(out / "trials.csv")))
+    assert sorted(float(r["config.hyperparams.learning_rate"]) for r in rows) == [3e-4, 1e-3]
+    for r in rows:
+        run = Path(r["run_folder"])
+        assert run.parent.parent == out.resolve()  # <out>/trial_<id>/run: kept where Tune keeps the trial
+        find_run_files(run)  # model.zip, vecnormalize.json, config.yaml: loadable by LearnedPolicy / evaluate
+        cfg = load_run_config(run)
+        assert cfg["seed"] == 3 and cfg["env"]["kwargs"]["n_followers"] == 3
+        assert cfg["hyperparams"]["algo"]["learning_rate"] == float(r["config.hyperparams.learning_rate"])
+        final = json.loads((run / "eval.json").read_text())
+        assert final["num_timesteps"] == 144
+        assert float(r["mean_return"]) == pytest.approx(final["final_eval"]["mean_return"])
+    best = grid.get_best_result()
+    assert best.metrics["mean_return"] == max(float(r["mean_return"]) for r in rows)
+    # A non-empty out is refused; overwrite replaces only an earlier experiment (one with trials.csv).
+    with pytest.raises(FileExistsError, match="not empty"):
+        tune_train(space, out=out, verbose=0)
+    (tmp_path / "other").mkdir()
+    (tmp_path / "other" / "notes.txt").write_text("mine")
+    with pytest.raises(FileExistsError, match="not empty"):
+        tune_train(space, out=tmp_path / "other", overwrite=True, verbose=0)
+    assert (tmp_path / "other" / "notes.txt").exists()
+
+
+def test_a_bad_trial_key_is_one_line_naming_it():
+    with pytest.raises(ValueError, match=r"unknown key\(s\) \['lr'\]") as exc:
+        check_trial_config({"lr": 1e-3, "scenario": "ring"})
+    assert "\n" not in str(exc.value) and all(k in str(exc.value) for k in TRIAL_KEYS)
+    with pytest.raises(ValueError, match="param_space.env must be a dict"):
+        check_trial_config({"env": [1, 2]})
