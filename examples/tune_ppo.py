@@ -6,7 +6,7 @@
     python examples/tune_ppo.py --address auto --out /shared/runs/tune_ppo   # the same on a Ray cluster
 
 Each trial is ``train(...)`` with the trial's configuration; its run folder is ``<out>/trial_<id>/run``
-(``ptc-env evaluate --policy learned:<it>`` loads it) and ``<out>/trials.csv`` has one row per trial. On a
+(``ptc-env evaluate --policy <it>`` loads it) and ``<out>/trials.csv`` has one row per trial. On a
 cluster, ``--out`` must be a folder every node writes to (a shared filesystem) and every node needs this
 package installed. Prints the best trial and where it wrote.
 """

@@ -14,7 +14,7 @@ tune = pytest.importorskip("ray.tune")
 pytest.importorskip("stable_baselines3")
 
 from baselines.rl.runs import find_run_files, load_run_config  # noqa: E402
-from baselines.rl.tune import TRIAL_KEYS, check_trial_config, tune_train  # noqa: E402
+from baselines.rl.tune import TRIAL_KEYS, check_trial_config, load_space, search_space, tune_train  # noqa: E402
 
 TINY = {
     "n_followers": 3,
@@ -80,3 +80,24 @@ def test_a_bad_trial_key_is_one_line_naming_it():
     assert "\n" not in str(exc.value) and all(k in str(exc.value) for k in TRIAL_KEYS)
     with pytest.raises(ValueError, match="param_space.env must be a dict"):
         check_trial_config({"env": [1, 2]})
+
+
+def test_a_plain_search_space_from_yaml(tmp_path):
+    path = tmp_path / "space.yaml"
+    path.write_text(
+        "scenario: {grid_search: [paper_g2, ring]}\n"
+        "timesteps: 1000\n"
+        "seed: {randint: [0, 100]}\n"
+        "hyperparams: {learning_rate: {loguniform: [1.0e-4, 1.0e-3]}, n_steps: 24}\n"
+        "env: {disturbance: {choice: [none, paper]}, dt: 0.1}\n"
+    )
+    space = load_space(path)
+    assert space["scenario"] == {"grid_search": ["paper_g2", "ring"]}  # Tune's own grid marker
+    assert isinstance(space["seed"], tune.search.sample.Integer)
+    assert isinstance(space["hyperparams"]["learning_rate"], tune.search.sample.Float)
+    assert space["hyperparams"]["n_steps"] == 24 and space["env"]["dt"] == 0.1
+    assert isinstance(space["env"]["disturbance"], tune.search.sample.Categorical)
+    with pytest.raises(ValueError, match=r"param_space.hyperparams.learning_rate.uniform needs \[low, high\]"):
+        search_space({"hyperparams": {"learning_rate": {"uniform": [1.0]}}})
+    with pytest.raises(ValueError, match="unknown key"):
+        search_space({"lr": {"choice": [1, 2]}})

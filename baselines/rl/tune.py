@@ -13,9 +13,13 @@ per trial.
     grid = tune_train(space, out="runs/tune_ppo", num_samples=2)       # 4 trials on this machine
     grid = tune_train(space, out="/shared/tune_ppo", address="auto")   # the same on a running Ray cluster
 
+The same space as plain values (a YAML or JSON file: ``scenario: {grid_search: [paper_g2, ring]}``,
+``hyperparams: {learning_rate: {loguniform: [1.0e-4, 1.0e-3]}}``) goes through :func:`search_space` /
+:func:`load_space`.
+
 A trial's configuration names :func:`train` arguments (:data:`TRIAL_KEYS`); each trial calls ``train()``
 with them, writes its run folder to ``<trial dir>/run`` (the layout of :mod:`baselines.rl.runs`: model.zip,
-vecnormalize.json, config.yaml, eval.json, ...; ``ptc-env evaluate --policy learned:<it>`` loads it), and
+vecnormalize.json, config.yaml, eval.json, ...; ``ptc-env evaluate --policy <it>`` loads it), and
 reports the final evaluation (``mean_return``, ``median_e_tf``, ``diverged``, ...) to Tune once, at the end:
 ``train()`` has no per-iteration hook, so early-stopping schedulers (ASHA, PBT) have nothing to act on;
 searchers (random, grid, Optuna, ...) work. ``out/trials.csv`` has one row per trial: its id, run folder,
@@ -38,11 +42,13 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-__all__ = ["TRIAL_KEYS", "run_trial", "tune_train", "check_trial_config"]
+__all__ = ["TRIAL_KEYS", "SAMPLERS", "run_trial", "tune_train", "check_trial_config", "search_space", "load_space"]
 
 TRIAL_KEYS = ("algo", "scenario", "timesteps", "n_envs", "seed", "residual", "hyperparams", "env")
 """The keys of a trial's configuration: ``train()``'s arguments; ``hyperparams`` and ``env`` are dicts
 (``train(hyperparams=...)`` and the env keyword arguments)."""
+SAMPLERS = ("grid_search", "choice", "uniform", "loguniform", "randint")
+"""The samplers a plain (YAML / JSON) search space may use: a leaf ``{name: arguments}``."""
 _SUMMARY = "trials.csv"
 _REPORTED = ("mean_return", "std_return", "mean_e_tf", "median_e_tf", "diverged", "episodes")
 
@@ -55,6 +61,44 @@ def check_trial_config(config: Mapping[str, Any]) -> None:
     for key in ("hyperparams", "env"):
         if key in config and not isinstance(config[key], Mapping):
             raise ValueError(f"param_space.{key} must be a dict; got {type(config[key]).__name__}")
+
+
+def search_space(plain: Mapping[str, Any]) -> dict[str, Any]:
+    """Tune's search space from plain values: a dict with the single key of a :data:`SAMPLERS` name becomes
+    that sampler (``{"grid_search": [3e-4, 1e-3]}``, ``{"choice": [...]}``, ``{"uniform": [lo, hi]}``,
+    ``{"loguniform": [lo, hi]}``, ``{"randint": [lo, hi]}``); everything else is kept. So a search space can
+    live in a YAML or JSON file (what a command line takes)."""
+    from ray import tune
+
+    def convert(value: Any, where: str) -> Any:
+        if isinstance(value, Mapping):
+            if len(value) == 1 and next(iter(value)) in SAMPLERS:
+                name, args = next(iter(value.items()))
+                if not isinstance(args, (list, tuple)) or not args:
+                    raise ValueError(f"{where}.{name} needs a non-empty list; got {args!r}")
+                if name in ("grid_search", "choice"):
+                    return getattr(tune, name)(list(args))
+                if len(args) != 2:
+                    raise ValueError(f"{where}.{name} needs [low, high]; got {args!r}")
+                return getattr(tune, name)(*args)
+            return {k: convert(v, f"{where}.{k}") for k, v in value.items()}
+        return value
+
+    space = {k: convert(v, f"param_space.{k}") for k, v in plain.items()}
+    check_trial_config(space)
+    return space
+
+
+def load_space(path: str | Path) -> dict[str, Any]:
+    """:func:`search_space` of a YAML (``.yaml``, ``.yml``) or JSON file."""
+    import yaml
+
+    path = Path(path)
+    with open(path) as fh:
+        doc = json.load(fh) if path.suffix == ".json" else yaml.safe_load(fh)
+    if not isinstance(doc, Mapping):
+        raise ValueError(f"space {str(path)!r}: not a mapping of train() arguments ({list(TRIAL_KEYS)})")
+    return search_space(doc)
 
 
 def _train_kwargs(config: Mapping[str, Any]) -> dict[str, Any]:
