@@ -131,6 +131,23 @@ def test_env_from_a_plain_config_dict_through_the_registry(local_ray):
     assert default_env_config()["obs_dtype"] == "float32" and default_env_config()["normalize_actions"] is True
 
 
+def test_a_benchmark_task_by_name_with_only_its_free_keys():
+    from ptc_env.tasks import get_task
+
+    task = get_task("consensus_nominal_v0")
+    plain = default_env_config(task=task.name, seed=0)
+    assert plain == {"task": task.name, "normalize_actions": True, "obs_dtype": "float32", "seed": 0}
+    cfg = make_env(plain).par_env.config
+    frozen = task.make_config()
+    assert (cfg.dt, cfg.comm_delay, cfg.action_bound, cfg.t_f) == (frozen.dt, frozen.comm_delay, 50.0, frozen.t_f)
+    assert cfg.normalize_actions and cfg.obs_dtype == "float32"
+    with pytest.raises(ValueError, match=r"frozen: \['dt'\]"):
+        make_env({"task": task.name, "dt": 0.1})
+    with pytest.raises(ValueError, match="not both"):
+        default_env_config("ring", task=task.name)
+    assert ppo_config(plain).env_config["task"] == task.name  # passes the normalized, finite-bound check
+
+
 def _episode(env, actions: float) -> list[np.ndarray]:
     obs, _ = env.reset()  # unseeded: continues the generator seeded at creation
     out = [np.stack(list(obs.values()))]

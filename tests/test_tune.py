@@ -14,7 +14,14 @@ tune = pytest.importorskip("ray.tune")
 pytest.importorskip("stable_baselines3")
 
 from baselines.rl.runs import find_run_files, load_run_config  # noqa: E402
-from baselines.rl.tune import TRIAL_KEYS, check_trial_config, load_space, search_space, tune_train  # noqa: E402
+from baselines.rl.tune import (  # noqa: E402
+    TRIAL_KEYS,
+    _train_kwargs,
+    check_trial_config,
+    load_space,
+    search_space,
+    tune_train,
+)
 
 TINY = {
     "n_followers": 3,
@@ -101,3 +108,26 @@ def test_a_plain_search_space_from_yaml(tmp_path):
         search_space({"hyperparams": {"learning_rate": {"uniform": [1.0]}}})
     with pytest.raises(ValueError, match="unknown key"):
         search_space({"lr": {"choice": [1, 2]}})
+
+
+def test_a_trial_configuration_becomes_train_arguments():
+    kw = _train_kwargs(
+        {
+            "task": "consensus_disturbed_v0",
+            "timesteps": 1e5,
+            "seed": 7.0,
+            "residual": "tbg_sampled",
+            "features": ["e_prev"],
+            "hyperparams": {"learning_rate": 1e-3},
+            "env": {"obs_dtype": "float32"},
+        }
+    )
+    assert kw == {
+        "task": "consensus_disturbed_v0",
+        "timesteps": 100000,
+        "seed": 7,
+        "residual": "tbg_sampled",
+        "features": ["e_prev"],
+        "hyperparams": {"learning_rate": 1e-3},
+        "obs_dtype": "float32",
+    }

@@ -62,9 +62,15 @@ SHARED_POLICY = "shared_policy"
 _NOT_ENV_KEYS = ("seed",)
 
 
-def default_env_config(scenario: str | None = None, **overrides: Any) -> dict[str, Any]:
+def default_env_config(scenario: str | None = None, *, task: str | None = None, **overrides: Any) -> dict[str, Any]:
     """The plain config dict of the training env: the ``env`` section of ``hyperparams/ppo.yaml`` (the
-    scenario's section applied), float32 observations, then ``overrides``."""
+    scenario's section applied), float32 observations, then ``overrides``. With ``task`` (a benchmark task
+    of :mod:`ptc_env.tasks`) it is the task's frozen env instead, with normalized actions and float32
+    observations; ``overrides`` may then set only the task's free keys."""
+    if task is not None:
+        if scenario is not None:
+            raise ValueError("give a task or a scenario to train on, not both")
+        return {"task": task, "normalize_actions": True, "obs_dtype": "float32", **overrides}
     from .hyperparams import load_hyperparams
 
     hp = load_hyperparams("ppo", scenario)
@@ -72,11 +78,20 @@ def default_env_config(scenario: str | None = None, **overrides: Any) -> dict[st
 
 
 def _parallel_env(config: Mapping[str, Any]):
+    """The ParallelEnv of a plain config dict: make_config keyword arguments, or ``task`` and its free keys."""
     import ptc_env
 
     from .runs import env_config_from_kwargs
 
     kwargs = {k: v for k, v in config.items() if k not in _NOT_ENV_KEYS}
+    if "task" in kwargs:
+        from ptc_env.tasks import FREE_KEYS, get_task
+
+        task = get_task(kwargs.pop("task"))
+        fixed = sorted(set(kwargs) - set(FREE_KEYS))
+        if fixed:
+            raise ValueError(f"task {task.name!r} is frozen: {fixed} cannot be set (only {list(FREE_KEYS)})")
+        kwargs = {**task.config, **kwargs}
     return ptc_env.PrescribedTimeConsensusEnv(env_config_from_kwargs(kwargs))
 
 
@@ -84,7 +99,8 @@ def make_env(config: Mapping[str, Any] | None = None) -> Any:
     """The env creator of Ray's registry: a plain config dict -> :class:`PTCMultiAgentEnv`.
 
     ``config`` holds :func:`ptc_env.make_config` keyword arguments (reward and disturbance as dicts, as
-    in a run's config.yaml) and optionally ``seed`` (an integer >= 0). RLlib passes an ``EnvContext``, a
+    in a run's config.yaml), or ``task`` (a benchmark task's name) with only the task's free keys, and
+    optionally ``seed`` (an integer >= 0). RLlib passes an ``EnvContext``, a
     dict that also carries the runner's ``worker_index``: with a seed, runner w's env is seeded with
     ``seed + w``. An empty config is :func:`default_env_config`."""
     worker = int(getattr(config, "worker_index", 0) or 0)  # an EnvContext attribute, not a key

@@ -4,7 +4,7 @@ per trial.
     from ray import tune
     from baselines.rl.tune import tune_train
     space = {
-        "scenario": tune.grid_search(["paper_g2", "ring"]),           # the task
+        "scenario": tune.grid_search(["paper_g2", "ring"]),           # or "task": a benchmark task
         "timesteps": 200_000,
         "seed": tune.randint(0, 1000),
         "hyperparams": {"learning_rate": tune.loguniform(1e-4, 1e-3)},  # train(hyperparams=...)
@@ -44,9 +44,10 @@ from typing import Any
 
 __all__ = ["TRIAL_KEYS", "SAMPLERS", "run_trial", "tune_train", "check_trial_config", "search_space", "load_space"]
 
-TRIAL_KEYS = ("algo", "scenario", "timesteps", "n_envs", "seed", "residual", "hyperparams", "env")
+TRIAL_KEYS = ("algo", "scenario", "task", "timesteps", "n_envs", "seed", "residual", "features", "hyperparams", "env")
 """The keys of a trial's configuration: ``train()``'s arguments; ``hyperparams`` and ``env`` are dicts
-(``train(hyperparams=...)`` and the env keyword arguments)."""
+(``train(hyperparams=...)`` and the env keyword arguments). ``task`` (a benchmark task) replaces ``scenario``;
+on a task, ``env`` may set only the task's free keys, as ``train()`` checks."""
 SAMPLERS = ("grid_search", "choice", "uniform", "loguniform", "randint")
 """The samplers a plain (YAML / JSON) search space may use: a leaf ``{name: arguments}``."""
 _SUMMARY = "trials.csv"
@@ -103,7 +104,8 @@ def load_space(path: str | Path) -> dict[str, Any]:
 
 def _train_kwargs(config: Mapping[str, Any]) -> dict[str, Any]:
     check_trial_config(config)
-    kw = {k: config[k] for k in ("algo", "scenario", "timesteps", "n_envs", "seed", "residual") if k in config}
+    names = ("algo", "scenario", "task", "timesteps", "n_envs", "seed", "residual", "features")
+    kw = {k: config[k] for k in names if k in config}
     if "timesteps" in kw:
         kw["timesteps"] = int(float(kw["timesteps"]))
     if "seed" in kw:
