@@ -288,6 +288,28 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 128 + received[0] if received else 0
 
 
+def cmd_tune(args: argparse.Namespace) -> int:
+    from .rl.tune import load_space, tune_train
+
+    try:
+        tune_train(
+            load_space(Path(args.space)),
+            out=Path(args.out),
+            num_samples=args.samples,
+            metric=args.metric,
+            mode=args.mode,
+            address=args.address,
+            num_cpus=args.cpus,
+            cpus_per_trial=args.cpus_per_trial,
+            overwrite=args.overwrite,
+        )
+    except ModuleNotFoundError as exc:  # the rllib extra is optional
+        if exc.name is None or not exc.name.startswith("ray"):
+            raise
+        raise _OptionError(f"ptc-env tune needs Ray Tune: pip install 'ptc-env[rl,rllib]' ({exc})") from None
+    return 0
+
+
 def cmd_tasks(args: argparse.Namespace) -> int:
     from ptc_env.tasks import get_task
 
@@ -566,6 +588,31 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="results/evaluate", help="results folder (default results/evaluate)")
     _add_overwrite(p)
     p.set_defaults(func=cmd_evaluate)
+
+    p = sub.add_parser(
+        "tune",
+        help="Ray Tune over train(): one run folder per trial (needs ptc-env[rl,rllib])",
+        description="Ray Tune over train(): each trial is one run folder <out>/trial_<id>/run; trials run on this "
+        "machine unless --address names a Ray cluster. See docs/ecosystem.md.",
+    )
+    p.add_argument(
+        "--space",
+        required=True,
+        help="YAML/JSON search space over train() arguments (algo, scenario or task, timesteps, n_envs, seed, "
+        "residual, features, hyperparams, env); a leaf {grid_search: [...]}, {choice: [...]}, {uniform: [lo, hi]}, "
+        "{loguniform: [lo, hi]} or {randint: [lo, hi]} is sampled",
+    )
+    p.add_argument("--out", default="runs/tune", help="experiment folder (default: %(default)s)")
+    p.add_argument("--samples", type=_COUNT, default=1, help="Tune's num_samples, >= 1 (default: %(default)s)")
+    p.add_argument(
+        "--metric", default="mean_return", help="final-evaluation metric ranking trials (default: %(default)s)"
+    )
+    p.add_argument("--mode", choices=("max", "min"), default="max", help="maximize or minimize --metric (default: max)")
+    p.add_argument("--address", help="a running Ray cluster ('auto', 'ray://head:10001'); default: Ray on this machine")
+    p.add_argument("--cpus", type=_COUNT, help="CPUs of the local Ray, >= 1 (default: all; ignored with --address)")
+    p.add_argument("--cpus-per-trial", type=_POSITIVE, default=1.0, help="CPUs per trial, > 0 (default: %(default)s)")
+    p.add_argument("--overwrite", action="store_true", help="replace an earlier experiment in --out")
+    p.set_defaults(func=cmd_tune)
 
     p = sub.add_parser(
         "tasks", help="list the frozen benchmark tasks", description="The benchmark tasks (ptc_env.tasks)."

@@ -231,7 +231,15 @@ class PrescribedTimeConsensusEnv(ParallelEnv):
             diverged=bool(self.agents == [] and self._steps < self._max_steps),
         )
 
-    def render(self) -> np.ndarray | None:
+    def render(self, mode: str | None = None) -> np.ndarray | None:
+        """The figure of the episode so far (``rgb_array``: an image; ``human``: shown). ``mode`` is for
+        wrappers written against the pre-1.0 PettingZoo signature (RLlib's ``ParallelPettingZooEnv`` calls
+        ``render(self.render_mode)`` with its own, unset mode): None or this env's own ``render_mode``."""
+        if mode is not None and mode != self.render_mode:
+            raise ValueError(
+                f"render(mode={mode!r}): the render mode is fixed at construction; this env has "
+                f"render_mode={self.render_mode!r}"
+            )
         if self.render_mode is None:
             import gymnasium
 
