@@ -38,14 +38,17 @@ TRAIN_PLAN: dict[str, dict[str, dict]] = {
     },
     "consensus_delayed_v0": {"ppo_residual_tbg_linear": dict(algo="ppo", residual="tbg_linear")},
 }
+#: explicit cross-task evaluations: models of another training task, labelled with it in the table
+ALSO_FROM: dict[str, tuple[str, ...]] = {"consensus_nominal_v0": ("consensus_disturbed_v0",)}
 SEEDS = (0, 1, 2)
 RUNS = Path(__file__).resolve().parents[1] / "benchmarks" / "results" / "runs"
 
 
 def methods_for(task_name: str, runs: Path) -> list[str]:
-    """The learned method folders trained on ``task_name``'s training task that exist under ``runs``."""
-    train_task = get_task(task_name).train_task
-    return [str(runs / train_task / m) for m in TRAIN_PLAN.get(train_task, {}) if (runs / train_task / m).is_dir()]
+    """The learned method folders under ``runs`` trained on ``task_name``'s training task (and on the tasks of
+    ``ALSO_FROM``)."""
+    sources = (get_task(task_name).train_task, *ALSO_FROM.get(task_name, ()))
+    return [str(runs / src / m) for src in sources for m in TRAIN_PLAN.get(src, {}) if (runs / src / m).is_dir()]
 
 
 def main() -> None:
@@ -94,8 +97,11 @@ def main() -> None:
             task = dataclasses.replace(task, episodes=20)
         policies = default_policies() + methods_for(name, runs)
         result = run_benchmark(task, policies, out=out / name)
-        tables.append(f"## {name}\n\n{result.caption()}\n\n{result.markdown()}\n")
-        print(tables[-1])
+        print(f"## {name}\n\n{result.caption()}\n\n{result.markdown()}\n")
+    # every task evaluated in this folder so far, in the registry's order
+    for name in TASKS:
+        if (out / name / "summary.md").is_file():
+            tables.append(f"## {name}\n\n" + (out / name / "summary.md").read_text())
     (out / "headline.md").write_text(
         ("(quick: reduced training and 20 episodes; not the benchmark's numbers)\n\n" if args.quick else "")
         + "\n".join(tables)
