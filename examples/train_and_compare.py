@@ -48,7 +48,8 @@ def methods_for(task_name: str, runs: Path) -> list[str]:
     """The learned method folders under ``runs`` trained on ``task_name``'s training task (and on the tasks of
     ``ALSO_FROM``)."""
     sources = (get_task(task_name).train_task, *ALSO_FROM.get(task_name, ()))
-    return [str(runs / src / m) for src in sources for m in TRAIN_PLAN.get(src, {}) if (runs / src / m).is_dir()]
+    folders = [runs / src / m for src in sources for m in TRAIN_PLAN.get(src, {})]
+    return [str(f) for f in folders if f.is_dir() and any((c / "model.zip").is_file() for c in f.iterdir())]
 
 
 def main() -> None:
