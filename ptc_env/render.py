@@ -12,7 +12,9 @@ Layout of :func:`plot_trajectory`, for n state components shown::
     x_{in}(t) + leader   |  e^f_{in}(t) + reference
     ---------- v_i(t) (spanning both columns) ----------
 
-with a dotted vertical line at t_f in every panel.
+with a dotted vertical line at t_f in every panel. The reference is dashed, in a darker shade of each
+agent's colour and drawn over the errors: a protocol that tracks it exactly (the TBG protocols without
+disturbance) would otherwise hide it under its own solid line.
 """
 
 from __future__ import annotations
@@ -67,6 +69,17 @@ def _agent_colors(n_agents: int) -> np.ndarray:
     return np.asarray(colormaps["turbo"](np.linspace(0.05, 0.95, n_agents)))
 
 
+#: The TBG reference's colour: each agent's colour times this factor (darker), so that it shows over the error.
+REFERENCE_SHADE = 0.68
+
+
+def _reference_colors(colors: np.ndarray) -> np.ndarray:
+    """A darker shade of each agent's colour (same alpha), for its TBG reference."""
+    out = np.array(colors, dtype=float)
+    out[:, :3] *= REFERENCE_SHADE
+    return out
+
+
 def _lines(
     ax,
     t: np.ndarray,
@@ -77,6 +90,7 @@ def _lines(
     alpha: float = 1.0,
     ls: str = "solid",
     zorder: float = 2.0,
+    gid: str | None = None,
 ):
     """Draw the columns of ``y`` (T, N) against ``t`` as one LineCollection (fast for many agents)."""
     from matplotlib.collections import LineCollection
@@ -85,6 +99,8 @@ def _lines(
         return None
     segs = np.stack([np.broadcast_to(t[:, None], y.shape), y], axis=-1).transpose(1, 0, 2)  # (N, T, 2)
     lc = LineCollection(segs, colors=colors, linewidths=lw, linestyles=ls, alpha=alpha, zorder=zorder)
+    if gid is not None:
+        lc.set_gid(gid)
     ax.add_collection(lc)
     return lc
 
@@ -114,7 +130,8 @@ def plot_trajectory(
 
     Args:
         traj: the rollout; it may end before ``t_f`` (episode still running or diverged).
-        reference: draw the TBG reference H(t) e^f_i(0) dashed, in each agent's colour, over the errors.
+        reference: draw the TBG reference H(t) e^f_i(0) dashed, in a darker shade of each agent's colour,
+            over the errors (its collections have ``gid="tbg_reference"``).
         components: number of state components (rows) to show, default all n.
         title: figure title; default a summary line (N, n, t_f, divergence).
         max_points: decimate every curve to at most about this many samples (first, last and t_f kept).
@@ -200,11 +217,12 @@ def plot_trajectory(
                 ax,
                 ref_t,
                 ref[:, :, k],
-                colors,
-                lw=max(lw * 0.9, 0.4),
-                alpha=min(alpha, 0.9),
+                _reference_colors(colors),
+                lw=max(lw * 0.85, 0.4),
+                alpha=min(alpha, 0.95),
                 ls=(0, (3, 2)),
-                zorder=2.5,
+                zorder=3.0,  # over the errors (zorder 2): a tracked reference is not hidden under its error
+                gid="tbg_reference",
             )
         _autoscale(ax, 0.0, t_hi, ed[:, :, k], None if ref is None else ref[:, :, k])
         ax.axhline(0.0, color="0.6", lw=0.6, zorder=1)
@@ -239,7 +257,10 @@ def plot_trajectory(
     axes_x[-1].set_xlabel("t [s]")
     axes_e[-1].set_xlabel("t [s]")
     axes_x[0].set_title("states (leader: black dashed)", fontsize=10)
-    axes_e[0].set_title("consensus errors" + (" (TBG reference: dashed)" if ref is not None else ""), fontsize=10)
+    axes_e[0].set_title(
+        "consensus errors" + (" (TBG reference $H(t)e^f_i(0)$: dashed, darker, on top)" if ref is not None else ""),
+        fontsize=10,
+    )
     axes_x[0].annotate(
         "$t_f$",
         xy=(t_f, 1.0),
@@ -260,6 +281,9 @@ def plot_trajectory(
         handles = [Line2D([], [], color=colors[i], lw=1.6) for i in range(n_agents)]
         handles.append(Line2D([], [], color="black", lw=2.4, ls=(0, (4, 2))))
         labels = [str(a) for a in agents] + ["leader"]
+        if ref is not None:
+            handles.append(Line2D([], [], color="0.35", lw=1.2, ls=(0, (3, 2))))
+            labels.append("TBG reference")
         fig.legend(
             handles,
             labels,

@@ -81,12 +81,18 @@ def test_agent_colours_and_legend():
     fig = R.plot_trajectory(tr)
     legend_texts = [t.get_text() for lg in fig.legends for t in lg.get_texts()]
     assert set(tr.agents) <= set(legend_texts) and "leader" in legend_texts
-    # the same agent has the same colour in every panel
-    cols = [np.asarray(c.get_colors()) for ax in fig.axes for c in ax.collections if isinstance(c, LineCollection)]
-    assert len(cols) >= 3
+    assert "TBG reference" in legend_texts
+    # the same agent has the same colour in every panel; its reference a darker shade of it
+    lcs = [c for ax in fig.axes for c in ax.collections if isinstance(c, LineCollection)]
+    cols = [np.asarray(c.get_colors()) for c in lcs if c.get_gid() != "tbg_reference"]
+    refs = [np.asarray(c.get_colors()) for c in lcs if c.get_gid() == "tbg_reference"]
+    assert len(cols) >= 3 and len(refs) == tr.order
     for c in cols:
         assert c.shape[0] == tr.n_followers
         assert np.allclose(c[:, :3], cols[0][:, :3])
+    for c in refs:
+        assert np.allclose(c[:, :3], R.REFERENCE_SHADE * cols[0][:, :3])
+        assert np.all(c[:, :3].sum(axis=1) < cols[0][:, :3].sum(axis=1))
 
 
 def test_reference_and_tf_line():
@@ -97,6 +103,11 @@ def test_reference_and_tf_line():
     assert right.get_ylabel() == "$e^f_{i1}$"
     assert len(right.collections) == 2  # errors + reference
     assert len(fig_noref.axes[2].collections) == 1
+    # the reference is drawn over the errors, dashed: it coincides with e here and must stay visible
+    err_lc, ref_lc = right.collections
+    assert ref_lc.get_gid() == "tbg_reference" and err_lc.get_gid() is None
+    assert ref_lc.get_zorder() > err_lc.get_zorder()
+    assert ref_lc.get_linestyle()[0][1] is not None  # a dash pattern, not solid
     # the reference drawn equals H(t) e(0) from the TBG, i.e. it coincides with e here
     ref_segs = right.collections[1].get_segments()
     for i, seg in enumerate(ref_segs):
