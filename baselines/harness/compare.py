@@ -8,6 +8,13 @@ independent jobs over worker processes. :func:`objective_error` is the one place
 policy is judged on: the paper's ||e^f(t)|| for leader-following protocols, the followers' disagreement
 d_i = sum_j a_ij (x_j - x_i) for a leaderless one (``Policy.leaderless``: it agrees on some x*, not on
 the leader), both read with the benchmark's own :func:`ptc_env.metrics.summarize`.
+
+Files of :func:`compare` under ``out``: ``summary.md`` (a caption saying the numerics, what the rows and
+columns are, then the table, booleans as yes/no), ``summary.csv`` and ``summary.json`` (the same
+numbers, booleans as 1/0), ``trajectories/<policy>__<disturbance>.npz`` (every run) and
+``figures/overlay__<disturbance>.png`` (every protocol of one disturbance on one figure:
+:func:`overlay_figure`); ``per_run_figures=True`` adds ``figures/<policy>__<disturbance>.png``
+(:func:`ptc_env.render.plot_trajectory` of each run).
 """
 
 from __future__ import annotations
@@ -18,7 +25,7 @@ from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -28,9 +35,14 @@ from ptc_env import metrics
 from ptc_env.trajectory import Trajectory
 
 from ..registry import POLICIES, fields_for, make_policy
+from .figures import OverlayCurve, format_number, overlay_curve, plot_overlay
 from .io import write_csv
 
+if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.figure import Figure
+
 __all__ = [
+    "BOOLEAN_COLUMNS",
     "run_policy",
     "run_episodes",
     "parallel_map",
@@ -39,7 +51,14 @@ __all__ = [
     "CompareResult",
     "objective",
     "objective_error",
+    "overlay_figure",
+    "yes_no",
+    "describe_disturbance",
+    "describe_numerics",
 ]
+
+#: The metrics that are verdicts (1.0 / 0.0 in :func:`ptc_env.metrics.summarize`): yes / no in tables.
+BOOLEAN_COLUMNS = ("consensus_at_tf", "diverged")
 
 J = TypeVar("J")
 R = TypeVar("R")
@@ -120,14 +139,130 @@ def _summary(name: str, traj: Trajectory, tol: float, scenario: str, config: dic
     return row
 
 
+def yes_no(rows: dict[str, dict[str, Any]], columns: Sequence[str] = BOOLEAN_COLUMNS) -> dict[str, dict[str, Any]]:
+    """A copy of ``rows`` with the verdict ``columns`` as ``"yes"`` / ``"no"`` (nan and missing stay as they are)."""
+    out = {}
+    for key, row in rows.items():
+        row = dict(row)
+        for c in columns:
+            if c in row and isinstance(row[c], (bool, int, float, np.bool_, np.number)) and row[c] == row[c]:
+                row[c] = "yes" if row[c] else "no"
+        out[key] = row
+    return out
+
+
+def describe_disturbance(disturbance: Any) -> str:
+    """One line saying what a disturbance (a :class:`ptc_env.disturbances.Disturbance`) does."""
+    import dataclasses
+
+    name = getattr(disturbance, "name", type(disturbance).__name__)
+    if name == "none":
+        return "no disturbance"
+    if name == "paper":
+        d = disturbance
+        return (
+            f"the paper's matched disturbance ρ_i(t) = α_i (1 + sin {d.omega:g}t), α_i ~ U({d.alpha_low:g}, "
+            f"{d.alpha_high:g}) drawn per follower from the seed (Section 5.1)"
+        )
+    doc = (type(disturbance).__doc__ or "").strip().split("\n\n")[0]
+    doc = " ".join(doc.split()).rstrip(".")
+    params = ""
+    if dataclasses.is_dataclass(disturbance):
+        params = ", ".join(f"{f.name} = {getattr(disturbance, f.name)!r}" for f in dataclasses.fields(disturbance))
+    return f"{doc}" + (f" ({params})" if params else "")
+
+
+_INTEGRATORS = {"euler": "forward Euler", "rk4": "classical Runge-Kutta (RK4)", "exact": "exact zero-order hold"}
+
+
+def describe_numerics(cfg: Any) -> str:
+    """One sentence of an :class:`ptc_env.EnvConfig`'s numerics: integrator, dt, t_f, record, buffer."""
+    steps = cfg.max_steps
+    sub = f", {cfg.substeps} physics substeps per control step" if cfg.substeps != 1 else ""
+    if cfg.comm_delay == 0:
+        buffer = "instantaneous communication (comm_delay = 0)"
+    elif cfg.comm_delay == 1:
+        buffer = "the paper's one-step buffer of the neighbours' inputs (comm_delay = 1)"
+    else:
+        buffer = f"the neighbours' inputs delayed {cfg.comm_delay} steps (comm_delay = {cfg.comm_delay})"
+    return (
+        f"{_INTEGRATORS.get(cfg.integrator, cfg.integrator)} (integrator = {cfg.integrator}{sub}), control step "
+        f"dt = {format_number(cfg.dt)} s, prescribed time t_f = {cfg.t_f:g} s, record 0 to {steps * cfg.dt:g} s "
+        f"({steps:,} steps), {buffer}"
+    )
+
+
+def _caption(scenario: str, config: dict[str, Any], disturbances: Sequence[str], seed: int, tol: float) -> str:
+    """The Markdown caption of compare's summary.md: numerics, rows, units, columns."""
+    cfg = ptc_env.make_config(scenario, **config)
+    dists = "; ".join(
+        f"`[{d}]`: {describe_disturbance(ptc_env.make_config(scenario, **{**config, 'disturbance': d}).disturbance)}"
+        for d in disturbances
+    )
+    tol_s = format_number(tol)
+    return "\n".join(
+        [
+            f"**Every scripted protocol on {scenario}** ({cfg.n_followers} followers of order {cfg.order}, graph "
+            f"{cfg.graph.name}): one episode per protocol and disturbance, all from the same initial state and "
+            f"disturbance draw (seed {seed}).",
+            "",
+            f"- **Numerics**: {describe_numerics(cfg)}.",
+            f"- **Rows** `policy [disturbance]`, the disturbance the run had: {dists}.",
+            "- **Units**: time in seconds; states, errors and inputs in the model's own units (the paper gives "
+            "none). v_i is the auxiliary input: the env applies u_i = (−f_i + v_i) / g_i.",
+            "- `objective`: the error the row is judged on. `leader`: ‖e^f(t)‖, the stacked consensus error to the "
+            "leader (the paper's eq. follower_error); `agreement`: ‖d(t)‖, the followers' disagreement "
+            "d_i = Σ_j a_ij (x_j − x_i), for a leaderless protocol (it agrees on some x*, not on the leader).",
+            "- `e_tf`: that error at t = t_f. `settling_time` [s]: the first sample time from which that error stays "
+            f"below the tolerance {tol_s} to the end of the record (inf: it does not).",
+            "- `max_abs_v`: max over followers and steps of |v_i|. `int_v2`: Σ_i ∫ v_i² dt. `int_abs_v`: "
+            "Σ_i ∫ |v_i| dt. `total_variation`: Σ_i Σ_k |v_i(t_k+1) − v_i(t_k)| (chattering).",
+            "- `return`: the env's reward summed over steps and followers (on the leader error ‖e^f‖ for every "
+            "protocol, the leaderless one included).",
+            f"- `consensus_at_tf`: yes if that error is below the tolerance {tol_s} at t_f and at every later "
+            f"sample. `diverged`: yes if the state left |x| ≤ {format_number(cfg.divergence_bound)} or became "
+            "non-finite.",
+            "- **Figures**: `figures/overlay__<disturbance>.png`, every protocol on one figure: its error on its own "
+            "objective (log axis) with the tolerance and the TBG reference, and max_i |v_i(t)|.",
+        ]
+    )
+
+
 @dataclass
 class CompareResult:
     """``rows``: the metrics per ``"policy [disturbance]"``, in run order; ``trajectories``: the runs'
-    trajectories when ``compare(keep_trajectories=True)``; ``files``: what was written."""
+    trajectories when ``compare(keep_trajectories=True)``; ``files``: what was written; ``curves``: what
+    the overlay figures draw of each run (:func:`overlay_figure`); ``caption``: summary.md's caption."""
 
     rows: dict[str, dict[str, float]]
     trajectories: dict[str, Trajectory] = field(default_factory=dict)
     files: list[Path] = field(default_factory=list)
+    curves: dict[str, OverlayCurve] = field(default_factory=dict)
+    scenario: str = "paper_g2"
+    tol: float = 1e-4
+    caption: str = ""
+    numerics: str = ""
+
+    def table(self) -> str:
+        """The Markdown table of :attr:`rows`, verdicts as yes / no."""
+        return metrics.format_table(yes_no(self.rows), index_name="policy [disturbance]")
+
+    def markdown(self) -> str:
+        """summary.md: the caption, then :meth:`table`."""
+        return (self.caption + "\n\n" if self.caption else "") + self.table() + "\n"
+
+
+def overlay_figure(result: CompareResult, disturbance: str) -> Figure:
+    """Every protocol's run under ``disturbance`` on one figure (:func:`.figures.plot_overlay`): each on its
+    own objective (the leaderless one on its disagreement), the tolerance, the TBG reference, t_f, and
+    max_i |v_i(t)|. Needs ``result.curves`` (filled when ``compare`` draws figures or keeps trajectories)."""
+    curves = [c for key, c in result.curves.items() if key.rsplit(" [", 1)[1] == f"{disturbance}]"]
+    if not curves:
+        raise ValueError(f"no runs with disturbance {disturbance!r} in this result (curves: {sorted(result.curves)})")
+    title = f"every protocol on {result.scenario}, disturbance {disturbance}: the error on its own objective, the input"
+    if result.numerics:
+        title += f"\n{result.numerics}"
+    return plot_overlay(curves, tol=result.tol, title=title, error_label="‖e$^f$(t)‖, or ‖d(t)‖ (leaderless)")
 
 
 @dataclass(frozen=True)
@@ -142,37 +277,54 @@ class _CompareJob:
     config: dict[str, Any]
     out: Path | None
     keep: bool
+    curves: bool = False
+    per_run_figures: bool = False
 
     def key(self, name: str) -> str:
         return f"{name} [{self.disturbance}]"
 
 
-def _compare_run(job: _CompareJob) -> list[tuple[dict[str, float], list[Path], Trajectory | None]]:
-    """The runs of one job of :func:`compare`: per policy its metrics row, npz and figure (written here, in
-    the worker, so that trajectories do not travel back unless they are kept). The policies share one
-    simulator (``ptc_env.rollouts`` with one policy per environment) on the union of their observation
-    fields; each run equals its own ``run_policy`` bit for bit."""
+def _compare_run(job: _CompareJob) -> list[tuple[dict[str, float], list[Path], Trajectory | None, OverlayCurve | None]]:
+    """The runs of one job of :func:`compare`: per policy its metrics row, npz, overlay curve and, if asked,
+    figure (written here, in the worker, so that trajectories do not travel back unless they are kept).
+    The policies share one simulator (``ptc_env.rollouts`` with one policy per environment) on the union
+    of their observation fields; each run equals its own ``run_policy`` bit for bit."""
     config = {**job.config, "scenario": job.scenario, "disturbance": job.disturbance}
     config.setdefault("observation_fields", fields_for(list(job.names)))
     env = ptc_env.parallel_env(**config)
     policies = [make_policy(name, env) for name in job.names]
     trajs = ptc_env.rollouts(env, policies, [job.seed] * len(policies))
+    adjacency = env.config.graph.adjacency
     out = []
     for name, traj in zip(job.names, trajs, strict=True):
         row = _summary(name, traj, job.tol, job.scenario, job.config)
         files: list[Path] = []
+        curve = None
+        if job.curves:
+            judged = objective_error(traj, name, adjacency)
+            curve = overlay_curve(traj, name, judged=judged, objective=objective(name))
         if job.out is not None:
             stem = job.key(name).replace(" [", "__").rstrip("]")
             files.append(traj.save_npz(job.out / "trajectories" / f"{stem}.npz"))
-            try:
-                from ptc_env.render import plot_trajectory, save_figure
-            except ImportError:  # matplotlib is the plots extra
-                pass
-            else:
-                title = f"{job.key(name)} on {job.scenario}"
-                files.append(save_figure(plot_trajectory(traj, title=title), job.out / "figures" / f"{stem}.png"))
-        out.append((row, files, traj if job.keep else None))
+            if job.per_run_figures:
+                try:
+                    from ptc_env.render import plot_trajectory, save_figure
+                except ImportError:  # matplotlib is the plots extra
+                    pass
+                else:
+                    title = f"{job.key(name)} on {job.scenario}"
+                    fig = plot_trajectory(traj, title=title)
+                    files.append(save_figure(fig, job.out / "figures" / f"{stem}.png"))
+        out.append((row, files, traj if job.keep else None, curve))
     return out
+
+
+def _have_matplotlib() -> bool:
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        return False
+    return True
 
 
 def compare(
@@ -186,25 +338,37 @@ def compare(
     progress: bool = True,
     workers: int | None = None,
     keep_trajectories: bool = False,
+    figures: bool = True,
+    per_run_figures: bool = False,
     **config: Any,
 ) -> CompareResult:
     """Every policy x disturbance on ``scenario`` with the same seed; metrics per run, files under ``out``.
 
     The runs are independent: they run on ``workers`` processes (default :func:`default_workers`; 1 runs
-    them in this process), each writing its own trajectory npz and figure; the rows do not depend on
-    ``workers``. ``keep_trajectories`` also returns every trajectory (about 35 MB each at dt = 1e-4).
+    them in this process), each writing its own trajectory npz; the rows do not depend on ``workers``.
+    With ``out``, ``summary.{md,csv,json}`` and, when ``figures`` (and matplotlib is installed), one
+    overlay figure per disturbance, ``figures/overlay__<disturbance>.png`` (:func:`overlay_figure`);
+    ``per_run_figures`` also draws each run on its own (``figures/<policy>__<disturbance>.png``).
+    ``keep_trajectories`` also returns every trajectory (about 35 MB each at dt = 1e-4).
     """
     names = list(POLICIES) if policies is None else list(policies)
     out = None if out is None else Path(out)
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
     keep = keep_trajectories
+    draw = out is not None and figures and _have_matplotlib()
+    want_curves = draw or keep
     n_workers = default_workers() if workers is None else int(workers)
     # Every disturbance's policies split into as many batches as there are workers: each batch is one
     # simulator, and the writing of files is shared out too.
     parts = max(1, min(n_workers, len(names)))
     chunks = [tuple(names[k::parts]) for k in range(parts)]
-    jobs = [_CompareJob(c, d, seed, scenario, tol, dict(config), out, keep) for d in disturbances for c in chunks if c]
+    jobs = [
+        _CompareJob(c, d, seed, scenario, tol, dict(config), out, keep, want_curves, per_run_figures and draw)
+        for d in disturbances
+        for c in chunks
+        if c
+    ]
     results: list[Any] = [None] * len(jobs)
     with tqdm(total=len(names) * len(disturbances), desc=f"compare on {scenario}", disable=not progress) as bar:
         for i, res in parallel_map(_compare_run, jobs, workers):
@@ -219,17 +383,31 @@ def compare(
     ]
     rows = {key: res[0] for key, res in ordered}
     trajs = {key: res[2] for key, res in ordered if res[2] is not None}
-    files: list[Path] = []
+    curves = {key: res[3] for key, res in ordered if res[3] is not None}
+    cfg = ptc_env.make_config(scenario, **config)
+    numerics = (
+        f"{_INTEGRATORS.get(cfg.integrator, cfg.integrator)}, dt = {format_number(cfg.dt)} s, t_f = {cfg.t_f:g} s, "
+        f"seed {seed}, tolerance {format_number(tol)}"
+    )
+    caption = _caption(scenario, config, disturbances, seed, tol)
+    result = CompareResult(rows, trajs, [], curves, scenario, tol, caption, numerics)
     if out is not None:
+        files = result.files
         files.append(out / "summary.md")
-        files[-1].write_text(metrics.format_table(rows, index_name="policy [disturbance]") + "\n")
+        files[-1].write_text(result.markdown())
         files.append(out / "summary.json")
-        files[-1].write_text(json.dumps({"scenario": scenario, "seed": seed, "tol": tol, "rows": rows}, indent=2))
+        summary = {"scenario": scenario, "seed": seed, "tol": tol, "caption": result.caption, "rows": rows}
+        files[-1].write_text(json.dumps(summary, indent=2))
         table = []
         for k, r in rows.items():
             p, d = k.rsplit(" [", 1)
             table.append({"policy": p, "disturbance": d.rstrip("]"), **r})
         files.append(write_csv(out / "summary.csv", table))
+        if draw:
+            from ptc_env.render import save_figure
+
+            for d in disturbances:
+                files.append(save_figure(overlay_figure(result, d), out / "figures" / f"overlay__{d}.png"))
         for _, res in ordered:
             files += res[1]
-    return CompareResult(rows, trajs, files)
+    return result

@@ -5,17 +5,22 @@
   s_i = xi_{in}' + u_eq,i (eq. slidsurfFTC), with xi_i = e_i - H(t) e_i(0) (eq. tracking_error_TBG_STC).
   xi_n' is the forward difference over each control step, which is exact for forward Euler (the last
   chain state moves by dt times its held derivative); the policy itself can only use the backward one.
-* :func:`plot_surfaces` (s, |s| on a log axis to show the chattering band, and v) and
-  :func:`plot_sweep` use matplotlib's object-oriented API (Figure + FigureCanvasAgg), never pyplot.
+* :func:`plot_overlay`: every protocol's run of one disturbance on one figure, from
+  :func:`overlay_curve` (a few thousand samples of each run, cheap to send between processes): the
+  objective error on a log axis with the tolerance and the TBG reference, and max_i |v_i(t)|.
+* :func:`plot_surfaces` (s, |s| on a log axis to show the chattering band, and v), :func:`plot_sweep` and
+  :func:`plot_overlay` use matplotlib's object-oriented API (Figure + FigureCanvasAgg), never pyplot.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ptc_env import metrics
 from ptc_env.tbg import TBG
 from ptc_env.tbg import tracking_error as tbg_tracking_error
 from ptc_env.trajectory import Trajectory
@@ -23,7 +28,18 @@ from ptc_env.trajectory import Trajectory
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.figure import Figure
 
-__all__ = ["tracking_error", "sliding_surfaces", "plot_surfaces", "plot_sweep"]
+__all__ = [
+    "tracking_error",
+    "sliding_surfaces",
+    "plot_surfaces",
+    "plot_sweep",
+    "OverlayCurve",
+    "overlay_curve",
+    "envelope_indices",
+    "reference_norm",
+    "plot_overlay",
+    "format_number",
+]
 
 
 def tracking_error(traj: Trajectory) -> np.ndarray:
@@ -94,8 +110,12 @@ def plot_sweep(
     second_ylabel: str = "",
     second_logy: bool = False,
     hline: float | None = None,
+    hline_label: str | None = None,
 ) -> Figure:
-    """One line per protocol (markers at the runs); optionally a second panel below with another metric."""
+    """One line per protocol (markers at the runs); optionally a second panel below with another metric.
+
+    ``hline``: a horizontal line on the second panel (a tolerance), in its legend as ``hline_label``
+    (default ``"tolerance <hline>"``)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -117,7 +137,217 @@ def plot_sweep(
         panel.grid(alpha=0.3, which="both")
         panel.legend(fontsize=8)
     if second and hline is not None:
-        axes[1].axhline(hline, color="k", ls=":", lw=1)
+        label = f"tolerance {hline:g}" if hline_label is None else hline_label
+        axes[1].axhline(hline, color="k", ls=":", lw=1, label=label, gid="tolerance")
+        axes[1].legend(fontsize=8)
     axes[-1].set_xlabel(xlabel)
     fig.suptitle(title, fontsize=10)
+    return fig
+
+
+# ----------------------------------------------------------------------------------------------- overlays
+
+
+@dataclass(frozen=True)
+class OverlayCurve:
+    """What :func:`plot_overlay` draws of one run, decimated (:func:`envelope_indices`).
+
+    ``err[k]`` is the norm of the error the run is judged on at ``t[k]``: ||e^f(t)|| (``objective``
+    ``"leader"``) or the leaderless disagreement ||d(t)|| (``"agreement"``); ``max_v[k]`` is
+    max_i |v_i| on the control step starting at ``t_v[k]``. ``e0`` = e^f(0), shape (N, n), from which
+    the TBG reference H(t) e^f(0) is drawn."""
+
+    label: str
+    objective: str
+    t: np.ndarray
+    err: np.ndarray
+    t_v: np.ndarray
+    max_v: np.ndarray
+    t_f: float
+    t_end: float
+    e0: np.ndarray
+    diverged: bool = False
+
+
+def envelope_indices(y: np.ndarray, max_points: int = 4000) -> np.ndarray:
+    """Sorted indices of at most about ``max_points`` samples of ``y`` that keep its envelope: the first,
+    the last, and the smallest and largest sample of each of ``max_points // 2`` equal buckets (a
+    non-finite sample counts as the largest). All indices when ``y`` is that short already.
+
+    A stride would alias a chattering input or an error's dips on a log axis; these samples are exact
+    values of ``y``, so the drawn curve passes through the run's own numbers."""
+    y = np.asarray(y, dtype=float)
+    m = y.shape[0]
+    max_points = max(int(max_points), 4)
+    if m <= max_points:
+        return np.arange(m)
+    n_buckets = max_points // 2
+    bucket = np.repeat(np.arange(n_buckets), np.diff(np.linspace(0, m, n_buckets + 1).astype(int)))
+    order = np.lexsort((np.where(np.isfinite(y), y, np.inf), bucket))  # by bucket, then by value
+    starts = np.searchsorted(bucket[order], np.arange(n_buckets))
+    ends = np.append(starts[1:], m) - 1
+    return np.unique(np.concatenate([[0, m - 1], order[starts], order[ends]]))
+
+
+def overlay_curve(
+    traj: Trajectory,
+    label: str,
+    *,
+    judged: Trajectory | None = None,
+    objective: str = "leader",
+    max_points: int = 4000,
+) -> OverlayCurve:
+    """The :class:`OverlayCurve` of one run. ``judged``: the trajectory whose ``e`` is the error the run
+    is judged on (default ``traj``; for a leaderless protocol ``metrics.as_agreement(traj, adjacency)``),
+    ``objective`` says which. ``e0`` is always the leader error e^f(0) of ``traj``."""
+    judged = traj if judged is None else judged
+    t = np.asarray(traj.t, dtype=float)
+    err = metrics.overall_error_norm(judged)
+    v = np.abs(np.asarray(traj.v, dtype=float))
+    with np.errstate(invalid="ignore"):
+        max_v = v.max(axis=1) if v.shape[1] else np.zeros(v.shape[0])
+    max_v = np.where(np.all(np.isfinite(v), axis=1), max_v, np.nan)
+    ie = envelope_indices(err, max_points)
+    iv = envelope_indices(max_v, max_points)
+    return OverlayCurve(
+        label=label,
+        objective=objective,
+        t=t[ie],
+        err=np.asarray(err[ie], dtype=float),
+        t_v=t[: v.shape[0]][iv],
+        max_v=np.asarray(max_v[iv], dtype=float),
+        t_f=float(traj.t_f),
+        t_end=float(t[-1]) if t.size else 0.0,
+        e0=np.array(np.asarray(traj.e, dtype=float)[0]) if t.size else np.zeros((0, traj.order)),
+        diverged=bool(traj.diverged),
+    )
+
+
+def reference_norm(t: np.ndarray, e0: np.ndarray, t_f: float) -> np.ndarray:
+    """||H(t) e^f(0)||, the norm of the stacked TBG reference the paper's protocols track (0 from t_f on)."""
+    e0 = np.asarray(e0, dtype=float)
+    ref = TBG(e0.shape[-1], float(t_f)).reference(np.asarray(t, dtype=float), e0)  # (T, N, n)
+    return np.sqrt(np.sum(ref * ref, axis=(-2, -1)))
+
+
+def format_number(x: float) -> str:
+    """``1e-4`` for a power of ten, else ``format(x, "g")``: how tolerances and steps are written."""
+    x = float(x)
+    if x > 0 and np.isfinite(x):
+        k = round(float(np.log10(x)))
+        if abs(x - 10.0**k) <= 1e-12 * x and abs(k) >= 3:
+            return f"1e{k}"
+    return f"{x:g}"
+
+
+#: max_i |v_i| is drawn on a symmetric-log axis, linear below this value.
+V_LINTHRESH = 1e-3
+
+
+def plot_overlay(
+    curves: Sequence[OverlayCurve],
+    *,
+    tol: float,
+    title: str,
+    reference: bool = True,
+    error_label: str = "error",
+) -> Figure:
+    """Every run of ``curves`` on one figure: two panels sharing the time axis.
+
+    * top, log axis: each run's error on its own objective (``OverlayCurve.err``; a leaderless run's
+      disagreement dash-dotted and labelled so), the tolerance as a labelled horizontal line, and the TBG
+      reference ||H(t) e^f(0)|| (from the first leader-objective curve) dashed black on top of the runs,
+      so that a protocol that tracks it exactly does not hide it;
+    * bottom: max_i |v_i(t)| on a symmetric-log axis (linear below :data:`V_LINTHRESH`): the peaks span
+      five decades between protocols (about 4 for the TBG ones, 1e5 for the specified-time comparator),
+      which a linear axis would flatten to zero, and several protocols switch the input off exactly
+      (v = 0 from t_f on), which a log axis would not draw at all;
+    * a dotted vertical line at t_f in both, labelled.
+
+    Lines carry a ``gid``: ``"error:<label>"``, ``"max_v:<label>"``, ``"tolerance"``, ``"tbg_reference"``,
+    ``"t_f"``.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    curves = list(curves)
+    fig = Figure(figsize=(11.5, 8.0), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax_e, ax_v = fig.subplots(2, 1, sharex=True, height_ratios=[1.35, 1.0])
+    colors = [f"C{k % 10}" for k in range(len(curves))]
+    t_f = curves[0].t_f if curves else 1.0
+    t_hi = max([c.t_end for c in curves] + [t_f])
+    positive = []
+    for c, color in zip(curves, colors, strict=True):
+        leaderless = c.objective == "agreement"
+        label = f"{c.label}: agreement error ‖d(t)‖" if leaderless else c.label
+        if c.diverged:
+            label += " (diverged)"
+        style = dict(color=color, lw=1.25, ls="-." if leaderless else "-", zorder=2)
+        ax_e.plot(c.t, c.err, label=label, gid=f"error:{c.label}", **style)
+        if c.t_v.size:
+            tv = np.append(c.t_v, c.t_end)  # v[k] acts on [t_k, t_k+1): close the last step at the end
+            ax_v.plot(tv, np.append(c.max_v, c.max_v[-1]), drawstyle="steps-post", gid=f"max_v:{c.label}", **style)
+        ok = c.err[np.isfinite(c.err) & (c.err > 0)]
+        if ok.size:
+            positive.append(ok)
+    lo = hi = None
+    if positive:
+        lo = max(min(float(p.min()) for p in positive), 1e-16)
+        hi = max(float(p.max()) for p in positive)
+        lo, hi = min(lo, tol) / 3.0, max(hi, tol) * 3.0
+    leader = [c for c in curves if c.objective == "leader" and c.e0.size]
+    if reference and leader:
+        tr = np.linspace(0.0, t_f, 1500, endpoint=False)
+        ref = reference_norm(tr, leader[0].e0, t_f)
+        if lo is not None:
+            ref = np.where(ref >= lo, ref, np.nan)  # it falls to 0 at t_f: stop where the axis does
+        ax_e.plot(
+            tr,
+            ref,
+            color="black",
+            lw=1.7,
+            ls=(0, (5, 3)),
+            zorder=5,
+            label="TBG reference ‖H(t) e$^f$(0)‖ (leader)",
+            gid="tbg_reference",
+        )
+    tol_label = f"tolerance {format_number(tol)}"
+    ax_e.axhline(tol, color="0.1", lw=1.3, ls=(0, (1, 1.2)), zorder=4, label=tol_label, gid="tolerance")
+    ax_e.annotate(
+        tol_label,
+        xy=(1.0, tol),
+        xycoords=("axes fraction", "data"),
+        xytext=(-4, 3),
+        textcoords="offset points",
+        ha="right",
+        va="bottom",
+        fontsize=8,
+        color="0.3",
+    )
+    ax_e.set_yscale("log")
+    if lo is not None:
+        ax_e.set_ylim(lo, hi)
+    ax_e.set_ylabel(f"{error_label} (log)")
+    ax_v.set_yscale("symlog", linthresh=V_LINTHRESH, linscale=0.4)
+    ax_v.set_ylim(bottom=0.0)
+    ax_v.set_ylabel(f"max$_i$ |v$_i$(t)| (symlog, linear below {format_number(V_LINTHRESH)})")
+    ax_v.set_xlabel("t [s]")
+    for ax in (ax_e, ax_v):
+        ax.axvline(t_f, color="0.2", lw=1.0, ls=":", zorder=4, gid="t_f")  # labelled in place, not in the legend
+        ax.grid(True, which="major", lw=0.4, alpha=0.5)
+        ax.set_xlim(0.0, t_hi * 1.01)
+        ax.tick_params(labelsize=8)
+    ax_e.annotate(
+        f"$t_f$ = {t_f:g} s",
+        xy=(t_f, 1.0),
+        xycoords=("data", "axes fraction"),
+        xytext=(3, -12),
+        textcoords="offset points",
+        fontsize=8,
+        color="0.2",
+    )
+    handles, labels = ax_e.get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=3, fontsize=8, frameon=False)
+    fig.suptitle(title, fontsize=11)
     return fig
