@@ -141,7 +141,9 @@ def test_yes_no_changes_only_the_verdicts():
 
 
 def test_per_run_figures_are_opt_in(tmp_path):
-    compare(["tbg_linear"], disturbances=("none",), out=tmp_path, workers=1, progress=False, per_run_figures=True, **COARSE)
+    compare(
+        ["tbg_linear"], disturbances=("none",), out=tmp_path, workers=1, progress=False, per_run_figures=True, **COARSE
+    )
     assert sorted(p.name for p in (tmp_path / "figures").glob("*.png")) == ["overlay__none.png", "tbg_linear__none.png"]
 
 

@@ -211,3 +211,34 @@ def test_cli_evaluate_writes_the_tables(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "| ring:n_followers=4,order=1 | constant | zero |" in text
     assert (tmp_path / "summary.csv").read_text().count("\n") == 1 + 4
+
+
+def test_summary_caption_and_the_figures_labelled_tolerance(tmp_path):
+    from baselines.harness.evaluate import overlay_figures
+
+    res = evaluate(
+        ["tbg_linear", "zero"],
+        scenario=RING,
+        episodes=2,
+        disturbances=["none", "paper"],
+        progress=False,
+        out=tmp_path,
+        **FAST,
+    )
+    text = (tmp_path / "summary.md").read_text()
+    caption, table = text.split("\n\n| scenario |")
+    for needle in ("dt = 0.1 s", "t_f = 1 s", "tolerance 0.01", "exact zero-order hold", "`paper`", "seconds"):
+        assert needle in caption, needle
+    header = ("| scenario |" + table).splitlines()[0]
+    assert "max\\|v\\|" in header and header.count(" | ") == 11  # 12 columns, the | in max|v| escaped
+    figs = overlay_figures(res)
+    assert sorted(figs) == [(RING, "none"), (RING, "paper")]
+    for fig in figs.values():
+        ax_e, ax_v = fig.axes
+        tol = [ln for ln in ax_e.get_lines() if ln.get_gid() == "tolerance"]
+        assert len(tol) == 1 and tol[0].get_label() == "tolerance 0.01" and np.allclose(tol[0].get_ydata(), 0.01)
+        assert "tolerance 0.01" in [t.get_text() for lg in fig.legends for t in lg.get_texts()]
+        assert sorted(ln.get_gid() for ln in ax_e.get_lines() if ln.get_gid().startswith("error:")) == [
+            "error:tbg_linear",
+            "error:zero",
+        ]

@@ -22,9 +22,11 @@ on 200; the order n (observation size) must match.
 Per policy x scenario x disturbance the table holds the mean and std of ||e^f(t_f)||, the median settling
 time to ``tol`` (inf when some episodes never settle; the fraction settled is reported next to it),
 the success rate (``metrics.consensus_reached``: below ``tol`` from t_f on), the divergence rate, max|v|,
-int v^2, total variation and the return. Files under ``out``: summary.csv / summary.md / summary.json,
-episodes.csv (one row per episode) and figures/<scenario>__<disturbance>.png (episode 0: ||e^f(t)|| and
-max_i |v_i(t)| over time, one line per policy).
+int v^2, total variation and the return. Files under ``out``: summary.csv / summary.md (a caption with
+each scenario's numerics, the tolerance, the disturbances and the columns, then the table) /
+summary.json, episodes.csv (one row per episode) and figures/<scenario>__<disturbance>.png (episode 0:
+||e^f(t)|| on a log axis with the labelled tolerance and the TBG reference, and max_i |v_i(t)|, one line
+per policy: :func:`.figures.plot_overlay`).
 """
 
 from __future__ import annotations
@@ -48,6 +50,8 @@ from ptc_env.trajectory import Trajectory
 from .._jsonable import json_default
 from ..policy import Policy
 from ..registry import POLICIES, fields_for, make_policy
+from .compare import describe_disturbance, describe_numerics
+from .figures import format_number, overlay_curve, plot_overlay
 from .io import csv_text
 
 __all__ = [
@@ -59,6 +63,7 @@ __all__ = [
     "parse_scenario",
     "policy_fields",
     "plot_overlays",
+    "overlay_figures",
 ]
 
 _MEAN_STD = ("e_tf", "max_abs_v", "int_v2", "total_variation", "return")
@@ -199,6 +204,46 @@ class EvalResult:
     initial_states: dict[tuple[str, str, str], list[np.ndarray]] = field(default_factory=dict)
     files: list[Path] = field(default_factory=list)
     tol: float = 1e-2
+    numerics: dict[str, str] = field(default_factory=dict)
+    disturbances: dict[str, str] = field(default_factory=dict)
+
+    def caption(self, figures: bool = True) -> str:
+        """summary.md's caption: the episodes, each scenario's numerics, the disturbances, units, the columns
+        (and the figures, when ``figures``)."""
+        tol = format_number(self.tol)
+        first = self.rows[0] if self.rows else {"episodes": 0, "seed": 0}
+        k, s0 = int(first["episodes"]), int(first["seed"])
+        seeds = f"seed {s0}" if k == 1 else f"seeds {s0} to {s0 + k - 1}"
+        lines = [
+            f"**{len({r['policy'] for r in self.rows})} policies on the same seeded episodes**: {k} episode"
+            f"{'s' if k != 1 else ''} per policy, scenario and disturbance ({seeds}), the same initial states and "
+            "disturbance draws for every policy.",
+            "",
+        ]
+        lines += [f"- **Numerics** of `{label}`: {text}." for label, text in self.numerics.items()]
+        if self.disturbances:
+            lines.append(
+                "- **`disturbance`**: " + "; ".join(f"`{d}`: {text}" for d, text in self.disturbances.items()) + "."
+            )
+        lines += [
+            "- **Units**: time in seconds; states, errors and inputs in the model's own units (the paper gives none).",
+            "- `‖e(t_f)‖ mean ± std`: ‖e^f(t_f)‖, the stacked consensus error to the leader at t = t_f, over the "
+            "episodes (every policy is judged on the leader here, a leaderless one included).",
+            f"- `settling median` [s]: the median over episodes of the first sample time from which ‖e^f‖ stays "
+            f"below the tolerance {tol} (inf once half the episodes never settle); `settled`: the fraction that "
+            "settle.",
+            f"- `success`: the fraction of episodes with ‖e^f‖ below the tolerance {tol} at t_f and at every "
+            "later sample; `diverged`: the fraction that diverged.",
+            "- `max|v|`, `∫v²`, `TV`: means over episodes of max_i,k |v_i|, Σ_i ∫ v_i² dt and the total variation "
+            "Σ_i Σ_k |v_i(t_k+1) − v_i(t_k)|; `return mean ± std`: the env's reward summed over steps and "
+            "followers.",
+        ]
+        if figures:
+            lines.append(
+                "- **Figures**: `figures/<scenario>__<disturbance>.png`, episode 0 of every policy: ‖e^f(t)‖ (log "
+                "axis) with the tolerance and the TBG reference, and max_i |v_i(t)|."
+            )
+        return "\n".join(lines)
 
     def markdown(self) -> str:
         head = [
@@ -215,7 +260,10 @@ class EvalResult:
             "TV",
             "return mean ± std",
         ]
-        lines = ["| " + " | ".join(head) + " |", "|" + "|".join(["---"] * 3 + ["---:"] * (len(head) - 3)) + "|"]
+        lines = [
+            "| " + " | ".join(h.replace("|", "\\|") for h in head) + " |",
+            "|" + "|".join(["---"] * 3 + ["---:"] * (len(head) - 3)) + "|",
+        ]
         for r in self.rows:
             cells = [
                 r["scenario"],
@@ -241,12 +289,10 @@ class EvalResult:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
         files = [out / "summary.md", out / "summary.csv", out / "summary.json", out / "episodes.csv"]
-        files[0].write_text(
-            f"Consensus tolerance {self.tol:g}; settling median over episodes (inf if fewer "
-            f"than half settle); success = below tol from t_f on.\n\n" + self.markdown() + "\n"
-        )
+        files[0].write_text(self.caption(figures) + "\n\n" + self.markdown() + "\n")
         files[1].write_text(self.csv())
-        files[2].write_text(json.dumps({"tol": self.tol, "rows": self.rows}, indent=2, default=json_default))
+        summary = {"tol": self.tol, "numerics": self.numerics, "caption": self.caption(figures), "rows": self.rows}
+        files[2].write_text(json.dumps(summary, indent=2, default=json_default))
         files[3].write_text(csv_text(self.episodes))
         if figures:
             files += plot_overlays(self, out / "figures")
@@ -363,6 +409,8 @@ def evaluate(
             base = {**config, **s_cfg, "disturbance": dist}
             for pspec, plabel in zip(policies, labels, strict=True):
                 env = ptc_env.parallel_env(**{**base, "observation_fields": policy_fields(str(pspec))})
+                result.numerics.setdefault(s_label, describe_numerics(env.config))
+                result.disturbances.setdefault(dist, describe_disturbance(env.config.disturbance))
                 policy = make_eval_policy(str(pspec), env, allow_pickle=allow_pickle)
                 trained = _trained_dt(policy, env, plabel)
                 eps, x0s, first = _episodes(env, policy, seed, episodes, tol, bar)
@@ -399,44 +447,41 @@ def evaluate(
 
 
 def plot_overlays(result: EvalResult, folder: Path) -> list[Path]:
-    """Episode 0 per scenario x disturbance: ||e^f(t)|| (log) and max_i |v_i(t)| (symlog), one line per policy."""
+    """Episode 0 per scenario x disturbance (:func:`.figures.plot_overlay`): ||e^f(t)|| on a log axis with
+    the labelled tolerance and the TBG reference, and max_i |v_i(t)| (symlog), one line per policy."""
     try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        from ptc_env.render import save_figure
+    except ImportError:  # pragma: no cover - render imports matplotlib lazily
+        return []
+    try:
+        import matplotlib  # noqa: F401
     except ImportError:
         print("(matplotlib not installed: no figures; pip install 'ptc-env[plots]')")
         return []
     folder.mkdir(parents=True, exist_ok=True)
-    groups: dict[tuple[str, str], list[tuple[str, Trajectory]]] = {}
-    for (s, d, p), traj in result.trajectories.items():
-        groups.setdefault((s, d), []).append((p, traj))
     files = []
-    for (s, d), items in groups.items():
-        fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True)
-        for p, traj in items:
-            err = metrics.overall_error_norm(traj)
-            ax1.semilogy(traj.t, np.maximum(err, 1e-12), label=p)
-            ax2.plot(traj.t[:-1], np.abs(traj.v).max(axis=1), label=p, drawstyle="steps-post")
-        t_f = items[0][1].t_f
-        for ax in (ax1, ax2):
-            ax.axvline(t_f, color="k", ls=":", lw=1)
-            ax.grid(True, alpha=0.3)
-        ax1.axhline(result.tol, color="gray", ls="--", lw=1)
-        ax1.set_ylabel("‖e^f(t)‖")
-        ax2.set_ylabel("max_i |v_i(t)|")
-        ax2.set_yscale("symlog", linthresh=1e-2)
-        ax2.set_ylim(bottom=0)
-        ax2.set_xlabel("t [s]")
-        ax1.legend(fontsize=8, ncol=2)
-        ax1.set_title(f"{s}, disturbance {d} (episode 0)")
-        fig.tight_layout()
+    for (s, d), fig in overlay_figures(result).items():
         name = f"{s}__{d}".replace("/", "_").replace(":", "_").replace(",", "_").replace("=", "-")
         if len(name) > 120:  # a long scenario spec: a short, unique file name (file systems cap at 255 bytes)
             name = f"{name[:100]}__{hashlib.sha1(name.encode()).hexdigest()[:12]}"
-        path = folder / f"{name}.png"
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        files.append(path)
+        files.append(save_figure(fig, folder / f"{name}.png"))
     return files
+
+
+def overlay_figures(result: EvalResult) -> dict[tuple[str, str], Any]:
+    """The figures :func:`plot_overlays` writes, one per (scenario, disturbance), as matplotlib Figures."""
+    groups: dict[tuple[str, str], list[Trajectory]] = {}
+    labels: dict[tuple[str, str], list[str]] = {}
+    for (s, d, p), traj in result.trajectories.items():
+        groups.setdefault((s, d), []).append(traj)
+        labels.setdefault((s, d), []).append(p)
+    figs = {}
+    for (s, d), trajs in groups.items():
+        curves = [overlay_curve(traj, p) for p, traj in zip(labels[(s, d)], trajs, strict=True)]
+        t0 = trajs[0]
+        title = (
+            f"{s}, disturbance {d} (episode 0)\n"
+            f"dt = {format_number(t0.dt)} s, t_f = {t0.t_f:g} s, tolerance {format_number(result.tol)}"
+        )
+        figs[(s, d)] = plot_overlay(curves, tol=result.tol, title=title, error_label="‖e$^f$(t)‖")
+    return figs
