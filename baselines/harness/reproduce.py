@@ -443,13 +443,47 @@ def exp_f(runner: Any, num: Numerics, out: _Out) -> list[dict[str, Any]]:
         }
         for r in rows
     }
-    note = (
-        f"Euler, dt = {num.dt_paper:g}, one-step buffer, Table 1 states, t_f = 5, seed {num.seed}. "
-        "objective_err_tf = ||e^f(t_f)|| (leader) or the leaderless disagreement (specified_time_mp); "
-        "settling_time to 1e-4 (inf: not reached); consensus_at_tf: objective error < 1e-4 from t_f on.\n\n"
+    out.text(
+        "f_summary.md",
+        _f_caption(num, rows) + "\n\n" + metrics.format_table(table, index_name="policy / graph [disturbance]") + "\n",
     )
-    out.text("f_summary.md", note + metrics.format_table(table, index_name="policy / graph [disturbance]") + "\n")
     return rows
+
+
+def _f_caption(num: Numerics, rows: list[dict[str, Any]]) -> str:
+    """The caption of f_summary.md: numerics, what the rows and columns are, units, the tolerance."""
+    from ptc_env.scenarios import make_config
+
+    from .compare import describe_disturbance
+    from .figures import format_number
+
+    t_f = ", ".join(f"{t:g}" for t in sorted({r["t_f"] for r in rows}))
+    tol = ", ".join(format_number(t) for t in sorted({r["tol"] for r in rows}))
+    dists = "; ".join(
+        f"`[{d}]`: {describe_disturbance(make_config('paper_g2', disturbance=d).disturbance)}"
+        for d in dict.fromkeys(r["disturbance"] for r in rows)
+    )
+    integrator = {"euler": "forward Euler"}.get(num.integrator, num.integrator)
+    return "\n".join(
+        [
+            "**(f) Every scripted policy on G1 and G2**: the paper's protocols with and without the disturbance, "
+            "the comparators without; one episode each from the paper's Table 1 initial states.",
+            "",
+            f"- **Numerics**: {integrator} (integrator = {num.integrator}), dt = {format_number(num.dt_paper)} s, "
+            f"t_f = {t_f} s, record 0 to 1.2 t_f, comm_delay = {num.comm_delay} (the paper's one-step buffer), "
+            f"seed {num.seed}.",
+            f"- **Rows** `policy / graph [disturbance]`: {dists}.",
+            "- **Units**: time in seconds; states, errors and inputs in the model's own units (the paper gives none).",
+            "- `objective_err_tf`: at t = t_f, ‖e^f(t_f)‖, the stacked consensus error to the leader, or for the "
+            "leaderless specified_time_mp its disagreement ‖d(t_f)‖, d_i = Σ_j a_ij (x_j − x_i).",
+            f"- `settling_time` [s]: the first sample time from which that error stays below the tolerance {tol} "
+            "to the end of the record (inf: it does not).",
+            "- `max_abs_v`: max over followers and steps of |v_i|; `int_v2`: Σ_i ∫ v_i² dt; `total_variation`: "
+            "Σ_i Σ_k |v_i(t_k+1) − v_i(t_k)| (chattering); `abs_v0`: max_i |v_i| of the first step.",
+            f"- `consensus_at_tf`: yes if that error is below the tolerance {tol} at t_f and at every later sample. "
+            "`dt`: the control step of the run [s].",
+        ]
+    )
 
 
 EXPERIMENTS: tuple[tuple[str, Callable, Callable], ...] = (
