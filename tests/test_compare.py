@@ -160,3 +160,17 @@ def test_envelope_indices_keep_the_extremes_of_every_bucket():
     assert idx[0] == 0 and idx[-1] == y.size - 1
     assert {12345, 40000, 50000} <= set(idx.tolist())
     assert np.array_equal(envelope_indices(y[:100], 4000), np.arange(100))
+
+
+def test_reproduce_summary_caption_reads_its_numerics_from_the_runs():
+    from baselines.harness.reproduce import Numerics, _f_caption
+
+    rows = [
+        {"t_f": 4.0, "tol": 1e-3, "disturbance": "none"},
+        {"t_f": 4.0, "tol": 1e-3, "disturbance": "paper"},
+    ]
+    text = _f_caption(Numerics(dt_paper=2e-4), rows)
+    for needle in ("dt = 0.0002 s", "t_f = 4 s", "tolerance 1e-3", "forward Euler", "`[paper]`", "`[none]`"):
+        assert needle in text, needle
+    for column in ("objective_err_tf", "settling_time", "max_abs_v", "abs_v0", "consensus_at_tf", "`dt`"):
+        assert column in text, column
