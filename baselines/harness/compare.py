@@ -165,7 +165,7 @@ def describe_disturbance(disturbance: Any) -> str:
             f"{d.alpha_high:g}) drawn per follower from the seed (Section 5.1)"
         )
     doc = (type(disturbance).__doc__ or "").strip().split("\n\n")[0]
-    doc = " ".join(doc.split()).rstrip(".")
+    doc = " ".join(doc.split()).rstrip(".").replace("``", "`")
     params = ""
     if dataclasses.is_dataclass(disturbance):
         params = ", ".join(f"{f.name} = {getattr(disturbance, f.name)!r}" for f in dataclasses.fields(disturbance))
