@@ -96,6 +96,10 @@ def test_compare_writes_one_overlay_per_disturbance_each_protocol_on_its_own_obj
             assert np.array_equal(line.get_ydata(), want), p
             assert not np.allclose(line.get_ydata(), other), p
             assert ("agreement" in line.get_label()) == (p == "specified_time_mp")
+            # and so is its row: every error metric on the same objective
+            judged = metrics.as_agreement(traj, adjacency) if p == "specified_time_mp" else traj
+            assert res.rows[f"{p} [{d}]"]["hold_error"] == metrics.hold_error(judged)
+            assert res.rows[f"{p} [{d}]"]["e0"] == want[0]
             v_line = next(ln for ln in ax_v.get_lines() if ln.get_gid() == f"max_v:{p}")
             assert np.array_equal(v_line.get_ydata()[:-1], np.abs(traj.v).max(axis=1))
         # the TBG reference: ||H(t) e^f(0)||, dashed, over every run's curve
@@ -119,7 +123,7 @@ def test_compare_summary_has_a_caption_and_yes_no_verdicts(tmp_path):
     header = ("| policy [disturbance] |" + table).splitlines()[0].split("|")[1:-1]
     rows = [ln.split("|")[1:-1] for ln in table.splitlines()[2:] if ln.startswith("|")]
     assert len(rows) == 4
-    for name in ("consensus_at_tf", "diverged"):
+    for name in ("consensus_at_tf", "diverged", "success_1e-2", "success_1e-4"):
         k = [h.strip() for h in header].index(name)
         cells = {r[k].strip() for r in rows}
         assert cells <= {"yes", "no"}, cells
@@ -133,9 +137,12 @@ def test_compare_summary_has_a_caption_and_yes_no_verdicts(tmp_path):
 def test_yes_no_changes_only_the_verdicts():
     from baselines.harness.compare import yes_no
 
-    rows = {"a": {"e_tf": 1.0, "consensus_at_tf": 1.0, "diverged": 0.0}, "b": {"consensus_at_tf": float("nan")}}
+    rows = {
+        "a": {"e_tf": 1.0, "consensus_at_tf": 1.0, "diverged": 0.0, "success_1e-2": 0.0, "T_s_1e-2": 1.0},
+        "b": {"consensus_at_tf": float("nan")},
+    }
     out = yes_no(rows)
-    assert out["a"] == {"e_tf": 1.0, "consensus_at_tf": "yes", "diverged": "no"}
+    assert out["a"] == {"e_tf": 1.0, "consensus_at_tf": "yes", "diverged": "no", "success_1e-2": "no", "T_s_1e-2": 1.0}
     assert math.isnan(out["b"]["consensus_at_tf"])
     assert rows["a"]["consensus_at_tf"] == 1.0  # a copy
 

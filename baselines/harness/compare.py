@@ -57,7 +57,8 @@ __all__ = [
     "describe_numerics",
 ]
 
-#: The metrics that are verdicts (1.0 / 0.0 in :func:`ptc_env.metrics.summarize`): yes / no in tables.
+#: The metrics that are verdicts (1.0 / 0.0 in :func:`ptc_env.metrics.summarize`): yes / no in tables; so is
+#: every ``success_<eps>`` column.
 BOOLEAN_COLUMNS = ("consensus_at_tf", "diverged")
 
 J = TypeVar("J")
@@ -127,26 +128,25 @@ def objective_error(traj: Trajectory, policy: str, adjacency: np.ndarray) -> Tra
     return traj
 
 
-def _summary(name: str, traj: Trajectory, tol: float, scenario: str, config: dict[str, Any]) -> dict[str, float]:
-    """The benchmark's metrics; error, settling and verdict are on the policy's own objective."""
-    row = {"objective": objective(name)}
-    summary = metrics.summarize(traj, tol=tol)
-    if objective(name) == "agreement":
-        adjacency = ptc_env.make_config(scenario, **config).graph.adjacency
-        own = metrics.summarize(objective_error(traj, name, adjacency), tol=tol)
-        summary.update({k: own[k] for k in ("e_tf", "settling_time", "consensus_at_tf")})
-    row.update(summary)
-    return row
+def _summary(name: str, traj: Trajectory, tol: float, adjacency: Any) -> dict[str, float]:
+    """The benchmark's metrics on the policy's own objective: every error metric (e_tf, e0, T_s_*,
+    success_*, hold_error, settling_time, consensus_at_tf) on :func:`objective_error`; inputs, return and
+    divergence do not depend on it."""
+    return {"objective": objective(name), **metrics.summarize(objective_error(traj, name, adjacency), tol=tol)}
 
 
-def yes_no(rows: dict[str, dict[str, Any]], columns: Sequence[str] = BOOLEAN_COLUMNS) -> dict[str, dict[str, Any]]:
-    """A copy of ``rows`` with the verdict ``columns`` as ``"yes"`` / ``"no"`` (nan and missing stay as they are)."""
+def yes_no(
+    rows: dict[str, dict[str, Any]], columns: Sequence[str] = BOOLEAN_COLUMNS, prefixes: Sequence[str] = ("success_",)
+) -> dict[str, dict[str, Any]]:
+    """A copy of ``rows`` with the verdicts - ``columns`` and the columns starting with one of ``prefixes`` -
+    as ``"yes"`` / ``"no"`` (nan and missing stay as they are)."""
     out = {}
     for key, row in rows.items():
         row = dict(row)
-        for c in columns:
-            if c in row and isinstance(row[c], (bool, int, float, np.bool_, np.number)) and row[c] == row[c]:
-                row[c] = "yes" if row[c] else "no"
+        for c, value in row.items():
+            verdict = c in columns or any(c.startswith(p) for p in prefixes)
+            if verdict and isinstance(value, (bool, int, float, np.bool_, np.number)) and value == value:
+                row[c] = "yes" if value else "no"
         out[key] = row
     return out
 
@@ -200,6 +200,7 @@ def _caption(scenario: str, config: dict[str, Any], disturbances: Sequence[str],
         for d in disturbances
     )
     tol_s = format_number(tol)
+    eps = ", ".join(f"`T_s_{metrics.eps_name(e)}`" for e in getattr(metrics, "BENCHMARK_EPS", ()))
     return "\n".join(
         [
             f"**Every scripted protocol on {scenario}** ({cfg.n_followers} followers of order {cfg.order}, graph "
@@ -213,10 +214,15 @@ def _caption(scenario: str, config: dict[str, Any], disturbances: Sequence[str],
             "- `objective`: the error the row is judged on. `leader`: ‖e^f(t)‖, the stacked consensus error to the "
             "leader (the paper's eq. follower_error); `agreement`: ‖d(t)‖, the followers' disagreement "
             "d_i = Σ_j a_ij (x_j − x_i), for a leaderless protocol (it agrees on some x*, not on the leader).",
-            "- `e_tf`: that error at t = t_f. `settling_time` [s]: the first sample time from which that error stays "
-            f"below the tolerance {tol_s} to the end of the record (inf: it does not).",
+            "- `e_tf`: that error at t = t_f; `e0`: at t = 0. `settling_time` [s]: the first sample time from which "
+            f"that error stays below the tolerance {tol_s} to the end of the record (inf: it does not).",
+            f"- `T_s_<eps>` [s] ({eps}): the first sample time from which that error stays at or below eps times its "
+            "value at t = 0 (relative, so one eps means the same for every x(0) and graph size); "
+            "`success_<eps>`: yes if T_s_<eps> is at or before t_f. `hold_error`: the largest error from t_f to "
+            "the end of the record.",
             "- `max_abs_v`: max over followers and steps of |v_i|. `int_v2`: Σ_i ∫ v_i² dt. `int_abs_v`: "
-            "Σ_i ∫ |v_i| dt. `total_variation`: Σ_i Σ_k |v_i(t_k+1) − v_i(t_k)| (chattering).",
+            "Σ_i ∫ |v_i| dt. `total_variation`: Σ_i Σ_k |v_i(t_k+1) − v_i(t_k)| (chattering). `max_abs_u`, `int_u2`, "
+            "`total_variation_u`: the same of the physical input u_i.",
             "- `return`: the env's reward summed over steps and followers (on the leader error ‖e^f‖ for every "
             "protocol, the leaderless one included).",
             f"- `consensus_at_tf`: yes if that error is below the tolerance {tol_s} at t_f and at every later "
@@ -297,7 +303,7 @@ def _compare_run(job: _CompareJob) -> list[tuple[dict[str, float], list[Path], T
     adjacency = env.config.graph.adjacency
     out = []
     for name, traj in zip(job.names, trajs, strict=True):
-        row = _summary(name, traj, job.tol, job.scenario, job.config)
+        row = _summary(name, traj, job.tol, adjacency)
         files: list[Path] = []
         curve = None
         if job.curves:
