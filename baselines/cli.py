@@ -188,9 +188,11 @@ def cmd_compare(args: argparse.Namespace) -> int:
         tol=args.tol,
         out=Path(args.out),
         workers=args.workers,
+        figures=not args.no_figures,
+        per_run_figures=args.per_run_figures,
         **scenario_config(args),
     )
-    print(metrics.format_table(result.rows, index_name="policy [disturbance]"))
+    print(result.table())
     print(
         f"\nwrote {len(result.files)} files under {args.out} "
         "(summary.md, summary.csv, summary.json, figures/, trajectories/)"
@@ -453,6 +455,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--policies", nargs="*", choices=list_policies(), help="default: all")
     p.add_argument("--disturbances", nargs="+", default=["none", "paper"])
     p.add_argument("--out", default="results/compare", help="results folder (default results/compare)")
+    p.add_argument("--per-run-figures", action="store_true", help="also one figure per run (policy x disturbance)")
+    p.add_argument("--no-figures", action="store_true", help="no figures (tables and trajectories only)")
     _add_workers(p)
     _add_overwrite(p)
     p.set_defaults(func=cmd_compare)

@@ -80,7 +80,7 @@ def test_training_improves_the_evaluation_return(run):
 
 def test_run_config_records_the_resolved_setup(run):
     cfg = load_run_config(run)
-    assert cfg["algo"] == "ppo" and cfg["seed"] == 0 and cfg["hyperparams_version"] == 1
+    assert cfg["algo"] == "ppo" and cfg["seed"] == 0 and cfg["hyperparams_version"] == 2
     assert cfg["env"]["resolved"]["max_steps"] == 12 and cfg["env"]["resolved"]["action_bound"] == 10.0
     assert cfg["hyperparams"]["algo"]["n_steps"] == 24 and cfg["num_slots"] == 24
     assert cfg["observation"]["slices"]["e"] == [0, 1] and cfg["observation"]["size"] == 7
@@ -234,7 +234,7 @@ def test_residual_learned_policy_with_zero_scale_replays_the_protocol(tmp_path):
         verbose=0,
         **TINY,
     )
-    assert load_run_config(out)["residual"] == {"base": "tbg_linear", "scale": 0.0, "gains": {}}
+    assert load_run_config(out)["residual"] == {"base": "tbg_linear", "scale": 0.0, "gains": {}, "features": []}
     env = tiny_env()
     learned = ptc_env.rollout(env, LearnedPolicy(env, out), seed=2)
     scripted = ptc_env.rollout(env, make_policy("tbg_linear", env), seed=2)
