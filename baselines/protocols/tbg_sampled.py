@@ -36,7 +36,7 @@ per case are in docs/measurements.md (``python -m baselines.harness.measurements
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -47,19 +47,69 @@ from ptc_env.tbg import TBG
 from ..registry import register
 from ._common import TBGProtocol
 
-__all__ = ["TBGSampled", "sampled_plan"]
+__all__ = ["TBGSampled", "PlanTables", "plan_tables", "sampled_plan", "step_model", "first_input_rows"]
 
 
-def sampled_plan(order: int, t_f: float, h: float, discretization: str = "zoh") -> tuple[np.ndarray, np.ndarray, int]:
-    """Row tables ``(P, M, K_f)``: w(k) = P[k] . e(0) - M[k] . e(k) for k < K_f (see the module docstring)."""
+class PlanTables(NamedTuple):
+    """The pieces of the sampled plan (module docstring), shared with the protocols built on it.
+
+    ``Phi``, ``Gamma``: the one-step model; ``K_f``: the sample of t_f; ``Kbar`` ``(K_f, n)``: the
+    period-averaged TBG reference rows; ``L`` ``(K_f, n)``: L[k], the first row of G_R^+ (R = K_f - k);
+    ``powers`` ``(K_f + 1, n, n)``: Phi^R; ``F`` ``(K_f, n, n)``: F_k.
+    """
+
+    Phi: np.ndarray
+    Gamma: np.ndarray
+    K_f: int
+    Kbar: np.ndarray
+    L: np.ndarray
+    powers: np.ndarray
+    F: np.ndarray
+
+
+def step_model(order: int, h: float, discretization: str = "zoh", substeps: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """(Phi, Gamma) of one control period: the exact zero-order hold, or ``substeps`` forward-Euler steps
+    of h / substeps each (one step: Phi = I + h A, Gamma = h B)."""
     n = int(order)
     if discretization == "zoh":
-        Phi, Gamma = zoh(n, h)
-    elif discretization == "euler":
+        return zoh(n, h)
+    if discretization == "euler":
         A, B = chain_matrices(n)
-        Phi, Gamma = np.eye(n) + h * A, h * B
-    else:
-        raise ValueError(f"discretization must be 'zoh' or 'euler'; got {discretization!r}")
+        if substeps == 1:
+            return np.eye(n) + h * A, h * B
+        step = np.eye(n) + (h / substeps) * A
+        Phi, Gamma = np.eye(n), np.zeros(n)
+        for _ in range(int(substeps)):
+            Phi, Gamma = step @ Phi, step @ Gamma + (h / substeps) * B
+        return Phi, Gamma
+    raise ValueError(f"discretization must be 'zoh' or 'euler'; got {discretization!r}")
+
+
+def first_input_rows(g: np.ndarray, W: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """Rows L with L[k] = first row of G_R^+ for R = ``R[k]``: the least-norm input sequence that moves
+    the state by x in R steps starts with L[k] x. ``g[m] = Phi^m Gamma``, ``W[R-1] = G_R G_R^T``.
+
+    For R >= n, G_R^+ = G_R^T W_R^{-1} and W_R is Jacobi-scaled before the solve (its entries span many
+    decades at fine dt); for R < n the pseudo-inverse of G_R is used."""
+    n = g.shape[1]
+    L = np.empty((R.shape[0], n))
+    big = R >= n
+    if big.any():
+        Wr, gr = W[R[big] - 1], g[R[big] - 1]
+        d = 1.0 / np.sqrt(np.einsum("rii->ri", Wr))
+        Ws = Wr * d[:, :, None] * d[:, None, :]
+        L[big] = np.linalg.solve(Ws, (gr * d)[:, :, None])[:, :, 0] * d
+    for k in np.flatnonzero(~big):
+        G = g[: R[k]][::-1].T  # n x R: columns Phi^{R-1} Gamma ... Gamma
+        L[k] = np.linalg.pinv(G)[0]
+    return L
+
+
+def plan_tables(order: int, t_f: float, h: float, discretization: str = "zoh", substeps: int = 1) -> PlanTables:
+    """The sampled plan's tables (module docstring) for chains of ``order`` at control period ``h``
+    (``substeps``: Euler steps per period of the ``"euler"`` model)."""
+    n = int(order)
+    Phi, Gamma = step_model(n, h, discretization, substeps)
     K_f = sample_index(t_f, h)
     tbg = TBG(n, t_f)
     last = tbg.derivatives(np.arange(K_f + 1) * h)[:, n - 1, :]  # H_{n-1,:}(t_m), m = 0..K_f
@@ -75,20 +125,17 @@ def sampled_plan(order: int, t_f: float, h: float, discretization: str = "zoh") 
     W = np.cumsum(g[:, :, None] * g[:, None, :], axis=0)  # W[R-1] = W_R
     outer = g[::-1, :, None] * Kbar[:, None, :]  # outer[m] = Phi^{K_f-1-m} Gamma Kbar_m
     F = np.cumsum(outer[::-1], axis=0)[::-1]  # F[k] = sum_{m >= k} outer[m]
+    L = first_input_rows(g, W, K_f - np.arange(K_f))  # L[k] = first row of G_R^+, R = K_f - k
+    return PlanTables(Phi, Gamma, K_f, Kbar, L, Pw, F)
 
-    L = np.empty((K_f, n))  # L[k] = first row of G_R^+, R = K_f - k
+
+def sampled_plan(order: int, t_f: float, h: float, discretization: str = "zoh") -> tuple[np.ndarray, np.ndarray, int]:
+    """Row tables ``(P, M, K_f)``: w(k) = P[k] . e(0) - M[k] . e(k) for k < K_f (see the module docstring)."""
+    tab = plan_tables(order, t_f, h, discretization)
+    K_f, L, F = tab.K_f, tab.L, tab.F
     R = K_f - np.arange(K_f)
-    big = R >= n
-    if big.any():
-        Wr, gr = W[R[big] - 1], g[R[big] - 1]
-        d = 1.0 / np.sqrt(np.einsum("rii->ri", Wr))
-        Ws = Wr * d[:, :, None] * d[:, None, :]
-        L[big] = np.linalg.solve(Ws, (gr * d)[:, :, None])[:, :, 0] * d
-    for k in np.flatnonzero(~big):
-        G = g[: R[k]][::-1].T  # n x R: columns Phi^{R-1} Gamma ... Gamma
-        L[k] = np.linalg.pinv(G)[0]
-    Mrow = np.einsum("ki,kij->kj", L, Pw[R])
-    Prow = Kbar - np.einsum("ki,kij->kj", L, F)
+    Mrow = np.einsum("ki,kij->kj", L, tab.powers[R])
+    Prow = tab.Kbar - np.einsum("ki,kij->kj", L, F)
     return Prow, Mrow, K_f
 
 

@@ -1,0 +1,159 @@
+"""A delay-aware sampled TBG protocol: ``tbg_sampled_robust`` with the neighbours' inputs predicted on the TBG basis.
+
+Through a buffer of D >= 1 control periods (``comm_delay``) agent i acts before it knows what its
+neighbours apply: its chain input over [t_k, t_k+1) is w_i = -beta_i v_i + s_i(k) + b_i u_l with
+s_i(k) = sum_j a_ij v_j(k), and it observes s_i(k - D) only. ``tbg_sampled`` uses s_i(k - D) for
+s_i(k), an error of order D dt ds/dt per period (large in the TBG's final phase, where the inputs
+fall fast), which the last periods before t_f can no longer correct.
+
+Extrapolating s_i from its own past does not work on a graph with a directed cycle: the predictions
+feed back through the neighbours' inputs, and the network loop v(k) = beta^{-1} A F(z) v(k) is
+unstable as soon as the predictor F has a phase lead (docs/sampled_robust.md).
+
+The TBG gives a better model than extrapolation. Without mismatch every agent applies the period-
+averaged TBG input w_j(k) = Kbar_k e_j(0) (``tbg_sampled``'s reference), so v = (L + M)^{-1}(b u_l - w)
+and, for a constant leader, every neighbour-input sum is a combination of the n known sequences
+Kbar_k[c]:
+
+    s_i(k) = Kbar_k . gamma_i,   gamma_i = - sum_j a_ij [(L + M)^{-1} E(0)]_j   (unknown, constant).
+
+Agent i fits gamma_i by least squares to its received sums s_i(m) = nbr_i(m + D) (m <= k - D) and
+predicts ŝ_i(k) = s_i(k - D) + (Kbar_k - Kbar_{k-D}) . gamma^_i: the last received value plus the
+increment the TBG says the neighbours' inputs make over the D periods in flight. A single received
+value moves gamma^ by the reciprocal of the samples so far, so the prediction does not feed the
+network loop. What remains (the plan's corrections, a disturbance, a moving leader) is lumped into
+delta_i and handled by the residual estimator of ``tbg_sampled_robust`` (the action is
+v_i = (b_i u_l + ŝ_i(k) - u_i)/beta_i, so delta_i = s_i(k) - ŝ_i(k) + d_i). The input-gain
+adaptation is off by default here: the neighbours' inputs change with the agent's own and would be
+read as a gain.
+
+The delay D is a public constant of the network (read from the env when the policy is built from
+it, else the ``comm_delay`` gain). Local information only: the agent's own row (with
+``neighbour_input``), its past actions, and dt, t_f, n, D.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..registry import register
+from .tbg_sampled import first_input_rows
+from .tbg_sampled_robust import TBGSampledRobust, _check_int, disturbance_gains
+
+__all__ = ["TBGSampledDelay"]
+
+
+@register("tbg_sampled_delay")
+class TBGSampledDelay(TBGSampledRobust):
+    """``tbg_sampled_robust`` through a D-period buffer with the TBG-basis prediction of the neighbours'
+    inputs (module docstring). Gains: ``comm_delay`` (D; default: the env's, else 1), ``basis``
+    (False: predict s_i(k) by the last received value, as ``tbg_sampled``), and every gain of
+    ``tbg_sampled_robust`` (``gain_adaptation`` defaults to False here)."""
+
+    required_fields = ("e", "e0", "t", "neighbour_input", "leader_feedforward", "beta")
+
+    def __init__(
+        self,
+        spec: Any,
+        comm_delay: int | None = None,
+        basis: bool = True,
+        max_condition: float = 1e6,
+        memory: float | None = None,
+        min_horizon: int | None = None,
+        gain_adaptation: bool = False,
+        **gains: Any,
+    ) -> None:
+        if comm_delay is None:
+            comm_delay = getattr(getattr(spec, "config", None), "comm_delay", 1)
+        super().__init__(spec, gain_adaptation=gain_adaptation, **gains)
+        self.comm_delay = _check_int("comm_delay", comm_delay, 0, 10_000)
+        self.basis = bool(basis)
+        self.max_condition = float(max_condition)
+        self.memory = 0.2 * self.spec.t_f if memory is None else float(memory)
+        self._forget = float(np.exp(-self.h / self.memory)) if self.memory < np.inf else 1.0
+        self._nbr = self.spec.slices["neighbour_input"].start
+        # Kbar_k, 0 from t_f on (the reference input is 0 there); row k < 0 is 0 too (nothing received).
+        self._Kb = np.vstack([self.Kbar, np.zeros((1, self.n))])
+        self.min_horizon = _check_int("min_horizon", self.n if min_horizon is None else min_horizon, 1, self.K_f)
+        if self.min_horizon > 1:
+            self._soften_end()
+
+    def _soften_end(self) -> None:
+        """Never plan over fewer than ``min_horizon`` periods: in the last ones the terminal time slides past
+        t_f (the reference is 0 there), so the end-game gains stay those of a ``min_horizon``-period plan."""
+        n, K_f, R = self.n, self.K_f, self.min_horizon
+        g = np.empty((R, n))
+        g[0] = self.Gamma
+        for m in range(1, R):
+            g[m] = self.Phi @ g[m - 1]
+        powers = np.empty((R + 1, n, n))
+        powers[0] = np.eye(n)
+        for m in range(1, R + 1):
+            powers[m] = self.Phi @ powers[m - 1]
+        W = np.cumsum(g[:, :, None] * g[:, None, :], axis=0)
+        L = first_input_rows(g, W, np.array([R]))
+        ks = np.arange(max(K_f - R, 0), K_f)
+        Kb = np.vstack([self.Kbar, np.zeros((R, n))])
+        F = np.zeros((ks.size, n, n))
+        for j in range(R):  # F'_k = sum_j Phi^{R-1-j} Gamma Kbar_{k+j}
+            F += g[R - 1 - j][None, :, None] * Kb[ks + j][:, None, :]
+        self.M[ks] = (L @ powers[R])[0]
+        self.P[ks] = self.Kbar[ks] - np.einsum("i,kij->kj", L[0], F)
+        Lam = disturbance_gains(L, powers, np.array([R]), self.preview, self.tail)[0]
+        self.G_plan[ks] = np.einsum("li,clid->cd", Lam, self._Q)
+        if n > 1:
+            self.lam_plan[ks] = self.h * self.h * Lam[:, max(n - 2, 0)].sum()
+
+    def _alloc(self, rows: int) -> None:
+        super()._alloc(rows)
+        self._bn = np.zeros((rows, self.n, self.n))  # sum Kbar Kbar^T over the received samples
+        self._br = np.zeros((rows, self.n))  # sum Kbar s_i
+
+    def reset(self, rows: np.ndarray | None = None) -> None:
+        super().reset(rows)
+        if rows is not None:
+            self._bn[rows] = 0.0
+            self._br[rows] = 0.0
+
+    def _kbar(self, k: np.ndarray) -> np.ndarray:
+        """Kbar_k per row ``(M, n)`` (0 for k < 0 and k >= K_f)."""
+        idx = np.where((k >= 0) & (k < self.K_f), k, self.K_f)
+        return self._Kb[idx]
+
+    def basis_coefficients(self) -> np.ndarray:
+        """gamma^_i per row ``(M, n)``: the least-squares fit of the received sums on the TBG basis, 0 while
+        the fit does not determine it (condition number above ``max_condition``: early in an episode the n
+        basis sequences are nearly collinear, and an undetermined direction would be extrapolated)."""
+        N, b = self._bn, self._br
+        lam = np.linalg.eigvalsh(N)  # ascending
+        ok = lam[:, -1] > 0.0
+        ok &= lam[:, 0] * self.max_condition >= lam[:, -1]
+        gamma = np.zeros_like(b)
+        if ok.any():
+            gamma[ok] = np.linalg.solve(N[ok], b[ok][:, :, None])[:, :, 0]
+        return gamma
+
+    def known_change(self, obs: np.ndarray, k: np.ndarray) -> np.ndarray:
+        """(Kbar_k - Kbar_{k-1}) . gamma^_i: the change of s_i from period k-1 to k the TBG basis predicts."""
+        if not self.basis or self.comm_delay == 0:
+            return np.zeros(obs.shape[0])
+        return np.einsum("mc,mc->m", self._kbar(k) - self._kbar(k - 1), self.basis_coefficients())
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        if obs.shape[0] != self._rows:
+            self._alloc(obs.shape[0])
+        k = np.rint(obs[:, self._t] / self.h).astype(np.int64)
+        restart = (self._k_prev < 0) | (k != self._k_prev + 1)
+        self._bn[restart] = 0.0
+        self._br[restart] = 0.0
+        D = self.comm_delay
+        if D > 0 and self.basis:  # the sum received now, s_i(k - D), against its basis row
+            got = k - D >= 0
+            x = self._kbar(k - D) * got[:, None]
+            self._bn *= self._forget
+            self._br *= self._forget
+            self._bn += x[:, :, None] * x[:, None, :]
+            self._br += x * obs[:, self._nbr, None]
+        return super().act(obs)
