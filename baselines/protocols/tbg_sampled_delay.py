@@ -50,7 +50,7 @@ class TBGSampledDelay(TBGSampledRobust):
     """``tbg_sampled_robust`` through a D-period buffer with the TBG-basis prediction of the neighbours'
     inputs (module docstring). Gains: ``comm_delay`` (D; default: the env's, else 1), ``basis``
     (False: predict s_i(k) by the last received value, as ``tbg_sampled``), and every gain of
-    ``tbg_sampled_robust`` (``gain_adaptation`` defaults to False here)."""
+    ``tbg_sampled_robust`` (``gain_adaptation`` defaults to False here, as there through a buffer)."""
 
     required_fields = ("e", "e0", "t", "neighbour_input", "leader_feedforward", "beta")
 

@@ -152,7 +152,9 @@ class TBGSampledRobust(Policy):
     degree 3), ``means`` (period averages in it; 1, the default, keeps the estimator free of input
     jumps; more make it more accurate for smooth disturbances and less robust to a wrong input gain),
     ``estimator`` (False: no disturbance estimate, ``tbg_sampled``'s plan with the hold law),
-    ``gain_adaptation`` (estimate the input coupling theta, phi; default True) and ``gain_bound``
+    ``gain_adaptation`` (estimate the input coupling theta, phi; default: on with instantaneous
+    communication, off through a buffer, where the neighbours' inputs change with the agent's own and
+    would be read as a gain; a bare :class:`PolicySpec` counts as instantaneous) and ``gain_bound``
     (|theta|, |phi| are clipped to it, in [0, 1)), ``preview`` (periods the intra-period shape is
     extrapolated; default n), ``tail`` (hold the last predicted shape to the end of the plan's window
     instead of dropping it), ``hold_steps`` (the window of the hold law after t_f, >= n; default one
@@ -170,7 +172,7 @@ class TBGSampledRobust(Policy):
         slopes: int = 3,
         means: int = 1,
         estimator: bool = True,
-        gain_adaptation: bool = True,
+        gain_adaptation: bool | None = None,
         gain_bound: float = 0.5,
         preview: int | None = None,
         tail: bool = False,
@@ -185,6 +187,8 @@ class TBGSampledRobust(Policy):
         self.slopes = _check_int("slopes", slopes, 0, 8) if n > 1 and model == "zoh" else 0
         self.means = _check_int("means", means, 1, 8)
         self.estimator = bool(estimator)
+        if gain_adaptation is None:  # through a buffer the neighbours' inputs would be read as a gain
+            gain_adaptation = int(getattr(getattr(spec, "config", None), "comm_delay", 0) or 0) == 0
         self.gain_adaptation = bool(gain_adaptation)
         if isinstance(gain_bound, bool) or not isinstance(gain_bound, (int, float, np.floating, np.integer)):
             raise ValueError(f"gain_bound must be a number in [0, 1); got {gain_bound!r}")
@@ -246,7 +250,8 @@ class TBGSampledRobust(Policy):
         self._count = np.zeros(rows, dtype=np.int64)  # residuals seen in this episode (capped)
         self._normal = np.zeros((rows, 2, 2))  # least-squares normal equations of (theta, phi) ...
         self._rhs = np.zeros((rows, 2))
-        self._ss = np.zeros(rows)  # ... and the sum of squared innovations
+        self._ss = np.zeros(rows)  # ... the sum of squared innovations and the number of equations
+        self._neq = np.zeros(rows)
 
     def reset(self, rows: np.ndarray | None = None) -> None:
         """Forget the residual history of every row (or of ``rows``): the next step starts a new episode."""
@@ -260,6 +265,7 @@ class TBGSampledRobust(Policy):
         self._normal[rows] = 0.0
         self._rhs[rows] = 0.0
         self._ss[rows] = 0.0
+        self._neq[rows] = 0.0
 
     # ------------------------------------------------------------- estimator
     def _update(self, e: np.ndarray, k: np.ndarray) -> None:
@@ -272,6 +278,7 @@ class TBGSampledRobust(Policy):
         self._normal[~cont] = 0.0
         self._rhs[~cont] = 0.0
         self._ss[~cont] = 0.0
+        self._neq[~cont] = 0.0
         if not self.estimator or not cont.any():
             return
         idx = np.flatnonzero(cont) if not cont.all() else slice(None)
@@ -317,6 +324,7 @@ class TBGSampledRobust(Policy):
         self._normal[idx] += normal
         self._rhs[idx] += rhs
         self._ss[idx] += ss
+        self._neq[idx] += np.where(full, 2.0 if s else 1.0, 0.0)
 
     def coupling(self) -> np.ndarray:
         """``(M, 2)``: (theta^, phi^) per row, the least-squares estimates of the input coupling
@@ -334,10 +342,14 @@ class TBGSampledRobust(Policy):
         safe = np.where(ok, det, 1.0)
         out[:, 0] = np.where(ok, (d * b[:, 0] - off * b[:, 1]) / safe, 0.0)
         out[:, 1] = np.where(ok, (a * b[:, 1] - off * b[:, 0]) / safe, 0.0)
-        # Shrunk by the share of the innovations the input explains (R^2): a coupling that explains
-        # nothing (rounding, a smooth disturbance's prediction error) is not applied.
+        # Shrunk by the share of the innovations the input explains beyond what p regressors explain of
+        # pure noise (R^2 - p / m over 1 - p / m, m equations): a coupling that explains nothing (rounding,
+        # a smooth disturbance's prediction error, too few equations) is not applied.
         explained = np.einsum("mi,mi->m", out, b)
-        share = np.clip(np.divide(explained, self._ss, out=np.zeros_like(explained), where=self._ss > 0.0), 0.0, 1.0)
+        r2 = np.divide(explained, self._ss, out=np.zeros_like(explained), where=self._ss > 0.0)
+        p = 2.0 if self.slopes else 1.0
+        chance = np.divide(p, self._neq, out=np.ones_like(r2), where=self._neq > p)
+        share = np.clip((r2 - chance) / (1.0 - np.minimum(chance, 0.5)), 0.0, 1.0)
         return np.clip(out * share[:, None], -self.gain_bound, self.gain_bound)
 
     # ------------------------------------------------------------------ law
