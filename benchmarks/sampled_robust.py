@@ -235,7 +235,7 @@ def part_delay(out: Path, bar: tqdm, episodes: int) -> dict[str, Any]:
         "tbg_sampled",
         "tbg_sampled_robust",
         "tbg_sampled_delay",
-        ("tbg_sampled_delay(min_horizon=40)", "tbg_sampled_delay", {"min_horizon": 40}),
+        ("tbg_sampled_delay(min_horizon=3)", "tbg_sampled_delay", {"min_horizon": 3}),
     ]
     rows, summary = [], {}
     for D in (1, 2):

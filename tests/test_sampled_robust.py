@@ -160,14 +160,26 @@ def test_error_falls_with_the_predictor_order() -> None:
 # ------------------------------------------------------------------------------- delay
 
 
-def test_delay_protocol_through_the_buffer() -> None:
-    """comm_delay = 1, Delta = 0.01, no disturbance: tbg_sampled 1.75e-2, the delay-aware protocol >= 100x better."""
+def test_delay_protocol_at_dt_001() -> None:
+    """comm_delay = 1, Delta = 0.01, no disturbance: tbg_sampled ends at 1.75e-2 through the buffer."""
     env = make_env(0.01, comm_delay=1)
-    a, b = ptc_env.rollouts(env, [make_policy("tbg_sampled_delay", env), make_policy("tbg_sampled", env)], [3, 3])
+    policies = [make_policy("tbg_sampled_delay", env), make_policy("tbg_sampled_delay", env, min_horizon=3),
+                make_policy("tbg_sampled", env)]  # fmt: skip
+    a, a3, b = ptc_env.rollouts(env, policies, [3, 3, 3])
     assert metrics.error_at(b)[1] > 1e-2  # measured 1.75e-2
-    assert metrics.error_at(a)[1] < 1.75e-4  # measured 1.1e-5
-    assert hold(a) < 1e-3  # measured 1.6e-4 (tbg_sampled 1.75e-2)
-    assert make_policy("tbg_sampled_delay", env).comm_delay == 1
+    assert metrics.error_at(a)[1] < 1.5e-3  # measured 5.2e-4 (34x)
+    assert metrics.error_at(a3)[1] < 1.75e-4  # tbg_sampled's end-game: measured 1.1e-5 (1600x)
+    assert hold(a) < 2e-3 and hold(a3) < 1e-3  # measured 5.4e-4, 1.6e-4 (tbg_sampled 1.75e-2)
+    assert policies[0].comm_delay == 1 and policies[0].min_horizon == 40
+
+
+def test_delay_protocol_at_dt_005() -> None:
+    """Delta = 0.05: tbg_sampled's shrinking-horizon end-game is unstable through the buffer (19); the
+    minimum horizon keeps the delayed network loop stable."""
+    env = make_env(0.05, comm_delay=1)
+    a, b = ptc_env.rollouts(env, [make_policy("tbg_sampled_delay", env), make_policy("tbg_sampled", env)], [3, 3])
+    assert metrics.error_at(b)[1] > 5.0  # measured 19
+    assert metrics.error_at(a)[1] < 4e-2  # measured 1.2e-2
 
 
 # ------------------------------------------------------------------------ policy contract

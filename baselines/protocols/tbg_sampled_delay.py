@@ -17,15 +17,17 @@ Kbar_k[c]:
 
     s_i(k) = Kbar_k . gamma_i,   gamma_i = - sum_j a_ij [(L + M)^{-1} E(0)]_j   (unknown, constant).
 
-Agent i fits gamma_i by least squares to its received sums s_i(m) = nbr_i(m + D) (m <= k - D) and
-predicts ŝ_i(k) = s_i(k - D) + (Kbar_k - Kbar_{k-D}) . gamma^_i: the last received value plus the
-increment the TBG says the neighbours' inputs make over the D periods in flight. A single received
-value moves gamma^ by the reciprocal of the samples so far, so the prediction does not feed the
-network loop. What remains (the plan's corrections, a disturbance, a moving leader) is lumped into
-delta_i and handled by the residual estimator of ``tbg_sampled_robust`` (the action is
-v_i = (b_i u_l + ŝ_i(k) - u_i)/beta_i, so delta_i = s_i(k) - ŝ_i(k) + d_i). The input-gain
-adaptation is off by default here: the neighbours' inputs change with the agent's own and would be
-read as a gain.
+Agent i fits gamma_i by least squares to the sums it receives (s_i(m) = nbr_i(m + D), paired with
+Kbar_m), with an exponential ``memory`` and only once the fit is determined (early in an episode the n
+basis sequences are nearly collinear). The rest is ``tbg_sampled_robust`` unchanged: the action is
+v_i = (b_i u_l - u_i)/beta_i, so the neighbours' inputs are part of delta_i, and the residual gives
+their last value s_i(k-1) (plus the disturbance's average) one period after it was applied, whatever
+D is. The basis adds the change the TBG predicts for the coming period, (Kbar_k - Kbar_{k-1}) . gamma^_i
+(:meth:`TBGSampledDelay.known_change`), to that held value. A single received value moves gamma^ by
+about the reciprocal of the samples so far, so the prediction adds almost no gain to the network loop.
+What the basis misses (the plan's corrections, a disturbance's cancellation by the neighbours, a
+moving leader) is held from the last period, as in ``tbg_sampled_robust``. The input-gain adaptation
+is off by default: the neighbours' inputs change with the agent's own and would be read as a gain.
 
 The delay D is a public constant of the network (read from the env when the policy is built from
 it, else the ``comm_delay`` gain). Local information only: the agent's own row (with
@@ -42,15 +44,28 @@ from ..registry import register
 from .tbg_sampled import first_input_rows
 from .tbg_sampled_robust import TBGSampledRobust, _check_int, disturbance_gains
 
-__all__ = ["TBGSampledDelay"]
+__all__ = ["TBGSampledDelay", "MIN_HORIZON"]
+
+#: The fewest periods the plan is solved over (default of ``min_horizon``; see the class docstring).
+MIN_HORIZON = 40
 
 
 @register("tbg_sampled_delay")
 class TBGSampledDelay(TBGSampledRobust):
     """``tbg_sampled_robust`` through a D-period buffer with the TBG-basis prediction of the neighbours'
     inputs (module docstring). Gains: ``comm_delay`` (D; default: the env's, else 1), ``basis``
-    (False: predict s_i(k) by the last received value, as ``tbg_sampled``), and every gain of
-    ``tbg_sampled_robust`` (``gain_adaptation`` defaults to False here, as there through a buffer)."""
+    (False: predict s_i(k) by the last received value, as ``tbg_sampled``), ``max_condition`` (the fit
+    is used once its condition number is below this), ``memory`` (its exponential memory [s]; default
+    0.2 t_f), ``min_horizon`` (the fewest periods the plan is solved over; default 40, at most K_f) and
+    every gain of ``tbg_sampled_robust`` (``gain_adaptation`` defaults to False, as there through a buffer).
+
+    Why a minimum horizon: the plan's end-game gains grow like R^-n as the R periods to go shrink, and
+    through a buffer every correction reaches the neighbours one period late, as an input they did not
+    predict; with few periods left that delayed network loop is unstable. In the last ``min_horizon``
+    periods the terminal time therefore slides past t_f (the reference is 0 there): e(t_f) = 0 is then met
+    only as the plan converges, not exactly, which through a buffer no protocol achieves anyway.
+    ``min_horizon=n`` restores ``tbg_sampled``'s end-game (better at some steps, unstable at others; docs).
+    """
 
     required_fields = ("e", "e0", "t", "neighbour_input", "leader_feedforward", "beta")
 
@@ -76,7 +91,9 @@ class TBGSampledDelay(TBGSampledRobust):
         self._nbr = self.spec.slices["neighbour_input"].start
         # Kbar_k, 0 from t_f on (the reference input is 0 there); row k < 0 is 0 too (nothing received).
         self._Kb = np.vstack([self.Kbar, np.zeros((1, self.n))])
-        self.min_horizon = _check_int("min_horizon", self.n if min_horizon is None else min_horizon, 1, self.K_f)
+        if min_horizon is None:
+            min_horizon = min(MIN_HORIZON, self.K_f)
+        self.min_horizon = _check_int("min_horizon", min_horizon, 1, self.K_f)
         if self.min_horizon > 1:
             self._soften_end()
 
