@@ -268,12 +268,14 @@ def part_delay(out: Path, bar: tqdm, episodes: int) -> dict[str, Any]:
 def report(summary: dict[str, Any]) -> str:
     lines = []
     if "cells" in summary:
-        lines += ["## seed 3, Table 1 states (robust / tbg_sampled)", "",
-                  "| Delta | setting | e_tf | hold | total variation | int v^2 |", "|---|---|---|---|---|---|"]  # fmt: skip
+        lines += ["## seed 3, Table 1 states (robust / tbg_sampled)", ""]
+        lines += ["| Delta | setting | e_tf | hold | total variation | int v^2 |", "|---|---|---|---|---|---|"]
         rows = summary["cells"]["rows"]
         for dt in (0.05, 0.01):
             for setting in SETTINGS:
-                a = next(r for r in rows if r["dt"] == dt and r["setting"] == setting and r["policy"] == "tbg_sampled_robust")
+                a = next(
+                    r for r in rows if r["dt"] == dt and r["setting"] == setting and r["policy"] == "tbg_sampled_robust"
+                )
                 b = next(r for r in rows if r["dt"] == dt and r["setting"] == setting and r["policy"] == "tbg_sampled")
                 lines.append(
                     f"| {dt} | {setting} | {_g(a['e_tf'])} / {_g(b['e_tf'])} | {_g(a['hold'])} / {_g(b['hold'])} | "
@@ -309,7 +311,9 @@ def report(summary: dict[str, Any]) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--out", type=Path, default=Path("results/sampled_robust"), help="folder for the CSV/JSON files")
+    parser.add_argument(
+        "--out", type=Path, default=Path("results/sampled_robust"), help="folder for the CSV/JSON files"
+    )
     parser.add_argument("--episodes", type=int, default=100, help="seeded episodes per cell (default 100)")
     parser.add_argument("--parts", default="cells,episodes,scaling,delay", help="comma-separated parts to run")
     args = parser.parse_args(argv)

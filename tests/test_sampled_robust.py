@@ -85,7 +85,9 @@ def test_nominal_equals_tbg_sampled_and_the_closed_form(order: int) -> None:
 
 def test_no_estimator_is_tbg_sampled_before_t_f() -> None:
     env = make_env(0.05, "paper")
-    a, b = ptc_env.rollouts(env, [make_policy("tbg_sampled_robust", env, estimator=False), make_policy("tbg_sampled", env)], [3, 3])
+    a, b = ptc_env.rollouts(
+        env, [make_policy("tbg_sampled_robust", env, estimator=False), make_policy("tbg_sampled", env)], [3, 3]
+    )
     K = metrics.index_at(a, 5.0)
     np.testing.assert_array_equal(a.v[:K], b.v[:K])  # bit for bit: the same tables, the same rounding
 
@@ -97,7 +99,9 @@ def test_predictor_is_exact_for_polynomials() -> None:
     n, h = 3, 0.05
     A, Mu, Q = moment_predictor(n, h, 1, 3, 2)
     c = np.array([0.3, -1.2, 0.7, 0.25])  # delta(t_k + h tau) = sum c_i tau^i
-    data = [(_interval_moments(n, h, -1.0, 3)[n - 1] / h) @ c] + [_interval_moments(n, h, -j, 3)[n] @ c for j in (1, 2, 3)]
+    data = [(_interval_moments(n, h, -1.0, 3)[n - 1] / h) @ c] + [
+        _interval_moments(n, h, -j, 3)[n] @ c for j in (1, 2, 3)
+    ]
     now = _interval_moments(n, h, 0.0, 3)
     assert A[3] @ data == pytest.approx((now[n - 1] / h) @ c, rel=1e-12)
     assert Mu[3] @ data == pytest.approx(now[n] @ c, rel=1e-12)
@@ -143,7 +147,9 @@ def test_other_cells_at_dt_005(setting: str) -> None:
 def test_estimator_is_what_rejects() -> None:
     """Off, the same law holds the disturbance's error: the test above could fail."""
     env = make_env(0.05, "paper")
-    a, b = ptc_env.rollouts(env, [make_policy("tbg_sampled_robust", env), make_policy("tbg_sampled_robust", env, estimator=False)], [3, 3])
+    a, b = ptc_env.rollouts(
+        env, [make_policy("tbg_sampled_robust", env), make_policy("tbg_sampled_robust", env, estimator=False)], [3, 3]
+    )
     assert metrics.error_at(b)[1] > 100 * metrics.error_at(a)[1]
     assert hold(b) > 100 * hold(a)
 

@@ -19,4 +19,12 @@ from .tbg_sampled import TBGSampled
 from .tbg_sampled_delay import TBGSampledDelay
 from .tbg_sampled_robust import TBGSampledRobust
 
-__all__ = ["TBGLinear", "TBGRobust", "TBGContinuous", "TBGSampled", "TBGSampledRobust", "TBGSampledDelay", "LinearConsensus"]
+__all__ = [
+    "TBGLinear",
+    "TBGRobust",
+    "TBGContinuous",
+    "TBGSampled",
+    "TBGSampledRobust",
+    "TBGSampledDelay",
+    "LinearConsensus",
+]

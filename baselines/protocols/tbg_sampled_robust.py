@@ -16,7 +16,8 @@ held, exactly (variation of constants)
 The residual is local: at step k the agent knows e_i(k), e_i(k-1) and u_i(k-1), hence r_i(k-1). Its
 last two components give the period average and the normalized first moment of delta_i,
 
-    abar_i(k) = r_n(k) / h = (1/h) int_0^h delta_i,   mu_i(k) = (h r_n/2 - r_{n-1}) / h^2 = (1/h^2) int_0^h (s - h/2) delta_i.   (R2)
+    abar_i(k) = r_n(k) / h = (1/h) int_0^h delta_i,
+    mu_i(k) = (h r_n/2 - r_{n-1}) / h^2 = (1/h^2) int_0^h (s - h/2) delta_i.                              (R2)
 
 Prediction. The next period's abar and its intra-period shape q(k) = r(k) - Gamma abar(k) (last
 component 0: what a held input cannot cancel) are those of the polynomial in t that matches the last
@@ -127,9 +128,7 @@ def moment_predictor(
     return A, Mu, Q
 
 
-def disturbance_gains(
-    L: np.ndarray, powers: np.ndarray, R: np.ndarray, preview: int, tail: bool = False
-) -> np.ndarray:
+def disturbance_gains(L: np.ndarray, powers: np.ndarray, R: np.ndarray, preview: int, tail: bool = False) -> np.ndarray:
     """``Lam`` ``(len(R), preview, n)`` with L_k Q_k = sum_l Lam[k, l] . q^(k + l): Q with ``R[k]`` steps to go
     and the predictions q^(k + l) of the next ``preview`` periods (rows with l >= R are 0: the window
     ends first), Lam[k, l] = L_k Phi^{R-1-l}. Beyond the preview q^ is taken as 0 or, with ``tail``,
