@@ -89,14 +89,6 @@ def make_env(
     return env
 
 
-def hold_error(traj: Any) -> float:
-    """max ||e^f(t_k)|| over the samples from t_f to the horizon (inf if the episode diverged)."""
-    if traj.diverged:
-        return math.inf
-    k = metrics.index_at(traj, traj.t_f)
-    return float(np.max(metrics.overall_error_norm(traj)[k:]))
-
-
 def episode_metrics(traj: Any) -> dict[str, float]:
     """The numbers one episode contributes (absolute; the relative ones are divided by e0 later)."""
     diverged = bool(traj.diverged)
@@ -104,7 +96,7 @@ def episode_metrics(traj: Any) -> dict[str, float]:
     return {
         "e0": float(metrics.overall_error_norm(traj)[0]),
         "e_tf": e_tf,
-        "hold": hold_error(traj),
+        "hold": metrics.hold_error(traj),
         "tv": float(metrics.total_variation(traj)),
         "int_v2": float(metrics.input_energy(traj)),
         "max_v": float(metrics.max_abs_input(traj)),
