@@ -209,7 +209,9 @@ def test_residual_with_zero_correction_is_the_scripted_protocol(base):
     scripted = make_policy(base, ref)
     o_ref, o_res = ref.reset(), res.reset()
     for _ in range(cfg.max_steps + 3):  # through the auto-reset
-        assert np.array_equal(o_ref, o_res)
+        # the network sees float32; the base acted on the env's float64 rows, the same as the reference's
+        assert o_res.dtype == np.float32 and np.array_equal(o_ref.astype(np.float32), o_res)
+        assert np.array_equal(o_ref, res._obs)
         a, _ = scripted.predict(o_ref)
         o_ref, r_ref, d_ref, _ = ref.step(a)
         o_res, r_res, d_res, _ = res.step(np.zeros((res.num_envs, 1)))

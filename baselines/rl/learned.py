@@ -165,8 +165,9 @@ def _residual_vec_env_class() -> type:
             cfg = venv.config
             residual = ResidualAction(base, PolicySpec.from_env(venv), scale, cfg.action_bound, gains, features)
             box = venv.observation_space
-            obs_space = spaces.Box(-np.inf, np.inf, (box.shape[0] + residual.n_features,), box.dtype)
-            super().__init__(venv, observation_space=obs_space, action_space=spaces.Box(-1.0, 1.0, (1,), np.float64))
+            # the network sees float32; the scripted base keeps reading the env's float64 rows (exactness)
+            obs_space = spaces.Box(-np.inf, np.inf, (box.shape[0] + residual.n_features,), np.float32)
+            super().__init__(venv, observation_space=obs_space, action_space=spaces.Box(-1.0, 1.0, (1,), np.float32))
             self.config = cfg
             self.residual = residual
             self._obs: np.ndarray | None = None
@@ -181,7 +182,7 @@ def _residual_vec_env_class() -> type:
             obs = self.venv.reset()
             self.residual.reset()
             self._obs = obs
-            return self.residual.observe(obs)
+            return self.residual.observe(obs).astype(np.float32)
 
         def step_async(self, actions: np.ndarray) -> None:
             if self._obs is None:
@@ -196,12 +197,12 @@ def _residual_vec_env_class() -> type:
                 if self.residual.features:  # the terminal observation is seen with the episode's own history
                     last = np.array(obs)
                     last[ended] = np.stack([infos[i]["terminal_observation"] for i in ended])
-                    seen = self.residual.observe(last)
+                    seen = self.residual.observe(last).astype(np.float32)
                     for i in ended:
                         infos[i]["terminal_observation"] = seen[i]
                 self.residual.reset(ended)
             self._obs = obs
-            return self.residual.observe(obs), rew, done, infos
+            return self.residual.observe(obs).astype(np.float32), rew, done, infos
 
     return ResidualVecEnv
 

@@ -8,7 +8,10 @@
 or ``train("ppo", scenario="paper_g2", timesteps=..., out="runs/x", **env_config) -> Path``.
 
 The training env is a :class:`~baselines.rl.PTCVecEnv` (B environments x N followers = B N slots), under
-``VecMonitor`` and ``VecNormalize`` (observations and rewards). Actions are normalized by the env itself
+``VecMonitor`` and ``VecNormalize`` (observations and rewards). The networks get float32 observations: a
+plain run's env has ``obs_dtype="float32"`` unless given; a residual run's env stays float64, so that its
+scripted base computes exactly what it computes alone, and ``ResidualVecEnv`` casts what the network sees
+(its action Box is float32 too; a plain run's keeps the env's float64 Box, whose bound may exceed float32). Actions are normalized by the env itself
 (``normalize_actions=True``, v = action_bound * a) with the finite ``action_bound`` of the hyperparameter
 file's ``env`` section (the physical default is inf: no saturation, as in the paper).
 
@@ -225,6 +228,8 @@ def train(
             raise ValueError("features are computed for residual runs only (give residual=...)")
         out = Path(out) if out is not None else Path("runs") / f"{algo}_{task or hp['scenario']}"
         resuming_here = False
+    if not res_cfg:  # the network's input in float32 (a residual run's env stays float64 for its exact base)
+        env_kwargs.setdefault("obs_dtype", "float32")
     if res_cfg:
         from ..registry import fields_for
 
