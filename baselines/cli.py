@@ -108,9 +108,21 @@ def _one_line(exc: BaseException) -> str:
 
 
 # ------------------------------------------------------------------ shared options
+def _scenario_spec(text: str) -> str:
+    """An argparse type: ``NAME`` or ``NAME:key=value,...`` (the spec ``evaluate`` takes) with a known NAME."""
+    name = text.partition(":")[0]
+    if name not in ptc_env.list_scenarios():
+        raise argparse.ArgumentTypeError(f"must be one of {ptc_env.list_scenarios()} (optionally NAME:key=value,...); "
+                                         f"got {text!r}")  # fmt: skip
+    return text
+
+
 def scenario_config(args: argparse.Namespace) -> dict:
-    """The env keyword arguments of :func:`add_scenario_args`' options that were given."""
-    cfg: dict = {"scenario": args.scenario}
+    """The env keyword arguments of :func:`add_scenario_args`' options that were given: the scenario spec's
+    overrides (``ring:n_followers=200``), then the explicit options, which win."""
+    from .harness.evaluate import parse_scenario
+
+    cfg: dict = {"scenario": None} if args.scenario is None else dict(parse_scenario(args.scenario)[1])
     for name in _SCENARIO_OPTIONS:
         value = getattr(args, name, None)
         if value is not None:
@@ -119,7 +131,13 @@ def scenario_config(args: argparse.Namespace) -> dict:
 
 
 def add_scenario_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--scenario", default="paper_g2", choices=ptc_env.list_scenarios())
+    p.add_argument(
+        "--scenario",
+        default="paper_g2",
+        type=_scenario_spec,
+        help=f"a scenario {ptc_env.list_scenarios()}, optionally with overrides: ring:n_followers=200,order=3 "
+        "(default paper_g2; explicit options below win over the spec's)",
+    )
     p.add_argument("--dt", type=_POSITIVE, help="control period [s], > 0 (paper presets: 1e-4)")
     p.add_argument("--integrator", choices=["euler", "rk4", "exact"])
     p.add_argument("--t-f", dest="t_f", type=_POSITIVE, help="prescribed time [s], > 0 (default 5)")

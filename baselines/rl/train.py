@@ -11,9 +11,10 @@ The training env is a :class:`~baselines.rl.PTCVecEnv` (B environments x N follo
 ``VecMonitor`` and ``VecNormalize`` (observations and rewards). The networks get float32 observations: a
 plain run's env has ``obs_dtype="float32"`` unless given; a residual run's env stays float64, so that its
 scripted base computes exactly what it computes alone, and ``ResidualVecEnv`` casts what the network sees
-(its action Box is float32 too; a plain run's keeps the env's float64 Box, whose bound may exceed float32). Actions are normalized by the env itself
-(``normalize_actions=True``, v = action_bound * a) with the finite ``action_bound`` of the hyperparameter
-file's ``env`` section (the physical default is inf: no saturation, as in the paper).
+(its action Box is float32 too; a plain run's keeps the env's float64 Box, whose bound may exceed float32).
+Actions are normalized by the env itself (``normalize_actions=True``, v = action_bound * a) with the finite
+``action_bound`` of the hyperparameter file's ``env`` section (the physical default is inf: no saturation,
+as in the paper).
 
 Hyperparameters come from the versioned ``hyperparams/<algo>.yaml`` (``default`` section, then the
 scenario's section, then ``hyperparams=...``, then the env keyword arguments); the resolved values, the
