@@ -82,3 +82,21 @@ def test_a_long_scenario_spec_gets_a_short_file_name(tmp_path, capsys):
     )
     assert code == 0, err
     assert all(len(p.name) < 200 for p in (tmp_path / "o" / "figures").iterdir())
+
+
+def test_scenario_spec_is_the_same_in_every_subcommand(tmp_path, capsys):
+    import json
+
+    from baselines.cli import main
+
+    out = tmp_path / "sim"
+    args = ["simulate", "--scenario", "ring:n_followers=4,order=2", "--dt", "0.05", "--policy", "tbg_linear"]
+    assert main(args + ["--out", str(out)]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert sorted(k for k in metrics["per_agent"] if k.startswith("follower_")) == [f"follower_{i}" for i in range(4)]
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exc:
+        main(["compare", "--scenario", "nope:n_followers=3", "--out", str(tmp_path / "c")])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "--scenario" in err and "ring" in err
