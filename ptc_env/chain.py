@@ -6,7 +6,7 @@ from math import factorial
 
 import numpy as np
 
-__all__ = ["chain_matrices", "zoh"]
+__all__ = ["chain_matrices", "zoh", "zoh_residual"]
 
 
 def chain_matrices(order: int) -> tuple[np.ndarray, np.ndarray]:
@@ -29,3 +29,11 @@ def zoh(order: int, h: float) -> tuple[np.ndarray, np.ndarray]:
             Phi[i, j] = h ** (j - i) / factorial(j - i)
     Gamma = np.array([h ** (order - i) / factorial(order - i) for i in range(order)])
     return Phi, Gamma
+
+
+def zoh_residual(
+    x: np.ndarray, x_prev: np.ndarray, w_prev: np.ndarray, Phi: np.ndarray, Gamma: np.ndarray
+) -> np.ndarray:
+    """r = x(k) - Phi x(k-1) - Gamma w(k-1) for rows of states ``(M, n)`` and held inputs ``(M,)``: what the
+    held input does not explain over the last period (for a chain driven by w + d, the effect of d)."""
+    return x - x_prev @ Phi.T - np.asarray(w_prev)[:, None] * Gamma

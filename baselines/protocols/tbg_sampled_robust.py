@@ -60,7 +60,7 @@ from typing import Any
 
 import numpy as np
 
-from ptc_env.chain import zoh
+from ptc_env.chain import zoh, zoh_residual
 from ptc_env.grid import sample_index
 
 from ..policy import Policy
@@ -283,7 +283,7 @@ class TBGSampledRobust(Policy):
         idx = np.flatnonzero(cont) if not cont.all() else slice(None)
         h, n, m, s = self.h, self.n, self.means, self.slopes
         U = self._u_hist[idx]
-        r = e[idx] - self._e_prev[idx] @ self.Phi.T - U[:, 0, None] * self.Gamma
+        r = zoh_residual(e[idx], self._e_prev[idx], U[:, 0], self.Phi, self.Gamma)
         abar = r[:, n - 1] / h  # the period average of delta_i
         mu = (0.5 * h * r[:, n - 1] - r[:, n - 2]) / (h * h) if s else None  # its first moment
         data = self._data[idx]

@@ -28,6 +28,8 @@ from typing import Any
 
 import numpy as np
 
+from ptc_env.chain import zoh, zoh_residual
+
 from ..policy import Policy, PolicySpec
 from ..registry import make_policy
 from .hyperparams import algo_class
@@ -54,8 +56,6 @@ class DisturbanceEstimate:
     size = 1
 
     def __init__(self, spec: PolicySpec) -> None:
-        from ptc_env.chain import zoh
-
         self.n = spec.order
         self.Phi, self.Gamma = zoh(self.n, spec.dt)
         self.pinv = self.Gamma / float(self.Gamma @ self.Gamma)
@@ -74,8 +74,7 @@ class DisturbanceEstimate:
         e = obs[:, self.sl["e"]]
         if self._e is None or self._e.shape[0] != obs.shape[0]:
             return np.zeros((obs.shape[0], 1))
-        r = e - self._e @ self.Phi.T - self._w[:, None] * self.Gamma
-        d = r @ self.pinv
+        d = zoh_residual(e, self._e, self._w, self.Phi, self.Gamma) @ self.pinv
         return np.where(np.isfinite(d), d, 0.0)[:, None]
 
     def record(self, obs: np.ndarray, a: np.ndarray) -> None:
