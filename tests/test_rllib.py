@@ -9,7 +9,9 @@ with PYTHONHASHSEED); the test asserts it is at least 40% better.
 
 from __future__ import annotations
 
+import importlib.util
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -32,20 +34,12 @@ from baselines.rl.rllib import (  # noqa: E402
     shared_policy_mapping,
 )
 
-TINY = {
-    "scenario": "ring",
-    "n_followers": 3,
-    "order": 1,
-    "dt": 0.1,
-    "t_f": 1.0,
-    "horizon": 1.2,
-    "integrator": "exact",
-    "initial_state": "uniform",
-    "initial_range": [-2.0, 2.0],
-    "action_bound": 10.0,
-    "normalize_actions": True,
-    "obs_dtype": "float32",
-}
+# The examples' quick task, so that the test exercises what the example runs.
+_PATH = Path(__file__).resolve().parents[1] / "examples" / "rllib_ppo.py"
+_spec = importlib.util.spec_from_file_location("rllib_ppo", _PATH)
+example = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(example)
+TINY = example.QUICK_ENV
 
 
 @pytest.fixture(scope="module")

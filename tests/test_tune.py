@@ -4,6 +4,7 @@ ray[tune] (its own CI step)."""
 from __future__ import annotations
 
 import csv
+import importlib.util
 import json
 from pathlib import Path
 
@@ -23,16 +24,12 @@ from baselines.rl.tune import (  # noqa: E402
     tune_train,
 )
 
-TINY = {
-    "n_followers": 3,
-    "order": 1,
-    "dt": 0.1,
-    "t_f": 1.0,
-    "horizon": 1.2,
-    "integrator": "exact",
-    "initial_range": [-2.0, 2.0],
-    "action_bound": 10.0,
-}
+# The examples' quick task, so that the test exercises what the example runs.
+_PATH = Path(__file__).resolve().parents[1] / "examples" / "tune_ppo.py"
+_spec = importlib.util.spec_from_file_location("tune_ppo", _PATH)
+example = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(example)
+TINY = example.QUICK_ENV
 HP = {"n_envs": 2, "n_steps": 12, "batch_size": 72, "n_epochs": 2, "eval.every": 10**6, "eval.episodes": 4}
 
 
