@@ -61,6 +61,10 @@ class BatchEnv:
         self._sat = (float(info.max), float(info.min))
         self.max_steps = config.max_steps
         self.action_scale = config.action_bound if config.normalize_actions else 1.0
+        # The action Box of every view: in the observations' dtype (float32 observations are a learning
+        # configuration, and a float32 learner wants a float32 action space); a bound beyond that dtype is none.
+        high = 1.0 if config.normalize_actions else float(config.action_bound)
+        self.action_high = high if high <= float(info.max) else math.inf
         # The largest action whose scaled value is finite: > 1 (so that the core still clips and counts it) unless
         # action_bound is the largest float itself.
         self._max_action = float(np.finfo(float).max) / self.action_scale

@@ -6,8 +6,9 @@ prescribed time t_f over a directed graph with a spanning tree rooted at the lea
 Vázquez, Gómez-Gutiérrez, IEEE Access 2020). Each follower is an agent; the leader is scripted.
 
 ## Action space
-``Box(-action_bound, action_bound, (1,), float64)`` (unbounded by default): the auxiliary input v_i; the env applies
-u_i = (-f_i + v_i)/g_i (eq. CLtransformation) at the physics rate. With ``normalize_actions=True``
+``Box(-action_bound, action_bound, (1,), obs_dtype)`` (unbounded by default; float64 unless the observations are
+float32, the learning configuration; actions are applied in float64 either way): the auxiliary input v_i; the env
+applies u_i = (-f_i + v_i)/g_i (eq. CLtransformation) at the physics rate. With ``normalize_actions=True``
 the box is [-1, 1] and v_i = action_bound * a_i; with ``action_mode="u"`` the action is u_i itself.
 Out-of-box actions are clipped and counted in ``infos[agent]["n_clipped"]`` (this episode). An action must be
 one real number per live agent (shape ``(1,)`` or a scalar); a non-finite, complex, string or boolean action,
@@ -92,8 +93,8 @@ class PrescribedTimeConsensusEnv(ParallelEnv):
         self.agents: list[str] = []
         d = self.observation_layout.size
         obs_space = spaces.Box(-np.inf, np.inf, (d,), self.batch.obs_dtype)
-        high = 1.0 if config.normalize_actions else config.action_bound
-        act_space = spaces.Box(-high, high, (1,), np.float64)
+        high = self.batch.action_high
+        act_space = spaces.Box(-high, high, (1,), self.batch.obs_dtype)
         self.observation_spaces = {a: obs_space for a in self.possible_agents}
         self.action_spaces = {a: act_space for a in self.possible_agents}
         self.state_space = spaces.Box(-np.inf, np.inf, ((N + 1) * config.order,), np.float64)

@@ -114,7 +114,8 @@ def test_save_load_round_trip_gives_identical_actions(run):
     pol = LearnedPolicy(env, run)
     obs = np.random.default_rng(1).normal(size=(5, env.observation_layout.size))
     a, _ = model.predict(vn.normalize_obs(obs).astype(np.float32), deterministic=True)
-    assert np.array_equal(pol.act(obs), np.clip(a.reshape(-1), -1, 1) * 10.0)
+    assert a.dtype == np.float32  # the float32 action space; the policy scales in float64
+    assert np.array_equal(pol.act(obs), np.clip(a.astype(float).reshape(-1), -1, 1) * 10.0)
     # Rows are independent: any number of agents, in any grouping (up to float32 matmul rounding, which
     # depends on the batch size).
     assert np.allclose(pol.act(obs), np.concatenate([pol.act(obs[i : i + 1]) for i in range(5)]), rtol=0, atol=1e-5)
@@ -236,7 +237,14 @@ def test_residual_learned_policy_with_zero_scale_replays_the_protocol(tmp_path):
         verbose=0,
         **TINY,
     )
-    assert load_run_config(out)["residual"] == {"base": "tbg_linear", "scale": 0.0, "gains": {}, "features": []}
+    assert load_run_config(out)["residual"] == {
+        "base": "tbg_linear",
+        "scale": 0.0,
+        "gains": {},
+        "features": [],
+        "form": "additive",
+        "history": 3,
+    }
     env = tiny_env()
     learned = ptc_env.rollout(env, LearnedPolicy(env, out), seed=2)
     scripted = ptc_env.rollout(env, make_policy("tbg_linear", env), seed=2)
@@ -442,3 +450,18 @@ def test_train_runs_off_the_main_thread(tmp_path):
     t.join(120)
     assert "error" not in result, result.get("error")
     assert (result["out"] / "eval.json").exists() and (result["out"] / "model.zip").exists()
+
+
+def test_the_float32_learning_path_has_float32_spaces_and_no_sb3_dtype_warning(run):
+    import warnings
+
+    from stable_baselines3 import PPO
+
+    model = PPO.load(str(run / "model.zip"), device="cpu")
+    assert model.observation_space.dtype == np.float32 and model.action_space.dtype == np.float32
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # SB3 warns on a float64 action Box; none here
+        PPO("MlpPolicy", PTCVecEnv(scenario="ring", **TINY, obs_dtype="float32", normalize_actions=True,
+                                   action_bound=10.0), n_steps=8, batch_size=8, device="cpu")  # fmt: skip
+    env64 = ptc_env.parallel_env(scenario="ring", **TINY)
+    assert env64.action_space("follower_0").dtype == np.float64  # the exact configuration keeps float64

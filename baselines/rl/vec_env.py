@@ -79,11 +79,11 @@ class PTCVecEnv(VecEnv):
         # SB3 wants one dict per slot and step. Running slots share these empty dicts; they are checked
         # (one C-level any()) and rebuilt should a consumer ever have written into one.
         self._blank: list[dict[str, Any]] = [{} for _ in range(B * N)]
-        high = 1.0 if config.normalize_actions else config.action_bound
+        high = self.batch.action_high
         super().__init__(
             num_envs=B * N,
             observation_space=spaces.Box(-np.inf, np.inf, (d,), self.batch.obs_dtype),
-            action_space=spaces.Box(-high, high, (1,), np.float64),
+            action_space=spaces.Box(-high, high, (1,), self.batch.obs_dtype),
         )
         if seed is not None:
             self.seed(seed)
