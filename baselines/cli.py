@@ -19,6 +19,7 @@ from typing import Any
 import ptc_env
 from ptc_env import metrics
 from ptc_env.tasks import list_tasks
+from ptc_env.validation import INTEGRATORS
 
 from .registry import list_policies
 from .rl.learned import FEATURES
@@ -139,7 +140,11 @@ def add_scenario_args(p: argparse.ArgumentParser) -> None:
         "(default paper_g2; explicit options below win over the spec's)",
     )
     p.add_argument("--dt", type=_POSITIVE, help="control period [s], > 0 (paper presets: 1e-4)")
-    p.add_argument("--integrator", choices=["euler", "rk4", "exact"])
+    p.add_argument(
+        "--integrator",
+        choices=list(INTEGRATORS),
+        help="physics integrator (default: the scenario's; exact = zero-order hold of the nominal chain)",
+    )
     p.add_argument("--t-f", dest="t_f", type=_POSITIVE, help="prescribed time [s], > 0 (default 5)")
     p.add_argument("--n-followers", type=int, help="N (the scenario's by default)")
     p.add_argument("--order", type=int, help="n, the chain length (the scenario's by default)")
@@ -462,8 +467,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("simulate", help="run one policy on a scenario; print metrics, write trajectory + figure")
     add_scenario_args(p)
-    p.add_argument("--policy", default="tbg_linear", choices=list_policies())
-    p.add_argument("--disturbance", default="none", choices=DISTURBANCES)
+    p.add_argument(
+        "--policy", default="tbg_linear", choices=list_policies(), help="scripted policy (default: tbg_linear)"
+    )
+    p.add_argument("--disturbance", default="none", choices=DISTURBANCES, help="matched disturbance (default none)")
     p.add_argument("--out", default="results/simulate", help="results folder (default results/simulate)")
     _add_overwrite(p)
     p.set_defaults(func=cmd_simulate)
@@ -471,7 +478,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("compare", help="every scripted policy on one scenario, with and without disturbance")
     add_scenario_args(p)
     p.add_argument("--policies", nargs="*", choices=list_policies(), help="default: all")
-    p.add_argument("--disturbances", nargs="+", default=["none", "paper"])
+    p.add_argument(
+        "--disturbances", nargs="+", default=["none", "paper"], choices=DISTURBANCES,
+        help="run every policy under each of these (default: none paper)",
+    )  # fmt: skip
     p.add_argument("--out", default="results/compare", help="results folder (default results/compare)")
     p.add_argument("--per-run-figures", action="store_true", help="also one figure per run (policy x disturbance)")
     p.add_argument("--no-figures", action="store_true", help="no figures (tables and trajectories only)")
@@ -484,7 +494,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="reproduce the paper's simulation section (CSV + PNG)",
         description="The paper's Section 5 (Simulations), reproduced: ``ptc-env reproduce --out DIR [--quick]``.",
     )
-    p.add_argument("--out", default="results/reproduce", help="output folder (created)")
+    p.add_argument("--out", default="results/reproduce", help="output folder, created (default results/reproduce)")
     p.add_argument("--quick", action="store_true", help="dt = 1e-3 and three points per sweep (smoke test, ~1 min)")
     p.add_argument("--only", nargs="+", choices=[e[0] for e in EXPERIMENTS], help="run only these experiments")
     p.add_argument("--figures-dir", help="also write the key figures here (e.g. docs/figures)")
@@ -515,7 +525,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="with --residual: a feature of the agent's own history for the network (repeatable; default from the "
         "hyperparameter file)",
     )
-    p.add_argument("--algo", default="ppo", choices=ALGOS)
+    p.add_argument("--algo", default="ppo", choices=ALGOS, help="SB3 algorithm (default ppo)")
     p.add_argument(
         "--timesteps", type=_COUNT, help="total slot-steps, >= 1 (default from the hyperparameter file); accepts 6e6"
     )
@@ -527,7 +537,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=_POSITIVE,
         help="actuator bound |v| <= b of the training env, > 0 (default from the file: 10)",
     )
-    p.add_argument("--disturbance", choices=DISTURBANCES)
+    p.add_argument("--disturbance", choices=DISTURBANCES, help="matched disturbance (default: the scenario's)")
     p.add_argument("--horizon", type=_POSITIVE, help="episode length [s], > 0 (default 1.2 t_f)")
     p.add_argument(
         "--hp",
@@ -548,7 +558,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="with --resume: also read an older run's vecnormalize.pkl (a pickle: it can run arbitrary code)",
     )
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar (evaluations are still printed)")
     p.set_defaults(func=cmd_train)
 
     p = sub.add_parser(
@@ -592,7 +602,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--dt", type=_POSITIVE, help="control period [s], > 0 (paper presets: 1e-4; learned runs: their config.yaml)"
     )
-    p.add_argument("--integrator", choices=["euler", "rk4", "exact"])
+    p.add_argument(
+        "--integrator",
+        choices=list(INTEGRATORS),
+        help="physics integrator (default: the scenario's; exact = zero-order hold of the nominal chain)",
+    )
     p.add_argument("--t-f", dest="t_f", type=_POSITIVE, help="prescribed time [s], > 0 (default 5)")
     p.add_argument("--horizon", type=_POSITIVE, help="episode length [s], > 0 (default 1.2 t_f)")
     p.add_argument("--n-followers", type=int, help="N (the scenario's by default)")
@@ -601,7 +615,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--comm-dropout", type=float, help="probability in [0, 1) that a link loses its message at a step")
     p.add_argument("--substeps", type=int, help="physics steps per control step (default 1)")
     p.add_argument("--action-bound", type=_POSITIVE, help="actuator bound |v| <= b for every policy, > 0")
-    p.add_argument("--no-figures", action="store_true")
+    p.add_argument("--no-figures", action="store_true", help="no figures (tables and episode metrics only)")
     p.add_argument(
         "--trust-pickle",
         action="store_true",
