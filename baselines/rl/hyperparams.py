@@ -28,6 +28,8 @@ _SECTIONS = (
     "normalize",
     "residual_scale",
     "residual_features",
+    "residual_form",
+    "residual_history",
     "eval",
     "checkpoint_every",
     "algo",

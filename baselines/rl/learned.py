@@ -18,6 +18,16 @@ starts it at the protocol (a = 0 reproduces it exactly), from where RL can only 
 accuracy under disturbance or coarse sampling, not relearn consensus. :class:`ResidualAction` is that
 map; ``ResidualVecEnv`` (created lazily: it subclasses SB3's VecEnvWrapper) applies it around a
 :class:`~baselines.rl.PTCVecEnv` for training, and :class:`LearnedPolicy` applies it at evaluation.
+
+Disturbance-gain form (``form="disturbance_gain"``, H = ``history``): the correction is linear in the agent's
+own one-step disturbance estimates d̂_i (:class:`DisturbanceEstimate`) over its last H steps,
+
+    v_i = clip( v_i^base(o_i) + beta_i^{-1} sum_{j<H} residual_scale * a_ij d̂_i(k-j),  -bound, bound ),
+
+with a_i in [-1, 1]^H the network's action (a state-dependent gain; the network also sees the H estimates).
+A gain of 1 on d̂_i(k) cancels the last period's lumped disturbance (w_i gets -d̂_i), (2, -1) extrapolates it
+linearly. Where the model is right every d̂_i is zero to rounding, so the correction vanishes whatever the
+network outputs and the policy is as exact as its base: the structure, not training, keeps the nominal case.
 """
 
 from __future__ import annotations
@@ -40,6 +50,8 @@ __all__ = ["LearnedPolicy", "ResidualAction", "ResidualVecEnv"]  # noqa: F822
 
 #: Features a residual learner may see besides its observation row, computed from the agent's own history.
 FEATURES: tuple[str, ...] = ("disturbance_estimate",)
+#: How the network's action enters v (see the module docstring).
+FORMS: tuple[str, ...] = ("additive", "disturbance_gain")
 
 
 class DisturbanceEstimate:
@@ -85,8 +97,35 @@ class DisturbanceEstimate:
         self._w = self._w - obs[:, sl["beta"].start] * np.asarray(a, dtype=float).reshape(-1)
 
 
+class DisturbanceHistory:
+    """The last H one-step disturbance estimates d̂_i(k), ..., d̂_i(k-H+1) of each row, newest first (0 before
+    the episode has them): what the disturbance-gain residual multiplies and shows the network."""
+
+    def __init__(self, spec: PolicySpec, history: int) -> None:
+        self.size = int(history)
+        self.estimate = DisturbanceEstimate(spec)
+        self._past: np.ndarray | None = None  # d̂(k-1) .. d̂(k-H+1), (M, H-1)
+
+    def reset(self, rows: np.ndarray | None = None) -> None:
+        self.estimate.reset(rows)
+        if rows is None or self._past is None:
+            self._past = None
+        else:
+            self._past[rows] = 0.0
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        d = self.estimate(obs)
+        if self._past is None or self._past.shape[0] != obs.shape[0]:
+            self._past = np.zeros((obs.shape[0], self.size - 1))
+        return np.hstack([d, self._past])
+
+    def record(self, obs: np.ndarray, a: np.ndarray) -> None:
+        self._past = self(obs)[:, : self.size - 1]
+        self.estimate.record(obs, a)
+
+
 class ResidualAction:
-    """v = clip(v^scripted(obs) + scale * a, -bound, bound), row by row (see the module docstring).
+    """v = clip(v^scripted(obs) + correction, -bound, bound), row by row (see the module docstring).
 
     Args:
         base: a registered scripted policy name (``tbg_robust``, ``tbg_linear``, ...).
@@ -95,6 +134,10 @@ class ResidualAction:
         bound: the actuator bound of the training env (the core clips there), inf for none.
         gains: the scripted policy's gains.
         features: names from :data:`FEATURES` appended to what the network sees (:meth:`observe`), in order.
+        form: ``additive`` (correction = scale * a, one action per agent) or ``disturbance_gain`` (correction
+            = beta_i^{-1} scale * a . d̂_i(k..k-H+1), ``history`` actions per agent; the network sees the H
+            estimates after the ``features``).
+        history: H, the disturbance-gain form's number of past estimates, >= 1.
     """
 
     def __init__(
@@ -105,18 +148,34 @@ class ResidualAction:
         bound: float = float("inf"),
         gains: dict[str, Any] | None = None,
         features: tuple[str, ...] | list[str] = (),
+        form: str = "additive",
+        history: int = 3,
     ) -> None:
         if not (np.isfinite(scale) and scale >= 0):
             raise ValueError(f"residual_scale must be a finite number >= 0; got {scale!r}")
         unknown = [f for f in features if f not in FEATURES]
         if unknown:
             raise ValueError(f"features: unknown {unknown}; choose from {list(FEATURES)}")
+        if form not in FORMS:
+            raise ValueError(f"residual form must be one of {list(FORMS)}; got {form!r}")
+        if isinstance(history, bool) or int(history) != history or not 1 <= history <= 16:
+            raise ValueError(f"residual history must be an integer in 1..16; got {history!r}")
         self.base_name = base
         self.base = make_policy(base, spec, **(gains or {}))
         self.scale = float(scale)
         self.bound = float(bound)
         self.feature_names = tuple(features)
-        self.features = [DisturbanceEstimate(spec) for f in self.feature_names if f == "disturbance_estimate"]
+        self.features: list[Any] = [
+            DisturbanceEstimate(spec) for f in self.feature_names if f == "disturbance_estimate"
+        ]
+        self.form = form
+        self.gate: DisturbanceHistory | None = None
+        self.action_dim = 1
+        if form == "disturbance_gain":
+            self.gate = DisturbanceHistory(spec, int(history))
+            self.features.append(self.gate)
+            self.action_dim = self.gate.size
+            self._beta = spec.slices["beta"].start
         self.n_features = sum(f.size for f in self.features)
 
     def reset(self, rows: np.ndarray | None = None) -> None:
@@ -134,9 +193,13 @@ class ResidualAction:
         return np.hstack([obs] + [f(obs).astype(obs.dtype, copy=False) for f in self.features])
 
     def combine(self, obs: np.ndarray, a: np.ndarray) -> np.ndarray:
-        """v ``(M,)`` for raw observation rows ``obs`` ``(M, d)`` and corrections ``a`` ``(M,)``."""
-        a = np.clip(np.asarray(a, dtype=float).reshape(-1), -1.0, 1.0)
-        v = np.clip(self.scripted(obs) + self.scale * a, -self.bound, self.bound)
+        """v ``(M,)`` for raw observation rows ``obs`` ``(M, d)`` and corrections ``a`` ``(M, action_dim)``."""
+        a = np.clip(np.asarray(a, dtype=float).reshape(obs.shape[0], self.action_dim), -1.0, 1.0)
+        if self.gate is None:
+            correction = self.scale * a[:, 0]
+        else:  # zero wherever the model predicts the error exactly, whatever a is
+            correction = self.scale * np.einsum("ij,ij->i", a, self.gate(obs)) / obs[:, self._beta]
+        v = np.clip(self.scripted(obs) + correction, -self.bound, self.bound)
         for f in self.features:
             f.record(obs, v)
         return v
@@ -160,13 +223,17 @@ def _residual_vec_env_class() -> type:
             scale: float,
             gains: dict[str, Any] | None = None,
             features: tuple[str, ...] | list[str] = (),
+            form: str = "additive",
+            history: int = 3,
         ) -> None:
             cfg = venv.config
-            residual = ResidualAction(base, PolicySpec.from_env(venv), scale, cfg.action_bound, gains, features)
+            spec = PolicySpec.from_env(venv)
+            residual = ResidualAction(base, spec, scale, cfg.action_bound, gains, features, form, history)
             box = venv.observation_space
             # the network sees float32; the scripted base keeps reading the env's float64 rows (exactness)
             obs_space = spaces.Box(-np.inf, np.inf, (box.shape[0] + residual.n_features,), np.float32)
-            super().__init__(venv, observation_space=obs_space, action_space=spaces.Box(-1.0, 1.0, (1,), np.float32))
+            act_space = spaces.Box(-1.0, 1.0, (residual.action_dim,), np.float32)
+            super().__init__(venv, observation_space=obs_space, action_space=act_space)
             self.config = cfg
             self.residual = residual
             self._obs: np.ndarray | None = None
@@ -277,6 +344,8 @@ class LearnedPolicy(Policy):
                 self.train_bound,
                 res.get("gains") or None,
                 tuple(res.get("features") or ()),
+                res.get("form", "additive"),
+                int(res.get("history", 3)),
             )
         # Not checked against this env's dt: a learned policy is a map of observations, but it was tuned to
         # one control period; the evaluation harness reports train_dt next to the evaluation dt.
@@ -287,7 +356,7 @@ class LearnedPolicy(Policy):
             self.residual.reset(rows)
 
     def correction(self, obs: np.ndarray) -> np.ndarray:
-        """The network's action a in [-1, 1] for raw observation rows ``(M, d)``."""
+        """The network's action a in [-1, 1] for raw observation rows ``(M, d)``, flat ``(M * action_dim,)``."""
         if self.residual is not None:
             obs = self.residual.observe(obs)
         o = self.vecnorm.normalize_obs(np.asarray(obs, dtype=np.float64)) if self.vecnorm.norm_obs else obs

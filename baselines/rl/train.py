@@ -102,6 +102,8 @@ def make_train_env(config, n_envs: int, seed: int | None, residual: Mapping[str,
             float(residual["scale"]),
             residual.get("gains") or None,
             tuple(residual.get("features") or ()),
+            residual.get("form", "additive"),
+            int(residual.get("history", 3)),
         )
     return venv
 
@@ -224,6 +226,8 @@ def train(
                 "scale": float(hp.get("residual_scale", 2.0)),
                 "gains": plain(dict(residual_gains or {})),
                 "features": list(features if features is not None else hp.get("residual_features") or ()),
+                "form": str(hp.get("residual_form", "additive")),
+                "history": int(hp.get("residual_history", 3)),
             }
         elif features:
             raise ValueError("features are computed for residual runs only (give residual=...)")
