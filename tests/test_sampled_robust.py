@@ -118,9 +118,9 @@ def test_paper_disturbance_at_dt_005() -> None:
     a, b = both(make_env(0.05, "paper"))
     assert metrics.error_at(a)[1] < 1.5e-4  # sketch 6.4e-4; measured 4.5e-5 (tbg_sampled 3.8e-2)
     assert hold(a) < 1.5e-3  # sketch 2.2e-3; measured 4.5e-4 (tbg_sampled 0.63)
-    # Total variation: sketch 104, measured 104.8 (tbg_sampled 148); the input with the disturbance known
-    # in advance has 102.3: the excess is the first period, which no causal protocol can know (docs).
-    assert metrics.total_variation(a) < min(106.0, 0.75 * metrics.total_variation(b))
+    # Total variation: sketch 104, measured 101.3 (tbg_sampled 148); 104.8 with the cancellation applied in
+    # full from the first estimate (onset=0), where the input jumps by the whole disturbance at k = 1 (docs).
+    assert metrics.total_variation(a) < min(104.0, 0.75 * metrics.total_variation(b))
     assert metrics.error_at(b)[1] > 100 * metrics.error_at(a)[1]
 
 
@@ -128,8 +128,19 @@ def test_paper_disturbance_at_dt_001() -> None:
     a, b = both(make_env(0.01, "paper"))
     assert metrics.error_at(a)[1] < 2e-8  # sketch 1.5e-6; measured 5.3e-9 (tbg_sampled 8.6e-3)
     assert hold(a) < 3e-5  # sketch 3.7e-5; measured 9.9e-6 (tbg_sampled 0.61)
-    # sketch 106, measured 106.4 (tbg_sampled 168), known-disturbance input 103.8
-    assert metrics.total_variation(a) < min(107.5, 0.7 * metrics.total_variation(b))
+    # sketch 106, measured 103.7 (tbg_sampled 168); 106.4 with onset=0
+    assert metrics.total_variation(a) < min(106.0, 0.7 * metrics.total_variation(b))
+
+
+def test_the_onset_lowers_the_total_variation_and_keeps_the_accuracy() -> None:
+    env = make_env(0.05, "paper")
+    ramp, jump = ptc_env.rollouts(
+        env, [make_policy("tbg_sampled_robust", env), make_policy("tbg_sampled_robust", env, onset=0.0)], [3, 3]
+    )
+    assert metrics.total_variation(ramp) < metrics.total_variation(jump) - 2.0  # measured 101.3 against 104.8
+    assert metrics.error_at(ramp)[1] < 1.1 * metrics.error_at(jump)[1]  # measured 4.5e-5 both
+    env = make_env(0.05, "constant")  # what is not cancelled during the onset the plan removes, exactly
+    assert metrics.error_at(ptc_env.rollout(env, make_policy("tbg_sampled_robust", env, onset=0.5), seed=3))[1] < 1e-13
 
 
 @pytest.mark.parametrize("setting", ["constant", "none", "g0.9"])
@@ -263,6 +274,9 @@ def test_bad_gains_are_named() -> None:
         make_policy("tbg_sampled_robust", env, gain_bound=1.5)
     with pytest.raises(ValueError, match="hold_steps"):
         make_policy("tbg_sampled_robust", env, hold_steps=1)
+    for onset in (-0.1, 1.0, "0.2", True):
+        with pytest.raises(ValueError, match="onset"):
+            make_policy("tbg_sampled_robust", env, onset=onset)
     with pytest.raises(ValueError, match="discretization"):
         make_policy("tbg_sampled_robust", env, discretization="rk4")
     with pytest.raises(ValueError, match="comm_delay"):

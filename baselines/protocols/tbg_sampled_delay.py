@@ -57,7 +57,9 @@ class TBGSampledDelay(TBGSampledRobust):
     (False: predict s_i(k) by the last received value, as ``tbg_sampled``), ``max_condition`` (the fit
     is used once its condition number is below this), ``memory`` (its exponential memory [s]; default
     0.2 t_f), ``min_horizon`` (the fewest periods the plan is solved over; default 40, at most K_f) and
-    every gain of ``tbg_sampled_robust`` (``gain_adaptation`` defaults to False, as there through a buffer).
+    every gain of ``tbg_sampled_robust`` (``gain_adaptation`` defaults to False, as there through a buffer,
+    and ``onset`` to 0: through a buffer the residual holds the neighbours' unpredicted inputs, a loop that
+    a late cancellation lets grow; measured in docs/sampled_robust.md).
 
     Why a minimum horizon: the plan's end-game gains grow like R^-n as the R periods to go shrink, and
     through a buffer every correction reaches the neighbours one period late, as an input they did not
@@ -78,11 +80,12 @@ class TBGSampledDelay(TBGSampledRobust):
         memory: float | None = None,
         min_horizon: int | None = None,
         gain_adaptation: bool = False,
+        onset: float = 0.0,
         **gains: Any,
     ) -> None:
         if comm_delay is None:
             comm_delay = getattr(getattr(spec, "config", None), "comm_delay", 1)
-        super().__init__(spec, gain_adaptation=gain_adaptation, **gains)
+        super().__init__(spec, gain_adaptation=gain_adaptation, onset=onset, **gains)
         self.comm_delay = _check_int("comm_delay", comm_delay, 0, 10_000)
         self.basis = bool(basis)
         self.max_condition = float(max_condition)

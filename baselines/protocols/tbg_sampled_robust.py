@@ -157,10 +157,17 @@ class TBGSampledRobust(Policy):
     (|theta|, |phi| are clipped to it, in [0, 1)), ``preview`` (periods the intra-period shape is
     extrapolated; default n), ``tail`` (hold the last predicted shape to the end of the plan's window
     instead of dropping it), ``hold_steps`` (the window of the hold law after t_f, >= n; default one
-    t_f) and ``discretization``: the one-period model, ``"zoh"`` (exact for a continuous plant),
+    t_f), ``onset`` (the share of t_f over which the cancellation ramps in, in [0, 1); default 0.2, see
+    below) and ``discretization``: the one-period model, ``"zoh"`` (exact for a continuous plant),
     ``"euler"`` (the env's Euler substeps) or ``"auto"`` (default: the env's integrator when the policy
     is built from an env, else ``"zoh"``). An Euler-integrated plant shows no intra-period shape, so
     there the estimator uses no first moments.
+
+    Onset: before the first residual no causal agent knows delta_i, so a cancellation applied in full
+    from the first estimate on is a jump of the input by the whole disturbance at k = 1. The prediction
+    is instead weighted by min(1, t / (onset t_f)): what is not cancelled yet is error that the plan,
+    which replans from e_i(k), removes by t_f, spread over the remaining periods (docs/sampled_robust.md,
+    section 6). With no disturbance the estimates are rounding, so the weight changes nothing there.
     """
 
     required_fields = ("e", "e0", "t", "leader_feedforward", "beta")
@@ -176,6 +183,7 @@ class TBGSampledRobust(Policy):
         preview: int | None = None,
         tail: bool = False,
         hold_steps: int | None = None,
+        onset: float = 0.2,
         discretization: str = "auto",
     ) -> None:
         model, substeps = _plant_model(spec, discretization)
@@ -200,6 +208,12 @@ class TBGSampledRobust(Policy):
         if hold_steps is None:  # the window of the hold law: one prescribed time
             hold_steps = max(n, sample_index(self.spec.t_f, h))
         self.hold_steps = _check_int("hold_steps", hold_steps, n, 10**8)
+        if isinstance(onset, bool) or not isinstance(onset, (int, float, np.floating, np.integer)):
+            raise ValueError(f"onset must be a number in [0, 1) (a share of t_f); got {onset!r}")
+        if not 0.0 <= float(onset) < 1.0:
+            raise ValueError(f"onset must be in [0, 1) (a share of t_f); got {onset!r}")
+        self.onset = float(onset)
+        self._onset_time = self.onset * float(self.spec.t_f)
         sl = self.spec.slices
         self._e, self._e0 = sl["e"], sl["e0"]
         self._t, self._ff, self._beta = sl["t"].start, sl["leader_feedforward"].start, sl["beta"].start
@@ -376,7 +390,10 @@ class TBGSampledRobust(Policy):
                 th = self.coupling()
                 d = d - np.concatenate([th[:, :1] * self._u_hist[:, :m], th[:, 1:] * self._u_hist[:, :s]], axis=1)
             G = np.where(before[:, None], self.G_plan[kk, c], self.G_hold[c])
-            u = u - np.einsum("md,md->m", G, d) - np.einsum("md,md->m", self.A[c], d) - self.known_change(obs, k)
+            predicted = np.einsum("md,md->m", G, d) + np.einsum("md,md->m", self.A[c], d)
+            if self._onset_time > 0.0:  # the cancellation ramps in (class docstring)
+                predicted = predicted * np.minimum(1.0, k * self.h / self._onset_time)
+            u = u - predicted - self.known_change(obs, k)
             if self.gain_adaptation:  # ... and put back for u(k) itself: solve u = rest - theta u + lam phi u
                 lam = np.where(before, self.lam_plan[kk], self.lam_hold)
                 u = np.where(c >= 1, u / np.maximum(1.0 + th[:, 0] - lam * th[:, 1], DEN_MIN), u)
