@@ -87,6 +87,7 @@ def test_a_trained_gain_residual_stays_as_exact_as_its_base(tmp_path):
 
     hp = {"n_envs": 2, "n_steps": 120, "batch_size": 480, "n_epochs": 1, "eval.every": 10**9, "eval.episodes": 2,
           "checkpoint_every": 0, "residual_form": "disturbance_gain", "residual_history": 2, "residual_scale": 3.0,
+          "residual_network_fields": ["tau"], "residual_features": [],
           "algo": {"policy_kwargs": {"log_std_init": 0.0}}}  # fmt: skip
     run = train("ppo", task="consensus_disturbed_v0", residual="tbg_sampled", timesteps=1920, seed=0,
                 out=tmp_path / "run", hyperparams=hp, progress=False, verbose=0)  # fmt: skip
@@ -95,7 +96,23 @@ def test_a_trained_gain_residual_stays_as_exact_as_its_base(tmp_path):
     policy = LearnedPolicy(env, run)
     assert policy.residual.form == "disturbance_gain" and policy.residual.action_dim == 2
     assert policy.model.action_space.shape == (2,)
+    assert policy.model.observation_space.shape == (3,)  # tau and the two estimates: nothing graph-specific
     e_tf, hold = _e_tf(env, policy, seeds=nominal.seeds()[:3])
     assert np.all(e_tf < 1e-14) and np.all(hold < 1e-14)
     disturbed = get_task("consensus_disturbed_v0").parallel_env(observation_fields=list(env.observation_layout.slices))
     assert np.all(_e_tf(disturbed, LearnedPolicy(disturbed, run), seeds=[1_000_000])[0] > 1e-8)  # it does act there
+
+
+def test_network_fields_choose_what_the_network_sees():
+    env = _env()
+    spec = PolicySpec.from_env(env)
+    res = ResidualAction("tbg_sampled", spec, 1.0, form="disturbance_gain", history=2, network_fields=("tau", "e"))
+    obs, _ = env.reset(seed=0)
+    rows = np.stack([obs[a] for a in env.agents])
+    seen = res.observe(rows)
+    sl = spec.slices
+    np.testing.assert_array_equal(seen[:, :1], rows[:, sl["tau"]])
+    np.testing.assert_array_equal(seen[:, 1:4], rows[:, sl["e"]])
+    assert seen.shape == (8, 1 + 3 + 2) and res.n_inputs(rows.shape[1]) == 6
+    with pytest.raises(ValueError, match="network_fields"):
+        ResidualAction("tbg_sampled", spec, 1.0, network_fields=("leader_relative_state",))

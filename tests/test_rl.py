@@ -244,6 +244,7 @@ def test_residual_learned_policy_with_zero_scale_replays_the_protocol(tmp_path):
         "features": [],
         "form": "additive",
         "history": 3,
+        "network_fields": None,
     }
     env = tiny_env()
     learned = ptc_env.rollout(env, LearnedPolicy(env, out), seed=2)

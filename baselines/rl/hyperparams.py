@@ -30,6 +30,7 @@ _SECTIONS = (
     "residual_features",
     "residual_form",
     "residual_history",
+    "residual_network_fields",
     "eval",
     "checkpoint_every",
     "algo",

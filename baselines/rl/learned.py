@@ -138,6 +138,9 @@ class ResidualAction:
             = beta_i^{-1} scale * a . d̂_i(k..k-H+1), ``history`` actions per agent; the network sees the H
             estimates after the ``features``).
         history: H, the disturbance-gain form's number of past estimates, >= 1.
+        network_fields: the observation fields the network sees (default: all of them); the features follow.
+            The base protocol always reads the whole row. Fewer inputs make a policy that transfers: a gain
+            that depends on tau and the estimates only is the same map on any graph and size.
     """
 
     def __init__(
@@ -150,6 +153,7 @@ class ResidualAction:
         features: tuple[str, ...] | list[str] = (),
         form: str = "additive",
         history: int = 3,
+        network_fields: tuple[str, ...] | list[str] | None = None,
     ) -> None:
         if not (np.isfinite(scale) and scale >= 0):
             raise ValueError(f"residual_scale must be a finite number >= 0; got {scale!r}")
@@ -177,6 +181,15 @@ class ResidualAction:
             self.action_dim = self.gate.size
             self._beta = spec.slices["beta"].start
         self.n_features = sum(f.size for f in self.features)
+        self.network_fields: tuple[str, ...] | None = None
+        self._cols: np.ndarray | None = None
+        if network_fields is not None:
+            missing = [f for f in network_fields if f not in spec.slices]
+            if missing:
+                raise ValueError(f"network_fields: {missing} not in the observation (it has {list(spec.slices)})")
+            self.network_fields = tuple(network_fields)
+            idx = np.arange(max(sl.stop for sl in spec.slices.values()))
+            self._cols = np.concatenate([idx[spec.slices[f]] for f in self.network_fields] or [idx[:0]])
 
     def reset(self, rows: np.ndarray | None = None) -> None:
         self.base.reset(rows)
@@ -187,10 +200,16 @@ class ResidualAction:
         return np.asarray(self.base.act(obs), dtype=float).reshape(-1)
 
     def observe(self, obs: np.ndarray) -> np.ndarray:
-        """What the network sees: the observation rows with the features appended, ``(M, d + n_features)``."""
+        """What the network sees: the observation rows (or their ``network_fields``) with the features appended,
+        ``(M, n_inputs)``."""
+        seen = obs if self._cols is None else obs[:, self._cols]
         if not self.features:
-            return obs
-        return np.hstack([obs] + [f(obs).astype(obs.dtype, copy=False) for f in self.features])
+            return seen
+        return np.hstack([seen] + [f(obs).astype(obs.dtype, copy=False) for f in self.features])
+
+    def n_inputs(self, obs_dim: int) -> int:
+        """The width of :meth:`observe`'s rows for observation rows of width ``obs_dim``."""
+        return (obs_dim if self._cols is None else self._cols.size) + self.n_features
 
     def combine(self, obs: np.ndarray, a: np.ndarray) -> np.ndarray:
         """v ``(M,)`` for raw observation rows ``obs`` ``(M, d)`` and corrections ``a`` ``(M, action_dim)``."""
@@ -225,13 +244,16 @@ def _residual_vec_env_class() -> type:
             features: tuple[str, ...] | list[str] = (),
             form: str = "additive",
             history: int = 3,
+            network_fields: tuple[str, ...] | list[str] | None = None,
         ) -> None:
             cfg = venv.config
             spec = PolicySpec.from_env(venv)
-            residual = ResidualAction(base, spec, scale, cfg.action_bound, gains, features, form, history)
+            residual = ResidualAction(
+                base, spec, scale, cfg.action_bound, gains, features, form, history, network_fields
+            )
             box = venv.observation_space
             # the network sees float32; the scripted base keeps reading the env's float64 rows (exactness)
-            obs_space = spaces.Box(-np.inf, np.inf, (box.shape[0] + residual.n_features,), np.float32)
+            obs_space = spaces.Box(-np.inf, np.inf, (residual.n_inputs(box.shape[0]),), np.float32)
             act_space = spaces.Box(-1.0, 1.0, (residual.action_dim,), np.float32)
             super().__init__(venv, observation_space=obs_space, action_space=act_space)
             self.config = cfg
@@ -346,6 +368,7 @@ class LearnedPolicy(Policy):
                 tuple(res.get("features") or ()),
                 res.get("form", "additive"),
                 int(res.get("history", 3)),
+                res.get("network_fields"),
             )
         # Not checked against this env's dt: a learned policy is a map of observations, but it was tuned to
         # one control period; the evaluation harness reports train_dt next to the evaluation dt.

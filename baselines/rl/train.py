@@ -104,6 +104,7 @@ def make_train_env(config, n_envs: int, seed: int | None, residual: Mapping[str,
             tuple(residual.get("features") or ()),
             residual.get("form", "additive"),
             int(residual.get("history", 3)),
+            residual.get("network_fields"),
         )
     return venv
 
@@ -228,6 +229,9 @@ def train(
                 "features": list(features if features is not None else hp.get("residual_features") or ()),
                 "form": str(hp.get("residual_form", "additive")),
                 "history": int(hp.get("residual_history", 3)),
+                "network_fields": None
+                if hp.get("residual_network_fields") is None
+                else list(hp["residual_network_fields"]),
             }
         elif features:
             raise ValueError("features are computed for residual runs only (give residual=...)")
