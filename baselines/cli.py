@@ -156,7 +156,8 @@ def add_scenario_args(p: argparse.ArgumentParser) -> None:
 
 
 def _parse_hp(items: list[str] | None) -> dict[str, Any]:
-    """``--hp key=value`` overrides (values parsed as YAML)."""
+    """``--hp key=value`` overrides (values parsed as YAML, except that a plain number is a number: YAML 1.1
+    reads ``1e-3`` as a string)."""
     import yaml
 
     out: dict[str, Any] = {}
@@ -164,7 +165,10 @@ def _parse_hp(items: list[str] | None) -> dict[str, Any]:
         if "=" not in item:
             raise _OptionError(f"--hp expects KEY=VALUE; got {item!r}")
         k, v = item.split("=", 1)
-        out[k.strip()] = yaml.safe_load(v)
+        try:
+            out[k.strip()] = int(v) if v.strip().lstrip("+-").isdigit() else float(v)
+        except ValueError:
+            out[k.strip()] = yaml.safe_load(v)
     return out
 
 

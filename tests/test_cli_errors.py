@@ -100,3 +100,12 @@ def test_scenario_spec_is_the_same_in_every_subcommand(tmp_path, capsys):
     assert exc.value.code == 2
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "--scenario" in err and "ring" in err
+
+
+def test_hp_values_are_numbers_lists_and_strings(capsys, tmp_path):
+    # YAML 1.1 reads 1e-3 as a string, which SB3 then rejects as a learning rate
+    got = cli._parse_hp(["learning_rate=1e-3", "n_steps=64", "residual_network_fields=[tau]", "policy=MlpPolicy"])
+    assert got == {"learning_rate": 0.001, "n_steps": 64, "residual_network_fields": ["tau"], "policy": "MlpPolicy"}
+    assert isinstance(got["n_steps"], int)
+    code, err = _run(["train", "--hp", "oops", "--out", str(tmp_path / "o")], capsys)
+    assert code == 2 and len(err) == 1 and "--hp" in err[0]
