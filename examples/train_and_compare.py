@@ -2,6 +2,7 @@
 
     python examples/train_and_compare.py                 # evaluate the shipped runs (benchmarks/results/runs)
     python examples/train_and_compare.py --train         # retrain them first (3 seeds per method, ~30 min each)
+    python examples/train_and_compare.py --train --methods ppo_gain_tbg_sampled --seeds 1 --no-eval   # one run
     python examples/train_and_compare.py --quick         # a reduced version in a few minutes (not benchmark numbers)
 
 Learned methods are trained on the headline tasks only (``TRAIN_PLAN``: task -> method -> how), with the
@@ -35,6 +36,26 @@ TRAIN_PLAN: dict[str, dict[str, dict]] = {
                 "algo": {"policy_kwargs": {"log_std_init": -2.0}},
             },
         ),
+        # a gain on the agent's own disturbance estimates (zero where the model is right: exact on the nominal
+        # task by construction), scheduled by a network of tau alone (the same map on any graph and size)
+        "ppo_gain_tbg_sampled": dict(
+            algo="ppo",
+            residual="tbg_sampled",
+            hyperparams={
+                "timesteps": 3_000_000,
+                "residual_form": "disturbance_gain",
+                "residual_history": 3,
+                "residual_scale": 4.0,
+                "residual_features": [],
+                "residual_network_fields": ["tau"],
+                "residual_show_estimates": False,
+                "env": {"reward": {"w_pre": 0.0, "w_post": 30.0, "w_effort": 0.01}},
+                "eval": {"every": 250_000},
+                "algo": {"policy_kwargs": {"log_std_init": -2.0}},
+            },
+        ),
+        # the same residual with SAC (its settings: the tasks section of sac.yaml)
+        "sac_gain_tbg_sampled": dict(algo="sac", residual="tbg_sampled"),
     },
     "consensus_delayed_v0": {"ppo_residual_tbg_linear": dict(algo="ppo", residual="tbg_linear")},
 }
@@ -55,6 +76,9 @@ def methods_for(task_name: str, runs: Path) -> list[str]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--train", action="store_true", help="(re)train every method of TRAIN_PLAN first")
+    ap.add_argument("--methods", nargs="+", help="with --train: only these methods of TRAIN_PLAN")
+    ap.add_argument("--seeds", nargs="+", type=int, help=f"with --train: only these seeds (default {list(SEEDS)})")
+    ap.add_argument("--no-eval", action="store_true", help="with --train: train only, evaluate nothing")
     ap.add_argument("--quick", action="store_true", help="one seed, 60k steps, 20 episodes, the disturbed task only")
     ap.add_argument("--runs", default=str(RUNS), help=f"the run folders (default {RUNS})")
     ap.add_argument("--tasks", nargs="*", help="evaluate only these tasks (default: every task)")
@@ -66,6 +90,10 @@ def main() -> None:
     tasks = args.tasks or (["consensus_disturbed_v0"] if args.quick else list(TASKS))
     for name in tasks:
         get_task(name)  # a clear error for a wrong name before anything runs
+    known = {m for plan in TRAIN_PLAN.values() for m in plan}
+    unknown = sorted(set(args.methods or ()) - known)
+    if unknown:
+        ap.error(f"--methods: unknown {unknown}; choose from {sorted(known)}")
 
     t0 = time.time()
     if args.train or args.quick:
@@ -75,7 +103,9 @@ def main() -> None:
             if args.quick and task_name not in tasks:
                 continue
             for method, kw in plan.items():
-                for seed in SEEDS[:1] if args.quick else SEEDS:
+                if args.methods and method not in args.methods:
+                    continue
+                for seed in SEEDS[:1] if args.quick else (args.seeds or SEEDS):
                     hp = dict(kw.get("hyperparams") or {})
                     if args.quick:
                         hp.update({"eval.every": 20_000, "eval.episodes": 8})
@@ -91,6 +121,9 @@ def main() -> None:
                         progress=False,
                     )
     t1 = time.time()
+    if args.no_eval:
+        print(f"training {t1 - t0:.0f} s; runs under {runs}")
+        return
     tables = []
     for name in tasks:
         task = get_task(name)

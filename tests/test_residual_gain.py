@@ -116,3 +116,12 @@ def test_network_fields_choose_what_the_network_sees():
     assert seen.shape == (8, 1 + 3 + 2) and res.n_inputs(rows.shape[1]) == 6
     with pytest.raises(ValueError, match="network_fields"):
         ResidualAction("tbg_sampled", spec, 1.0, network_fields=("leader_relative_state",))
+    hidden = ResidualAction(
+        "tbg_sampled", spec, 1.0, form="disturbance_gain", history=2, network_fields=("tau",), show_estimates=False
+    )
+    assert hidden.observe(rows).shape == (8, 1) and hidden.transforms
+    a = np.full((8, 2), 0.5)
+    first = hidden.combine(rows, a)  # no history yet: d̂ = 0, the base protocol's input
+    np.testing.assert_array_equal(first, hidden.scripted(rows))
+    # The same rows again are not what the model predicts from them: the hidden estimates still act
+    assert not np.allclose(hidden.combine(rows, a), hidden.scripted(rows))

@@ -245,6 +245,7 @@ def test_residual_learned_policy_with_zero_scale_replays_the_protocol(tmp_path):
         "form": "additive",
         "history": 3,
         "network_fields": None,
+        "show_estimates": True,
     }
     env = tiny_env()
     learned = ptc_env.rollout(env, LearnedPolicy(env, out), seed=2)

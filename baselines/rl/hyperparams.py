@@ -31,6 +31,7 @@ _SECTIONS = (
     "residual_form",
     "residual_history",
     "residual_network_fields",
+    "residual_show_estimates",
     "eval",
     "checkpoint_every",
     "algo",

@@ -135,9 +135,11 @@ class ResidualAction:
         gains: the scripted policy's gains.
         features: names from :data:`FEATURES` appended to what the network sees (:meth:`observe`), in order.
         form: ``additive`` (correction = scale * a, one action per agent) or ``disturbance_gain`` (correction
-            = beta_i^{-1} scale * a . d̂_i(k..k-H+1), ``history`` actions per agent; the network sees the H
-            estimates after the ``features``).
+            = beta_i^{-1} scale * a . d̂_i(k..k-H+1), ``history`` actions per agent).
         history: H, the disturbance-gain form's number of past estimates, >= 1.
+        show_estimates: whether the network of the disturbance-gain form sees the H estimates it weighs
+            (after the ``features``); without them the gain is a map of the ``network_fields`` alone, e.g. of
+            tau: one gain schedule for every agent.
         network_fields: the observation fields the network sees (default: all of them); the features follow.
             The base protocol always reads the whole row. Fewer inputs make a policy that transfers: a gain
             that depends on tau and the estimates only is the same map on any graph and size.
@@ -154,6 +156,7 @@ class ResidualAction:
         form: str = "additive",
         history: int = 3,
         network_fields: tuple[str, ...] | list[str] | None = None,
+        show_estimates: bool = True,
     ) -> None:
         if not (np.isfinite(scale) and scale >= 0):
             raise ValueError(f"residual_scale must be a finite number >= 0; got {scale!r}")
@@ -175,11 +178,15 @@ class ResidualAction:
         self.form = form
         self.gate: DisturbanceHistory | None = None
         self.action_dim = 1
+        self.show_estimates = bool(show_estimates)
         if form == "disturbance_gain":
             self.gate = DisturbanceHistory(spec, int(history))
-            self.features.append(self.gate)
+            if self.show_estimates:
+                self.features.append(self.gate)
             self.action_dim = self.gate.size
             self._beta = spec.slices["beta"].start
+        # what keeps per-row history: the seen features and the gate, seen or not
+        self._tracked = self.features + ([self.gate] if self.gate is not None and not self.show_estimates else [])
         self.n_features = sum(f.size for f in self.features)
         self.network_fields: tuple[str, ...] | None = None
         self._cols: np.ndarray | None = None
@@ -191,9 +198,14 @@ class ResidualAction:
             idx = np.arange(max(sl.stop for sl in spec.slices.values()))
             self._cols = np.concatenate([idx[spec.slices[f]] for f in self.network_fields] or [idx[:0]])
 
+    @property
+    def transforms(self) -> bool:
+        """Whether :meth:`observe` differs from the observation row (features or a field selection)."""
+        return bool(self.features) or self._cols is not None
+
     def reset(self, rows: np.ndarray | None = None) -> None:
         self.base.reset(rows)
-        for f in self.features:
+        for f in self._tracked:
             f.reset(rows)
 
     def scripted(self, obs: np.ndarray) -> np.ndarray:
@@ -219,7 +231,7 @@ class ResidualAction:
         else:  # zero wherever the model predicts the error exactly, whatever a is
             correction = self.scale * np.einsum("ij,ij->i", a, self.gate(obs)) / obs[:, self._beta]
         v = np.clip(self.scripted(obs) + correction, -self.bound, self.bound)
-        for f in self.features:
+        for f in self._tracked:
             f.record(obs, v)
         return v
 
@@ -245,11 +257,12 @@ def _residual_vec_env_class() -> type:
             form: str = "additive",
             history: int = 3,
             network_fields: tuple[str, ...] | list[str] | None = None,
+            show_estimates: bool = True,
         ) -> None:
             cfg = venv.config
             spec = PolicySpec.from_env(venv)
             residual = ResidualAction(
-                base, spec, scale, cfg.action_bound, gains, features, form, history, network_fields
+                base, spec, scale, cfg.action_bound, gains, features, form, history, network_fields, show_estimates
             )
             box = venv.observation_space
             # the network sees float32; the scripted base keeps reading the env's float64 rows (exactness)
@@ -282,7 +295,7 @@ def _residual_vec_env_class() -> type:
             obs, rew, done, infos = self.venv.step_wait()
             if done.any():
                 ended = np.flatnonzero(done)
-                if self.residual.features:  # the terminal observation is seen with the episode's own history
+                if self.residual.transforms:  # the terminal observation is seen with the episode's own history
                     last = np.array(obs)
                     last[ended] = np.stack([infos[i]["terminal_observation"] for i in ended])
                     seen = self.residual.observe(last).astype(np.float32)
@@ -369,6 +382,7 @@ class LearnedPolicy(Policy):
                 res.get("form", "additive"),
                 int(res.get("history", 3)),
                 res.get("network_fields"),
+                bool(res.get("show_estimates", True)),
             )
         # Not checked against this env's dt: a learned policy is a map of observations, but it was tuned to
         # one control period; the evaluation harness reports train_dt next to the evaluation dt.

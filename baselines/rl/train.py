@@ -105,6 +105,7 @@ def make_train_env(config, n_envs: int, seed: int | None, residual: Mapping[str,
             residual.get("form", "additive"),
             int(residual.get("history", 3)),
             residual.get("network_fields"),
+            bool(residual.get("show_estimates", True)),
         )
     return venv
 
@@ -232,6 +233,7 @@ def train(
                 "network_fields": None
                 if hp.get("residual_network_fields") is None
                 else list(hp["residual_network_fields"]),
+                "show_estimates": bool(hp.get("residual_show_estimates", True)),
             }
         elif features:
             raise ValueError("features are computed for residual runs only (give residual=...)")

@@ -1,6 +1,6 @@
 # SAC hyperparameters for ptc-env (see ppo.yaml for the resolution order). Off-policy with B * N slots:
 # every vectorized step stores B * N transitions, so gradient_steps scales the updates per step.
-version: 1
+version: 2
 default:
   default_scenario: paper_g2
   timesteps: 1000000
@@ -36,3 +36,25 @@ scenarios:
   paper_g1: {}
   ring:
     env: {initial_range: [-2.0, 2.0]}
+tasks:
+  # The disturbance-gain residual on tbg_sampled (train --residual tbg_sampled): a gain on the agent's own
+  # one-step disturbance estimates, scheduled by a network of tau alone.
+  # Budget: 50 k slot-steps (5-7 min per run on one core: one gradient step per transition).
+  consensus_disturbed_v0:
+    timesteps: 50000
+    n_envs: 4
+    residual_scale: 4.0
+    residual_form: disturbance_gain
+    residual_history: 3
+    residual_features: []
+    residual_network_fields: [tau]
+    residual_show_estimates: false
+    env:
+      reward: {w_pre: 0.0, w_post: 30.0, w_effort: 0.01}
+    eval: {every: 10000, episodes: 32, seed: 10000}
+    algo:
+      learning_starts: 5000
+      batch_size: 256
+      gradient_steps: 32      # B * N = 32 transitions per step
+      policy_kwargs:
+        net_arch: [64, 64]
