@@ -7,8 +7,8 @@ TorchRL's multi-agent recipe (its MAPPO/IPPO tutorial): the followers are one gr
 tensors have an agent dimension; the actor and the critic are ``MultiAgentMLP``s with ``share_params=True``
 (parameter sharing) and ``centralised=False`` (each follower sees only its own row: IPPO, distributed like
 the paper's protocols; ``--centralised-critic`` gives MAPPO's critic). The env emits float32 observations
-(``obs_dtype="float32"``), so the networks stay float32; its action Box is float64, and the wrapper casts
-the float32 actions. Writes ``progress.csv``, ``eval.json`` (the deterministic return on fixed seeds
+(``obs_dtype="float32"``), so the networks stay float32, and so is its action Box (the env applies actions
+in float64). Writes ``progress.csv``, ``eval.json`` (the deterministic return on fixed seeds
 before and after training) and ``policy.pt`` (the actor's state dict) into ``--out``, and prints where.
 """
 
