@@ -174,12 +174,12 @@ def test_decimation_keeps_ends_and_tf():
 def test_fast_large_trajectory():
     tr = synth(N=8, n=3, steps=60000)
     R.figure_to_rgb(R.plot_trajectory(tr, max_points=200))  # warm up imports and font caches
-    t0 = time.perf_counter()
+    t0 = time.thread_time()  # this thread's CPU time: other processes on the machine do not count
     fig = R.plot_trajectory(tr)
     img = R.figure_to_rgb(fig)
-    elapsed = time.perf_counter() - t0
+    elapsed = time.thread_time() - t0
     check_rgb(img)
-    assert elapsed < 3.0, f"render took {elapsed:.2f} s"  # about 0.5 s alone; the suite runs two workers
+    assert elapsed < 3.0, f"render took {elapsed:.2f} s of CPU"  # about 0.5 s
     segs = fig.axes[0].collections[0].get_segments()
     assert len(segs[0]) <= 2003
 
