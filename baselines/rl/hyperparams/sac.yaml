@@ -39,9 +39,10 @@ scenarios:
 tasks:
   # The disturbance-gain residual on tbg_sampled (train --residual tbg_sampled): a gain on the agent's own
   # one-step disturbance estimates, scheduled by a network of tau alone.
-  # Budget: 50 k slot-steps (5-7 min per run on one core: one gradient step per transition).
+  # Budget: 150 k slot-steps (about 15-20 min per run with a second run on the other core: one gradient
+  # step per transition).
   consensus_disturbed_v0:
-    timesteps: 50000
+    timesteps: 150000
     n_envs: 4
     residual_scale: 4.0
     residual_form: disturbance_gain
@@ -51,7 +52,7 @@ tasks:
     residual_show_estimates: false
     env:
       reward: {w_pre: 0.0, w_post: 30.0, w_effort: 0.01}
-    eval: {every: 10000, episodes: 32, seed: 10000}
+    eval: {every: 25000, episodes: 32, seed: 10000}
     algo:
       learning_starts: 5000
       batch_size: 256
