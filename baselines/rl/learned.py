@@ -124,6 +124,18 @@ class DisturbanceHistory:
         self.estimate.record(obs, a)
 
 
+def residual_options(res: dict[str, Any]) -> dict[str, Any]:
+    """The :class:`ResidualAction` keywords (``features``, ``form``, ...) of a run's ``residual`` section
+    (config.yaml); a run written before a keyword existed gets its default."""
+    return {
+        "features": tuple(res.get("features") or ()),
+        "form": res.get("form", "additive"),
+        "history": int(res.get("history", 3)),
+        "network_fields": res.get("network_fields"),
+        "show_estimates": bool(res.get("show_estimates", True)),
+    }
+
+
 class ResidualAction:
     """v = clip(v^scripted(obs) + correction, -bound, bound), row by row (see the module docstring).
 
@@ -253,17 +265,11 @@ def _residual_vec_env_class() -> type:
             base: str,
             scale: float,
             gains: dict[str, Any] | None = None,
-            features: tuple[str, ...] | list[str] = (),
-            form: str = "additive",
-            history: int = 3,
-            network_fields: tuple[str, ...] | list[str] | None = None,
-            show_estimates: bool = True,
+            **options: Any,
         ) -> None:
+            """``options``: :class:`ResidualAction`'s keywords after ``gains`` (``features``, ``form``, ...)."""
             cfg = venv.config
-            spec = PolicySpec.from_env(venv)
-            residual = ResidualAction(
-                base, spec, scale, cfg.action_bound, gains, features, form, history, network_fields, show_estimates
-            )
+            residual = ResidualAction(base, PolicySpec.from_env(venv), scale, cfg.action_bound, gains, **options)
             box = venv.observation_space
             # the network sees float32; the scripted base keeps reading the env's float64 rows (exactness)
             obs_space = spaces.Box(-np.inf, np.inf, (residual.n_inputs(box.shape[0]),), np.float32)
@@ -373,17 +379,9 @@ class LearnedPolicy(Policy):
         self.residual: ResidualAction | None = None
         if res:
             self.residual = ResidualAction(
-                res["base"],
-                self.spec,
-                float(res["scale"]),
-                self.train_bound,
-                res.get("gains") or None,
-                tuple(res.get("features") or ()),
-                res.get("form", "additive"),
-                int(res.get("history", 3)),
-                res.get("network_fields"),
-                bool(res.get("show_estimates", True)),
-            )
+                res["base"], self.spec, float(res["scale"]), self.train_bound, res.get("gains") or None,
+                **residual_options(res),
+            )  # fmt: skip
         # Not checked against this env's dt: a learned policy is a map of observations, but it was tuned to
         # one control period; the evaluation harness reports train_dt next to the evaluation dt.
         self.train_dt = float(resolved["dt"])

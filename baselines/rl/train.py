@@ -91,7 +91,7 @@ def prepare_out(out: Path, *, resuming_here: bool = False, overwrite: bool = Fal
 
 def make_train_env(config, n_envs: int, seed: int | None, residual: Mapping[str, Any] | None = None):
     """The raw (unnormalized) training env: a PTCVecEnv, wrapped in ResidualVecEnv for residual runs."""
-    from .learned import ResidualVecEnv
+    from .learned import ResidualVecEnv, residual_options
     from .vec_env import PTCVecEnv
 
     venv = PTCVecEnv(config, n_envs=n_envs, seed=seed)
@@ -101,11 +101,7 @@ def make_train_env(config, n_envs: int, seed: int | None, residual: Mapping[str,
             residual["base"],
             float(residual["scale"]),
             residual.get("gains") or None,
-            tuple(residual.get("features") or ()),
-            residual.get("form", "additive"),
-            int(residual.get("history", 3)),
-            residual.get("network_fields"),
-            bool(residual.get("show_estimates", True)),
+            **residual_options(residual),
         )
     return venv
 
