@@ -62,6 +62,8 @@ TRAIN_PLAN: dict[str, dict[str, dict]] = {
 #: explicit cross-task evaluations: models of another training task, labelled with it in the table
 ALSO_FROM: dict[str, tuple[str, ...]] = {"consensus_nominal_v0": ("consensus_disturbed_v0",)}
 SEEDS = (0, 1, 2)
+#: --quick's training budget per algorithm (SAC's one gradient step per transition is ~80x slower per step)
+QUICK_STEPS = {"ppo": 60_000, "sac": 6_000, "td3": 6_000}
 RUNS = Path(__file__).resolve().parents[1] / "benchmarks" / "results" / "runs"
 
 
@@ -79,7 +81,9 @@ def main() -> None:
     ap.add_argument("--methods", nargs="+", help="with --train: only these methods of TRAIN_PLAN")
     ap.add_argument("--seeds", nargs="+", type=int, help=f"with --train: only these seeds (default {list(SEEDS)})")
     ap.add_argument("--no-eval", action="store_true", help="with --train: train only, evaluate nothing")
-    ap.add_argument("--quick", action="store_true", help="one seed, 60k steps, 20 episodes, the disturbed task only")
+    ap.add_argument(
+        "--quick", action="store_true", help="one seed, 60k PPO / 6k SAC steps, 20 episodes, the disturbed task only"
+    )
     ap.add_argument("--runs", default=str(RUNS), help=f"the run folders (default {RUNS})")
     ap.add_argument("--tasks", nargs="*", help="evaluate only these tasks (default: every task)")
     ap.add_argument("--out", default="results/train_and_compare", help="results folder")
@@ -113,7 +117,7 @@ def main() -> None:
                         kw["algo"],
                         task=task_name,
                         residual=kw.get("residual"),
-                        timesteps=60_000 if args.quick else None,
+                        timesteps=(QUICK_STEPS[kw["algo"]] if args.quick else None),
                         seed=seed,
                         out=runs / task_name / method / f"seed{seed}",
                         overwrite=True,  # the example regenerates its runs
