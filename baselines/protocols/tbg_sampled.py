@@ -105,6 +105,22 @@ def first_input_rows(g: np.ndarray, W: np.ndarray, R: np.ndarray) -> np.ndarray:
     return L
 
 
+def window_plan(Phi: np.ndarray, Gamma: np.ndarray, R: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The least-norm plan over a fixed window of R periods: ``(L (1, n), g (R, n), powers (R + 1, n, n))``
+    with L the first row of G_R^+ (:func:`first_input_rows`), ``g[m] = Phi^m Gamma`` and ``powers[m] = Phi^m``."""
+    n = Gamma.shape[0]
+    g = np.empty((R, n))
+    g[0] = Gamma
+    for m in range(1, R):
+        g[m] = Phi @ g[m - 1]
+    powers = np.empty((R + 1, n, n))
+    powers[0] = np.eye(n)
+    for m in range(1, R + 1):
+        powers[m] = Phi @ powers[m - 1]
+    W = np.cumsum(g[:, :, None] * g[:, None, :], axis=0)
+    return first_input_rows(g, W, np.array([R])), g, powers
+
+
 def plan_tables(order: int, t_f: float, h: float, discretization: str = "zoh", substeps: int = 1) -> PlanTables:
     """The sampled plan's tables (module docstring) for chains of ``order`` at control period ``h``
     (``substeps``: Euler steps per period of the ``"euler"`` model)."""

@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 
 from ..registry import register
-from .tbg_sampled import first_input_rows
+from .tbg_sampled import window_plan
 from .tbg_sampled_robust import TBGSampledRobust, _check_int, disturbance_gains
 
 __all__ = ["TBGSampledDelay", "MIN_HORIZON"]
@@ -104,16 +104,7 @@ class TBGSampledDelay(TBGSampledRobust):
         """Never plan over fewer than ``min_horizon`` periods: in the last ones the terminal time slides past
         t_f (the reference is 0 there), so the end-game gains stay those of a ``min_horizon``-period plan."""
         n, K_f, R = self.n, self.K_f, self.min_horizon
-        g = np.empty((R, n))
-        g[0] = self.Gamma
-        for m in range(1, R):
-            g[m] = self.Phi @ g[m - 1]
-        powers = np.empty((R + 1, n, n))
-        powers[0] = np.eye(n)
-        for m in range(1, R + 1):
-            powers[m] = self.Phi @ powers[m - 1]
-        W = np.cumsum(g[:, :, None] * g[:, None, :], axis=0)
-        L = first_input_rows(g, W, np.array([R]))
+        L, g, powers = window_plan(self.Phi, self.Gamma, R)
         ks = np.arange(max(K_f - R, 0), K_f)
         Kb = np.vstack([self.Kbar, np.zeros((R, n))])
         F = np.zeros((ks.size, n, n))

@@ -65,7 +65,7 @@ from ptc_env.grid import sample_index
 
 from ..policy import Policy
 from ..registry import register
-from .tbg_sampled import first_input_rows, plan_tables
+from .tbg_sampled import plan_tables, window_plan
 
 __all__ = ["TBGSampledRobust", "moment_predictor", "disturbance_gains"]
 
@@ -228,16 +228,7 @@ class TBGSampledRobust(Policy):
         Lam = disturbance_gains(tab.L, tab.powers, R, P, self.tail)
         # The hold law: the plan over a sliding window of N periods to e = 0, zero reference.
         N = self.hold_steps
-        g = np.empty((N, n))
-        g[0] = self.Gamma
-        for m in range(1, N):
-            g[m] = self.Phi @ g[m - 1]
-        powers = np.empty((N + 1, n, n))
-        powers[0] = np.eye(n)
-        for m in range(1, N + 1):
-            powers[m] = self.Phi @ powers[m - 1]
-        W = np.cumsum(g[:, :, None] * g[:, None, :], axis=0)
-        L_hold = first_input_rows(g, W, np.array([N]))
+        L_hold, _, powers = window_plan(self.Phi, self.Gamma, N)
         self.M_hold = (L_hold @ powers[N])[0]
         Lam_hold = disturbance_gains(L_hold, powers, np.array([N]), P, self.tail)[0]
         # The predictor, folded into the laws: u gets -A[c] . d - G[k, c] . d.
