@@ -104,7 +104,10 @@ class Policy:
         The ParallelEnv's observation dict is accepted too; it returns the action dict (and ``state``)."""
         if isinstance(observation, Mapping):
             return self(observation), state
-        obs = np.atleast_2d(np.asarray(observation, dtype=float))
+        if type(observation) is np.ndarray and observation.ndim == 2 and observation.dtype == np.float64:
+            obs = observation  # the array path's own rows: no conversion
+        else:
+            obs = np.atleast_2d(np.asarray(observation, dtype=float))
         if episode_start is not None and np.any(episode_start):
             self.reset(np.flatnonzero(episode_start))
         return self._to_action(self.act(obs))[:, None], state

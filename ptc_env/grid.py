@@ -7,6 +7,7 @@ dt in exact arithmetic is found at its own sample however dt rounds (t_f = 5, dt
 
 from __future__ import annotations
 
+import functools
 import math
 
 __all__ = ["TIME_RTOL", "time_threshold", "sample_index"]
@@ -17,7 +18,11 @@ TIME_RTOL: float = 1e-9
 
 def time_threshold(time: float) -> float:
     """The smallest sample time that still counts as ``time``: samples t_k >= this represent it."""
-    time = float(time)
+    return _threshold(float(time))
+
+
+@functools.lru_cache(maxsize=256)  # the reward asks for t_f's every control step
+def _threshold(time: float) -> float:
     return time - TIME_RTOL * max(1.0, abs(time))
 
 

@@ -122,6 +122,11 @@ class ObservationWriter:
             if name not in static
         ]
         self._single = sim.n_envs == 1
+        if self._single:  # the clock is the same for every agent: written as plain floats
+            self._clock = [(index, name) for index, name in self._dynamic if name in ("t", "tau")]
+            self._dynamic = [(index, name) for index, name in self._dynamic if name not in ("t", "tau")]
+        else:
+            self._clock = []
         self._template = np.zeros((sim.n_envs, sim.n_followers, layout.size))
 
     def refresh(self, sim: BatchSim) -> None:
@@ -131,10 +136,10 @@ class ObservationWriter:
     def write(self, sim: BatchSim, out: np.ndarray) -> np.ndarray:
         out[...] = self._template
         inv = self.layout.inv_t_f
-        for index, name in self._dynamic:
-            if self._single and name in ("t", "tau"):  # the clock is the same for every agent: a plain float
-                t = float(sim.t[0])
+        if self._clock:
+            t = float(sim.t[0])
+            for index, name in self._clock:
                 out[..., index] = t if name == "t" else t * inv
-            else:
-                out[..., index] = field_value(sim, name, inv)
+        for index, name in self._dynamic:
+            out[..., index] = field_value(sim, name, inv)
         return out

@@ -192,6 +192,14 @@ def _run(
     rho = np.empty((B, T, N))
     rewards = np.empty((B, T, N))
     t[:, 0], x[:, 0], xl[:, 0], e[:, 0] = sim.t, sim.x, sim.x_leader, sim.e
+    # What cannot change needs no copy per step: the clock is k dt (a product, as the simulator's), a zero
+    # disturbance stays zero, a leader without input or velocity stays where it is.
+    t[:] = np.arange(T + 1) * cfg.dt
+    if sim.disturbance.is_zero:
+        rho[...] = 0.0
+    still = not sim.leader_moves
+    if still:
+        xl[:] = xl[:, :1]
     length = np.full(B, T)
     diverged = np.zeros(B, dtype=bool)
     done = np.zeros(B, dtype=bool)
@@ -209,8 +217,11 @@ def _run(
         if any_done:  # finished environments idle until the batch ends; their record is complete
             a = np.where(done[:, None], 0.0, a)
         obs, r, term, trunc = batch.step(a)
-        v[:, k], rho[:, k], rewards[:, k] = sim.v, sim.rho, r
-        t[:, k + 1], x[:, k + 1], xl[:, k + 1], e[:, k + 1] = sim.t, sim.x, sim.x_leader, sim.e
+        v[:, k], rewards[:, k], x[:, k + 1], e[:, k + 1] = sim.v, r, sim.x, sim.e
+        if not sim.disturbance.is_zero:
+            rho[:, k] = sim.rho
+        if not still:
+            xl[:, k + 1] = sim.x_leader
         if not (batch.any_diverged or k >= last):
             continue
         ends = (term | trunc) & ~done

@@ -14,13 +14,13 @@ t >= t_f, and dH/dt = A H + B K_t (eq. formula_BKt).
 
 from __future__ import annotations
 
+import math
 from fractions import Fraction
 from functools import cache
-from math import factorial
 
 import numpy as np
 
-__all__ = ["TBG", "tbg_coefficients", "tracking_error"]
+__all__ = ["TBG", "tbg_coefficients", "tracking_error", "tracking_terms"]
 
 
 def _solve_exact(a: list[list[Fraction]], b: list[Fraction]) -> list[Fraction]:
@@ -55,10 +55,10 @@ def _exact_coefficients(n: int) -> tuple[tuple[Fraction, ...], ...]:
     for k in range(1, n + 1):
         # phi_k^{(j)}(1) = 0: the fixed term s^{k-1}/(k-1)! moves to the right-hand side.
         a = [[Fraction(_falling(p, j)) for p in free] for j in range(n + 1)]
-        rhs = [-Fraction(_falling(k - 1, j), factorial(k - 1)) for j in range(n + 1)]
+        rhs = [-Fraction(_falling(k - 1, j), math.factorial(k - 1)) for j in range(n + 1)]
         d = _solve_exact(a, rhs)
         c = [Fraction(0)] * (degree + 1)
-        c[k - 1] = Fraction(1, factorial(k - 1))
+        c[k - 1] = Fraction(1, math.factorial(k - 1))
         for p, dp in zip(free, d):
             c[p] = dp
         coeffs.append(tuple(c))
@@ -112,11 +112,17 @@ class TBG:
     ``t >= t_f``, Definition 1); negative times are treated as 0.
     """
 
-    def __init__(self, order: int, t_f: float) -> None:
+    def __init__(self, order: int, t_f: float, dt: float | None = None) -> None:
         if not np.isfinite(t_f) or t_f <= 0:
             raise ValueError(f"t_f must be a finite number > 0; got {t_f!r}")
+        if dt is not None and not (np.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be a finite number > 0 or None; got {dt!r}")
         self.order = int(order)
         self.t_f = float(t_f)
+        # With the control period: rows that share one grid time k dt are read from blocks of the grid
+        # evaluated at once (a control loop asks for one time per step; a block costs about one step).
+        self.dt = None if dt is None else float(dt)
+        self._blocks: dict[int, tuple[int, np.ndarray]] = {}
         n = self.order
         self._phi = tbg_coefficients(order)  # (n, 2n+2): phi_k in powers of s
         # h_k^{(j)}(t) = t_f^{k-1-j} phi_k^{(j)}(s) = t_f^{k-1-j} (1 - s)^{n+1-j} q_{k,j}(s): stored as
@@ -135,15 +141,51 @@ class TBG:
         if not 0 <= m <= self.order:
             raise ValueError(f"m must be in [0, {self.order}]; got {m}")
         t = np.asarray(t, dtype=float)
-        if t.ndim == 1 and t.shape[0] > 2 and t[0] == t[-1] and (t == t[0]).all():
+        if t.ndim == 1 and t.shape[0] > 2 and _all_equal(t):
             # Every row at one time (all agents of environments in lockstep): evaluate two rows, which round
-            # exactly as many do (one row would take another matmul kernel), and broadcast them.
-            return np.broadcast_to(self.derivatives(t[:2], m)[:1], t.shape + (m + 1, self.order))
+            # exactly as many do (one row would take another matmul kernel), and repeat the first.
+            t0 = float(t[0])
+            row = self._grid_row(t0, m) if self.dt is not None else None
+            if row is None:
+                row = self._two_rows(t0, m)[0]
+            view = np.ndarray(t.shape + row.shape, row.dtype, row, 0, (0,) + row.strides)
+            view.flags.writeable = False
+            return view
         s = np.minimum(np.maximum(t / self.t_f, 0.0), 1.0)  # divided: t_f / t_f is exactly 1
         # One matmul per call (cheap enough for every control step of a 60,000-step rollout). For
         # t >= t_f, s = 1 and the factor (1 - s)^{n+1-j} >= 1 of every row is an exact zero.
         out = ((s[..., None] ** self._powers) @ self._coef[m]).reshape(t.shape + (m + 1, self.order))
         out *= (1.0 - s)[..., None, None] ** self._mult[: m + 1]
+        return out
+
+    def _grid_row(self, t0: float, m: int) -> np.ndarray | None:
+        """``derivatives`` at ``t0`` from its block of the grid k dt (the general path on distinct times, whose
+        rows round as the two-row evaluation does), or None if ``t0`` is not a grid time."""
+        dt = self.dt
+        if not math.isfinite(t0):
+            return None
+        k = round(t0 / dt)
+        if k < 0 or k * dt != t0:  # the environment's clock is k dt, a product: a grid time matches exactly
+            return None
+        start, block = self._blocks.get(m, (-1, None))
+        if block is None or not start <= k < start + block.shape[0]:
+            rows = max(8, min(1024, 65536 // ((m + 1) * self.order)))
+            start = k - k % rows
+            block = self.derivatives(np.arange(start, start + rows) * dt, m)
+            self._blocks[m] = (start, block)
+        return block[k - start]
+
+    def _two_rows(self, t0: float, m: int) -> np.ndarray:
+        """``derivatives`` of two rows at time ``t0``, ``(2, m+1, n)``: the general path's operations on the same
+        shapes, with s clamped in Python floats (the same IEEE operations; -0 maps to +0 as np.maximum does)."""
+        s = t0 / self.t_f
+        if s <= 0.0:
+            s = 0.0
+        elif s > 1.0:
+            s = 1.0
+        s2 = np.full(2, s)
+        out = ((s2[:, None] ** self._powers) @ self._coef[m]).reshape(2, m + 1, self.order)
+        out *= (1.0 - s2)[:, None, None] ** self._mult[: m + 1]
         return out
 
     def H(self, t: np.ndarray | float) -> np.ndarray:
@@ -160,6 +202,22 @@ class TBG:
         return np.einsum("...jk,ik->...ij", H, np.asarray(e0, dtype=float).reshape(-1, self.order)).reshape(
             np.shape(t) + np.shape(e0)
         )
+
+
+def _all_equal(t: np.ndarray) -> bool:
+    """Whether every entry of the 1-d ``t`` equals the first (a Python scan is cheaper for a few rows)."""
+    if t.shape[0] <= 64:
+        row = t.tolist()
+        return row.count(row[0]) == len(row)
+    return bool(t[0] == t[-1] and (t == t[0]).all())
+
+
+def tracking_terms(D: np.ndarray, e: np.ndarray, e0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(xi, K_t(t) e(0))`` from ``D = derivatives(t)`` ``(..., n+1, n)``: the tracking error of
+    :func:`tracking_error` and the feed-forward term of Theorem 1, from one contraction of D with e(0)
+    (its rows round as the two separate products do)."""
+    HE = np.einsum("...jk,...k->...j", D, e0)
+    return e - HE[..., :-1], HE[..., -1]
 
 
 def tracking_error(H: np.ndarray, e: np.ndarray, e0: np.ndarray) -> np.ndarray:

@@ -48,9 +48,17 @@ def test_rollouts_equal_serial_rollouts_bit_for_bit(name, cfg):
         assert_same(traj, ptc_env.rollout(env, policy, seed=s))
 
 
-def test_array_path_equals_the_dict_api():
+@pytest.mark.parametrize(
+    "cfg",
+    [
+        dict(scenario="paper_g2", dt=2e-2, disturbance="paper"),
+        # a moving leader and no disturbance: the records the array path fills without a copy per step
+        dict(scenario="paper_g2", dt=2e-2, leader_input=lambda t: 0.5 * np.ones_like(t)),
+    ],
+    ids=["disturbed", "moving_leader"],
+)
+def test_array_path_equals_the_dict_api(cfg):
     """rollout() without a render_mode skips the dicts; with one it steps env.step: the same numbers."""
-    cfg = dict(scenario="paper_g2", dt=2e-2, disturbance="paper")
     policy = make_policy("tbg_continuous", ptc_env.parallel_env(**cfg))
     fast = ptc_env.rollout(ptc_env.parallel_env(**cfg), policy, seed=5)
     env = ptc_env.parallel_env(**cfg, render_mode="rgb_array")
@@ -58,6 +66,7 @@ def test_array_path_equals_the_dict_api():
     assert_same(fast, slow)
     dict_only = ptc_env.rollout(ptc_env.parallel_env(**cfg), lambda obs: policy(obs), seed=5)
     assert_same(fast, dict_only)
+    assert np.ptp(fast.x_leader[:, 0]) > 0.1 if "leader_input" in cfg else np.ptp(fast.rho) > 0.1
 
 
 def test_rollouts_options_per_seed_and_reduce():

@@ -100,3 +100,28 @@ def test_invalid_arguments():
         TBG(3, float("nan"))
     with pytest.raises(ValueError, match="order"):
         TBG(0, 1.0)
+    with pytest.raises(ValueError, match="dt"):
+        TBG(3, 1.0, dt=0.0)
+
+
+@pytest.mark.parametrize("n", [1, 3, 6])
+@pytest.mark.parametrize("t_f, dt", [(5.0, 1e-4), (5.0, 0.05), (1.7, 7e-3)])
+def test_lockstep_rows_equal_the_general_evaluation_bit_for_bit(n, t_f, dt):
+    # Rows at one common time are served from two-row evaluations or, with dt, from blocks of the grid;
+    # both must round exactly as rows at distinct times do (rollouts and rollout compare bit for bit).
+    plain, grid = TBG(n, t_f), TBG(n, t_f, dt=dt)
+    K = round(1.2 * t_f / dt)
+    ks = np.unique(np.r_[0, 1, K // 2, round(t_f / dt) - 1, round(t_f / dt), K, np.arange(0, K, max(1, K // 40))])
+    times = np.r_[ks * dt, 0.3 * dt, np.float32(0.61 * t_f), -dt, 2 * t_f]  # grid times, then off the grid
+    for m in (n, n - 1):
+        for i, t0 in enumerate(times):
+            rows = np.full(8, t0)
+            # distinct times (123 s is never one of them): the general path, one row each
+            want = np.broadcast_to(plain.derivatives(np.r_[times, 123.0], m)[i], (8, m + 1, n))
+            for g in (plain, grid):
+                got = g.derivatives(rows, m)
+                assert got.shape == (8, m + 1, n) and not got.flags.writeable
+                assert np.array_equal(got, want), (t0, m)
+                assert np.array_equal(np.signbit(got), np.signbit(want))
+    rows = np.full(8, np.inf)
+    assert np.array_equal(grid.derivatives(rows), plain.derivatives(np.r_[np.inf, 1.0, 2.0])[[0] * 8])

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from ptc_env.tbg import TBG, tracking_error
+from ptc_env.tbg import TBG, tracking_terms
 
 from ..gains import binomial_chain_gains
 from ..policy import Policy
@@ -68,7 +68,7 @@ class TBGProtocol(Policy):
             what=f"one gain per xi_2..xi_n of the order-{n} chain; the reduced error system "
             "is a chain of n-1 integrators",
         )
-        self.tbg = TBG(n, self.spec.t_f)
+        self.tbg = TBG(n, self.spec.t_f, dt=self.spec.dt)
         sl = self.spec.slices
         self._e, self._e0 = sl["e"], sl["e0"]
         self._t = sl["t"].start
@@ -82,10 +82,8 @@ class TBGProtocol(Policy):
     def _terms(self, obs: np.ndarray, linear_feedback: bool = True) -> tuple[np.ndarray, ...]:
         """``(e, xi, mu, beta)`` of every row (``linear_feedback=False`` drops K_fr xi_{2:n} from mu)."""
         e, e0 = obs[:, self._e], obs[:, self._e0]
-        D = self.tbg.derivatives(obs[:, self._t])
-        H, K_t = D[:, :-1, :], D[:, -1, :]
-        xi = tracking_error(H, e, e0)
-        mu = obs[:, self._ff] + obs[:, self._nbr] - np.einsum("mk,mk->m", K_t, e0)
+        xi, K_t_e0 = tracking_terms(self.tbg.derivatives(obs[:, self._t]), e, e0)
+        mu = obs[:, self._ff] + obs[:, self._nbr] - K_t_e0
         if self.n > 1 and linear_feedback:
             mu = mu + xi[:, 1:] @ self.K_fr
         return e, xi, mu, obs[:, self._beta]
