@@ -125,7 +125,8 @@ class BatchEnv:
         v, or a in [-1, 1] when ``normalize_actions``).
 
         Returns ``(obs (B, N, d), rewards (B, N), terminated (B,), truncated (B,))``; ``terminated`` is
-        divergence (a read-only array when no environment diverged)."""
+        divergence (a read-only array when no environment diverged; ``truncated`` too, for one environment before
+        its time limit)."""
         cfg, sim = self.config, self.sim
         a = actions if type(actions) is np.ndarray else np.asarray(actions)
         if a.dtype.kind not in "fiu":
@@ -162,6 +163,8 @@ class BatchEnv:
             truncated = sim.steps >= self.max_steps
             truncated &= ~diverged
             return obs, r, diverged, truncated
+        if self.n_envs == 1 and sim.steps[0] < self.max_steps:  # the shared all-False array: nothing ended
+            return obs, r, self._none_diverged, self._none_diverged
         return obs, r, self._none_diverged, sim.steps >= self.max_steps
 
     def _outputs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:

@@ -644,8 +644,12 @@ class BatchSim:
             self._advance_chain(X, w, self._tmp)
             if leader_moves:
                 self._advance_chain(XL, self.leader.input(t)[None])
-        np.add(self._k, 1, out=self._k)
-        np.multiply(self._k, self.dt, out=self._t)
+        if self.n_envs == 1:  # t = k dt as the array product below computes it (k < 2^53 converts exactly)
+            k = int(self._k[0]) + 1
+            self._k[0], self._t[0] = k, k * self.dt
+        else:
+            np.add(self._k, 1, out=self._k)
+            np.multiply(self._k, self.dt, out=self._t)
 
         # Buffer: neighbours see the input of comm_delay steps ago.
         if self.comm_delay > 1:  # ring buffer of the last comm_delay inputs; neighbours read the oldest
