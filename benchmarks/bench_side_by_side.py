@@ -32,7 +32,8 @@ from baselines.rl.vec_env import PTCVecEnv
 from bench_env import bench_parallel_env as parallel_env
 
 def vec_env(B=128, steps=300):
-    v = PTCVecEnv(n_envs=B, seed=0, scenario="paper_g2", dt=1e-3, action_bound=10.0, normalize_actions=True)
+    v = PTCVecEnv(n_envs=B, seed=0, scenario="paper_g2", dt=1e-3, action_bound=10.0, normalize_actions=True,
+                  obs_dtype="float64")  # one dtype for every tree
     v.reset()
     a = np.zeros((v.num_envs, 1))
     t0 = time.perf_counter()

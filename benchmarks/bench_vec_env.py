@@ -38,7 +38,7 @@ import numpy as np
 import ptc_env
 from baselines.rl import PTCVecEnv
 
-SCENARIO = dict(scenario="paper_g2", dt=1e-3)
+SCENARIO = dict(scenario="paper_g2", dt=1e-3, obs_dtype="float64")  # the ParallelEnv's dtype, for SuperSuit
 N_ENVS = 128
 BIG_ENVS = 1250  # a scaling point: 10,000 slots
 
@@ -96,7 +96,8 @@ def make_supersuit(notes: list[str], scenario: dict[str, Any] = SCENARIO):
 CHECK_SCENARIOS = {
     "benchmark": SCENARIO,
     "5-step episodes": dict(
-        scenario="paper_g2", dt=1e-3, max_cycles=5, initial_state="uniform", disturbance="bounded_random"
+        scenario="paper_g2", dt=1e-3, max_cycles=5, initial_state="uniform", disturbance="bounded_random",
+        obs_dtype="float64",
     ),
 }
 

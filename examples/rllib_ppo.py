@@ -23,21 +23,9 @@ from pathlib import Path
 
 from baselines.rl.rllib import RLlibPolicy, default_env_config, evaluate, make_env, ppo_config
 
-# The quick task: a ring of 3 single integrators, 12 control steps per episode (the SB3 tests' task).
-QUICK_ENV = {
-    "scenario": "ring",
-    "n_followers": 3,
-    "order": 1,
-    "dt": 0.1,
-    "t_f": 1.0,
-    "horizon": 1.2,
-    "integrator": "exact",
-    "initial_state": "uniform",
-    "initial_range": [-2.0, 2.0],
-    "action_bound": 10.0,
-    "normalize_actions": True,
-    "obs_dtype": "float32",
-}
+# The quick task: the smoke-test scenario (a ring of 3 single integrators, 12 control steps per episode),
+# with the learning settings RLlib's PPO needs.
+QUICK_ENV = {"scenario": "smoke", "normalize_actions": True, "obs_dtype": "float32"}
 
 
 def render_episode(algo, env_config: dict, path: Path, seed: int) -> Path | None:

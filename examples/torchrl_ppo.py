@@ -28,28 +28,12 @@ import torch
 import ptc_env
 
 GROUP = "follower"
-# The quick task: a ring of 3 single integrators, 12 control steps per episode (the SB3 tests' task).
-QUICK_ENV: dict[str, Any] = {
-    "scenario": "ring",
-    "n_followers": 3,
-    "order": 1,
-    "dt": 0.1,
-    "t_f": 1.0,
-    "horizon": 1.2,
-    "integrator": "exact",
-    "initial_range": (-2.0, 2.0),
-}
-# The SB3 training env's settings (hyperparams/ppo.yaml), with float32 observations for torch.
-TRAIN_ENV: dict[str, Any] = {
-    "dt": 0.1,
-    "t_f": 5.0,
-    "horizon": 6.0,
-    "integrator": "exact",
-    "action_bound": 10.0,
-    "normalize_actions": True,
-    "initial_state": "uniform",
-    "obs_dtype": "float32",
-}
+# What torch learns on: float32 observations and a normalized action box.
+LEARNING: dict[str, Any] = {"action_bound": 10.0, "normalize_actions": True, "obs_dtype": "float32"}
+# The quick task: the smoke-test scenario (a ring of 3 single integrators, 12 control steps per episode).
+QUICK_ENV: dict[str, Any] = {"scenario": "smoke", **LEARNING}
+# The SB3 training env's settings (hyperparams/ppo.yaml), for a named scenario.
+TRAIN_ENV: dict[str, Any] = {"dt": 0.1, "t_f": 5.0, "horizon": 6.0, "integrator": "exact", "initial_state": "uniform", **LEARNING}
 
 
 def make_env(env_config: dict[str, Any], seed: int = 0):
@@ -57,7 +41,7 @@ def make_env(env_config: dict[str, Any], seed: int = 0):
     every follower acts at every step), with the episode return summed per follower."""
     from torchrl.envs import PettingZooWrapper, RewardSum, TransformedEnv
 
-    base = PettingZooWrapper(env=ptc_env.parallel_env(**{**TRAIN_ENV, **env_config}), use_mask=False)
+    base = PettingZooWrapper(env=ptc_env.parallel_env(**env_config), use_mask=False)
     env = TransformedEnv(base, RewardSum(in_keys=[base.reward_key], out_keys=[(GROUP, "episode_reward")]))
     env.set_seed(seed)
     return env
@@ -203,7 +187,7 @@ def main() -> None:
     iterations = args.iterations if args.iterations is not None else (2 if args.quick else 50)
     if iterations < 1:
         parser.error(f"--iterations must be an integer >= 1; got {iterations}")
-    env_config = dict(QUICK_ENV) if args.quick else {"scenario": args.scenario}
+    env_config = dict(QUICK_ENV) if args.quick else {"scenario": args.scenario, **TRAIN_ENV}
     out = args.out or Path("runs") / f"torchrl_ppo_{env_config['scenario']}{'_quick' if args.quick else ''}"
     if out.exists() and any(out.iterdir()):
         if not args.overwrite:

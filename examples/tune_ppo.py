@@ -17,18 +17,14 @@ import argparse
 from pathlib import Path
 
 from baselines.rl.tune import tune_train
+from ptc_env import make_config
 
-# The quick task: a ring of 3 single integrators, 12 control steps per episode, and a one-rollout run.
-QUICK_ENV = {
-    "n_followers": 3,
-    "order": 1,
-    "dt": 0.1,
-    "t_f": 1.0,
-    "horizon": 1.2,
-    "integrator": "exact",
-    "initial_range": [-2.0, 2.0],
-    "action_bound": 10.0,
-}
+# The quick task: the smoke-test scenario (a ring of 3 single integrators, 12 control steps per episode),
+# and a one-rollout run. The hyperparameter file's env sets the paper task's clock (t_f = 5 s): the quick
+# trials keep the scenario's.
+QUICK_SCENARIO = "smoke"
+_SMOKE = make_config(QUICK_SCENARIO)
+QUICK_ENV = {"t_f": _SMOKE.t_f, "horizon": _SMOKE.horizon}
 QUICK_HP = {"n_envs": 2, "n_steps": 12, "batch_size": 72, "n_epochs": 2, "eval.episodes": 4, "checkpoint_every": 0}
 
 
@@ -48,7 +44,7 @@ def main() -> None:
 
     if args.quick:
         space = {
-            "scenario": "ring",
+            "scenario": QUICK_SCENARIO,
             "timesteps": args.timesteps or 144,
             "seed": 0,
             "hyperparams": {**QUICK_HP, "learning_rate": tune.grid_search([3e-4, 1e-3])},

@@ -46,7 +46,7 @@ def local_ray():
 def test_two_trials_write_run_folders(local_ray, tmp_path):
     out = tmp_path / "tune_ppo"
     space = {
-        "scenario": "ring",
+        "scenario": example.QUICK_SCENARIO,
         "timesteps": 144,
         "seed": 3,
         "hyperparams": {**HP, "learning_rate": tune.grid_search([3e-4, 1e-3]), "checkpoint_every": 0},

@@ -48,8 +48,9 @@ def check_episode_infos(vec_infos: list[dict], pz_infos: list[dict], truncated: 
 def run_lockstep(config_kw: dict, B: int, seed: int, actions_fn, extra_steps: int = 5) -> int:
     """Step a PTCVecEnv and B ParallelEnvs together through one whole episode and a few steps of the next,
     asserting bit-for-bit equality; returns the episode length."""
-    vec = PTCVecEnv(n_envs=B, seed=seed, **config_kw)
-    envs = [ptc_env.parallel_env(**config_kw) for _ in range(B)]
+    config = ptc_env.make_config(**config_kw)  # one config for both: a VecEnv from keywords would be float32
+    vec = PTCVecEnv(config, n_envs=B, seed=seed)
+    envs = [ptc_env.parallel_env(config=config) for _ in range(B)]
     N, T = vec.n_followers, vec.config.max_steps
     obs = vec.reset()
     ref = [pz_obs(env.reset(seed=seed + b)[0], env) for b, env in enumerate(envs)]
@@ -132,6 +133,23 @@ def test_spaces_match_parallel_env_and_slot_layout():
         vec.step(np.zeros((9, 1)))
 
 
+def test_keyword_vec_env_is_float32_and_a_config_keeps_its_dtype():
+    # The learning path's default: float32 observations and action Box (what SB3's networks take), the same
+    # numbers as the float64 ParallelEnv's cast; a config (float64 by default) is used as it is.
+    vec = PTCVecEnv(n_envs=2, seed=3, scenario="paper_g2", dt=1e-2, normalize_actions=True, action_bound=10.0)
+    assert vec.observation_space.dtype == vec.action_space.dtype == np.float32
+    env = ptc_env.parallel_env(scenario="paper_g2", dt=1e-2, normalize_actions=True, action_bound=10.0)
+    obs = vec.reset()
+    ref = [pz_obs(env.reset(seed=3 + b)[0], env) for b in range(2)]
+    assert obs.dtype == np.float32 and np.array_equal(obs, np.concatenate(ref).astype(np.float32))
+    a = np.linspace(-1, 1, 16)[:, None].astype(np.float32)
+    obs, rew, *_ = vec.step(a)
+    assert obs.dtype == np.float32 and rew.dtype == np.float64
+    cfg = ptc_env.make_config("paper_g2", dt=1e-2)
+    assert PTCVecEnv(cfg, n_envs=1).reset().dtype == np.float64
+    assert PTCVecEnv(n_envs=1, scenario="paper_g2", obs_dtype="float64").observation_space.dtype == np.float64
+
+
 def test_step_before_reset_raises():
     vec = PTCVecEnv(n_envs=2, dt=1e-3)
     with pytest.raises(RuntimeError, match="reset"):
@@ -196,7 +214,7 @@ def test_ppo_smoke_run_and_spaces_check():
 
 # ----------------------------------------------------------------------------------------- seeding
 def test_seed_then_reset_is_deterministic_and_seeds_differ():
-    vec = PTCVecEnv(n_envs=3, scenario="ring")
+    vec = PTCVecEnv(n_envs=3, scenario="ring", obs_dtype="float64")
     seeds = vec.seed(5)
     N = vec.n_followers
     assert len(seeds) == vec.num_envs and seeds[::N] == [5, 6, 7] and seeds[N + 1] == 6
@@ -213,13 +231,13 @@ def test_seed_then_reset_is_deterministic_and_seeds_differ():
     env = ptc_env.parallel_env(scenario="ring")
     assert np.array_equal(pz_obs(env.reset(seed=7)[0], env), first[2 * N :])
     # the constructor's seed, and SB3's seed(None), which draws one
-    assert np.array_equal(PTCVecEnv(n_envs=3, scenario="ring", seed=5).reset(), first)
+    assert np.array_equal(PTCVecEnv(n_envs=3, scenario="ring", seed=5, obs_dtype="float64").reset(), first)
     assert len(set(vec.seed(None)[::N])) == 3
 
 
 # ---------------------------------------------------------------------- episode end and auto-reset
 def test_truncation_at_horizon_terminal_observation():
-    kw = dict(scenario="random_tree", max_cycles=5)
+    kw = dict(scenario="random_tree", max_cycles=5, obs_dtype="float64")
     vec = PTCVecEnv(n_envs=2, seed=0, **kw)
     envs = [ptc_env.parallel_env(**kw) for _ in range(2)]
     vec.reset()
@@ -269,7 +287,9 @@ def test_divergence_done_not_truncated_saturated(obs_dtype):
 
 
 def test_partial_auto_reset_only_resets_the_diverged_env():
-    kw = dict(scenario="paper_g2", dt=1e-3, initial_state="uniform", action_bound=1e9, divergence_bound=1e3)
+    kw = dict(
+        scenario="paper_g2", dt=1e-3, initial_state="uniform", action_bound=1e9, divergence_bound=1e3, obs_dtype="float64"
+    )
     B, N = 3, 8
     vec = PTCVecEnv(n_envs=B, seed=20, **kw)
     envs = [ptc_env.parallel_env(**kw) for _ in range(B)]
@@ -311,7 +331,7 @@ def test_set_options_initial_state_as_parallel_env_reset_options():
     """set_options({"initial_state": x0}) fixes the next reset's states for every environment (a list fixes
     them per slot block), as the ParallelEnv's reset(options=...); the options are used once."""
     x0 = 0.5 * ptc_env.scenarios.PAPER_X0
-    vec = PTCVecEnv(n_envs=2, seed=0, scenario="paper_g2", dt=1e-3)
+    vec = PTCVecEnv(n_envs=2, seed=0, scenario="paper_g2", dt=1e-3, obs_dtype="float64")
     env = ptc_env.parallel_env(scenario="paper_g2", dt=1e-3)
     ref_x0 = pz_obs(env.reset(seed=0, options={"initial_state": x0})[0], env)
     ref_paper = pz_obs(env.reset(seed=0)[0], env)

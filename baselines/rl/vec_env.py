@@ -49,7 +49,9 @@ class PTCVecEnv(VecEnv):
 
     Args:
         config: the episode definition; built with ``ptc_env.make_config(**config_overrides)`` when None
-            (``config_overrides`` may then name the ``scenario``), else ``config.replace(**config_overrides)``.
+            (``config_overrides`` may then name the ``scenario``; observations are then float32, with a
+            float32 action Box, unless ``obs_dtype="float64"`` is given), else
+            ``config.replace(**config_overrides)`` (the config's own dtype, float64 by default).
         n_envs: B, the number of simultaneous environments.
         seed: if given, ``seed(seed)`` before the first ``reset()`` (environment b gets seed + b).
     """
@@ -57,7 +59,8 @@ class PTCVecEnv(VecEnv):
     def __init__(
         self, config: EnvConfig | None = None, n_envs: int = 1, seed: int | None = None, **config_overrides: Any
     ) -> None:
-        if config is None:
+        if config is None:  # a learning path: the networks take float32 (a config keeps its own dtype)
+            config_overrides.setdefault("obs_dtype", "float32")
             config = ptc_env.make_config(**config_overrides)
         elif config_overrides:
             config = config.replace(**config_overrides)
