@@ -117,8 +117,7 @@ class BatchEnv:
 
     def observe(self) -> np.ndarray:
         """Every agent's observation, ``(B, N, d)``: a fresh array (callers may keep it)."""
-        out = np.empty((self.n_envs, self.n_followers, self.obs_dim), dtype=self.obs_dtype)
-        return self._writer.write(self.sim, out)
+        return self._writer.write(self.sim, self.obs_dtype)
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Advance every environment one control step under ``actions`` ``(B, N)`` (the env's convention:
@@ -170,8 +169,9 @@ class BatchEnv:
     def _outputs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
         """``(err2, rewards, obs, all finite)`` after a step."""
         cfg, sim = self.config, self.sim
-        err2 = squared_norms(sim.e)
-        r = compute_reward(cfg.reward, sim.e, sim.v, sim.t, cfg.t_f, cfg.dt, err2)
+        e = sim.e
+        err2 = squared_norms(e)
+        r = compute_reward(cfg.reward, e, sim.v, sim.t, cfg.t_f, cfg.dt, err2)
         obs = self.observe()
         return err2, r, obs, math.isfinite(float(_sum(r, None)) + float(_sum(obs, None)))
 

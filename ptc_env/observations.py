@@ -133,8 +133,9 @@ class ObservationWriter:
         """Call after every reset of the simulator."""
         self.layout.fill(sim, self._template)
 
-    def write(self, sim: BatchSim, out: np.ndarray) -> np.ndarray:
-        out[...] = self._template
+    def write(self, sim: BatchSim, dtype: np.dtype) -> np.ndarray:
+        """Every agent's observation, a fresh ``(B, N, size)`` array of ``dtype``."""
+        out = self._template.copy() if dtype == self._template.dtype else self._template.astype(dtype)
         inv = self.layout.inv_t_f
         if self._clock:
             t = float(sim.t[0])
