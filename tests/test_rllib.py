@@ -87,7 +87,7 @@ def test_one_module_is_shared_by_every_follower(trained):
     together = policy.act(rows)
     alone = np.array([policy.act(rows[i : i + 1])[0] for i in range(len(rows))])
     np.testing.assert_allclose(together, alone, rtol=1e-6, atol=1e-6)
-    assert np.all(np.abs(together) <= TINY["action_bound"])
+    assert np.all(np.abs(together) <= env.config.action_bound)
 
 
 def test_independent_policies_get_one_module_each(local_ray):

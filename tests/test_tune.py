@@ -14,7 +14,7 @@ ray = pytest.importorskip("ray")
 tune = pytest.importorskip("ray.tune")
 pytest.importorskip("stable_baselines3")
 
-from baselines.rl.runs import find_run_files, load_run_config  # noqa: E402
+from baselines.rl.runs import env_config_from_kwargs, find_run_files, load_run_config  # noqa: E402
 from baselines.rl.tune import (  # noqa: E402
     TRIAL_KEYS,
     _train_kwargs,
@@ -61,7 +61,8 @@ def test_two_trials_write_run_folders(local_ray, tmp_path):
         assert run.parent.parent == out.resolve()  # <out>/trial_<id>/run: kept where Tune keeps the trial
         find_run_files(run)  # model.zip, vecnormalize.json, config.yaml: loadable by LearnedPolicy / evaluate
         cfg = load_run_config(run)
-        assert cfg["seed"] == 3 and cfg["env"]["kwargs"]["n_followers"] == 3
+        env = env_config_from_kwargs(cfg["env"]["kwargs"])  # the smoke scenario with the quick clock
+        assert cfg["seed"] == 3 and (env.n_followers, env.t_f, env.max_steps) == (3, 1.0, 12)
         assert cfg["hyperparams"]["algo"]["learning_rate"] == float(r["config.hyperparams.learning_rate"])
         final = json.loads((run / "eval.json").read_text())
         assert final["num_timesteps"] == 144
