@@ -19,6 +19,8 @@ from ptc_env.observations import FIELDS
 
 __all__ = ["PolicySpec", "Policy"]
 
+_FLOAT64 = np.dtype(np.float64)
+
 
 @dataclass(frozen=True)
 class PolicySpec:
@@ -102,10 +104,10 @@ class Policy:
         """stable-baselines3's signature: ``observation`` ``(n_slots, obs_dim)`` -> actions ``(n_slots, 1)``.
 
         The ParallelEnv's observation dict is accepted too; it returns the action dict (and ``state``)."""
-        if isinstance(observation, Mapping):
-            return self(observation), state
-        if type(observation) is np.ndarray and observation.ndim == 2 and observation.dtype == np.float64:
+        if type(observation) is np.ndarray and observation.dtype is _FLOAT64 and observation.ndim == 2:
             obs = observation  # the array path's own rows: no conversion
+        elif isinstance(observation, Mapping):
+            return self(observation), state
         else:
             obs = np.atleast_2d(np.asarray(observation, dtype=float))
         if episode_start is not None and np.any(episode_start):

@@ -8,8 +8,8 @@ that a busy machine slows both alike; the table gives the medians and the ratio 
 
 * ParallelEnv: paper_g2 (N = 8, n = 3), one physics step per control step, prebuilt action dict;
 * PTCVecEnv: paper_g2 at dt = 1e-3, B = 128 (1,024 slots), zero actions;
-* rollout: one tbg_linear episode prefix on paper_g2 (dt = 1e-4) through ``ptc_env.rollout`` with the
-  policy itself, per control step (the array path where the tree has it).
+* rollout: tbg_linear episode prefixes of 10,000 steps on paper_g2 (dt = 1e-4) through ``ptc_env.rollout``
+  with the policy itself, per control step (the array path where the tree has it), the best of 5.
 """
 
 from __future__ import annotations
@@ -41,12 +41,16 @@ def vec_env(B=128, steps=300):
         v.step(a)
     return v.num_envs * steps / (time.perf_counter() - t0)
 
-def rollout(steps=10000):
+def rollout(steps=10000, repeats=5):
     env = ptc_env.parallel_env(scenario="paper_g2")
     policy = make_policy("tbg_linear", env)
-    t0 = time.perf_counter()
-    ptc_env.rollout(env, policy, seed=0, max_steps=steps)
-    return (time.perf_counter() - t0) / steps * 1e6
+    ptc_env.rollout(env, policy, seed=0, max_steps=500)  # warm-up
+    best = float("inf")
+    for _ in range(repeats):  # the best of a few episode prefixes: the step's own cost, not the machine's noise
+        t0 = time.perf_counter()
+        ptc_env.rollout(env, policy, seed=0, max_steps=steps)
+        best = min(best, (time.perf_counter() - t0) / steps * 1e6)
+    return best
 
 print(json.dumps({"parallel_env": parallel_env(), "vec_env": vec_env(), "rollout_us": rollout()}))
 """

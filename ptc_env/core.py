@@ -263,7 +263,10 @@ class BatchSim:
     # Views into the buffers. A copy (deepcopy, pickle) would turn every view into an array of its own
     # and the simulator would silently step arrays its read-outs never see, so views are never copied:
     # they are dropped from the state and rebuilt from the buffers.
-    _VIEWS = ("_S", "_X", "_XL", "_E", "_slot", "_nbr", "_X_lo", "_X_hi", "_X_last", "_U", "_V")
+    _VIEWS = (
+        "_S", "_X", "_XL", "_E", "_slot", "_nbr", "_X_lo", "_X_hi", "_X_last", "_U", "_V",
+        "_x_out", "_e_out", "_v_out", "_nbr_out",
+    )  # fmt: skip
 
     def _make_views(self) -> None:
         N, n, B = self.n_followers, self.order, self.n_envs
@@ -276,6 +279,9 @@ class BatchSim:
         self._X_lo, self._X_hi, self._X_last = self._X[:, : n - 1], self._X[:, 1:n], self._X[:, n - 1]
         self._U = self._slot if self._U_own is None else self._U_own
         self._V = self._U if self._V_own is None else self._V_own
+        # The read-outs' environment-first views, made once (a property is read several times per step).
+        self._x_out, self._e_out = self._X.transpose(2, 0, 1), self._E.transpose(2, 0, 1)
+        self._v_out, self._nbr_out = self._V.T, self._nbr.T
 
     def __getstate__(self) -> dict:
         state = {k: v for k, v in self.__dict__.items() if k not in self._VIEWS}
@@ -622,8 +628,9 @@ class BatchSim:
         if not self.disturbance.is_zero:
             self._rho[...] = self._disturbance_at(self._t)
 
-        X, XL = self._X, self._XL[None]
+        X = self._X
         leader_moves = self._leader_moves
+        XL = self._XL[None] if leader_moves else None
         if self._plain_step:  # one linear step with nothing time-varying: the loop below, unrolled
             self._advance_chain(X, self._V, self._tmp)
             if leader_moves:
@@ -675,7 +682,7 @@ class BatchSim:
     @property
     def x(self) -> np.ndarray:
         """Follower states ``(B, N, n)`` (a view)."""
-        return self._X.transpose(2, 0, 1)
+        return self._x_out
 
     @property
     def leader_moves(self) -> bool:
@@ -690,7 +697,7 @@ class BatchSim:
     @property
     def e(self) -> np.ndarray:
         """Consensus errors e_i^f(t) ``(B, N, n)`` (eq. follower_error; a view)."""
-        return self._E.transpose(2, 0, 1)
+        return self._e_out
 
     @property
     def e0(self) -> np.ndarray:
@@ -700,7 +707,7 @@ class BatchSim:
     @property
     def v(self) -> np.ndarray:
         """Auxiliary inputs applied over the last step ``(B, N)`` (for ``action_mode='u'``, the v equivalent)."""
-        return self._V.T
+        return self._v_out
 
     @property
     def applied_action(self) -> np.ndarray:
@@ -726,7 +733,7 @@ class BatchSim:
     def neighbour_input(self) -> np.ndarray:
         """sum_j a_ij v_j(k - comm_delay), what agent i receives from its neighbours, ``(B, N)``; with
         ``comm_dropout``, sum_j a_ij h_ij of the last values received; 0 with ``comm_delay=0``."""
-        return self._nbr.T
+        return self._nbr_out
 
     @property
     def leader_feedforward(self) -> np.ndarray:

@@ -78,7 +78,10 @@ def compute_reward(
 def squared_norms(e: np.ndarray) -> np.ndarray:
     """||e_i||^2 over the last axis, summed component by component: the same rounding for any memory
     layout (a reduction would vectorize differently on strided and contiguous views)."""
-    acc = e[..., 0] * e[..., 0]
-    for k in range(1, e.shape[-1]):
-        acc += e[..., k] * e[..., k]
+    sq = np.multiply(e, e)
+    if e.shape[-1] == 1:
+        return sq[..., 0]
+    acc = sq[..., 0] + sq[..., 1]
+    for k in range(2, e.shape[-1]):
+        acc += sq[..., k]
     return acc

@@ -141,10 +141,10 @@ class TBG:
         if not 0 <= m <= self.order:
             raise ValueError(f"m must be in [0, {self.order}]; got {m}")
         t = np.asarray(t, dtype=float)
-        if t.ndim == 1 and t.shape[0] > 2 and _all_equal(t):
+        t0 = _common_time(t) if t.ndim == 1 and t.shape[0] > 2 else None
+        if t0 is not None:
             # Every row at one time (all agents of environments in lockstep): evaluate two rows, which round
             # exactly as many do (one row would take another matmul kernel), and repeat the first.
-            t0 = float(t[0])
             row = self._grid_row(t0, m) if self.dt is not None else None
             if row is None:
                 row = self._two_rows(t0, m)[0]
@@ -204,12 +204,13 @@ class TBG:
         )
 
 
-def _all_equal(t: np.ndarray) -> bool:
-    """Whether every entry of the 1-d ``t`` equals the first (a Python scan is cheaper for a few rows)."""
+def _common_time(t: np.ndarray) -> float | None:
+    """The time every entry of the 1-d ``t`` holds, or None (a Python scan is cheaper for a few rows)."""
     if t.shape[0] <= 64:
         row = t.tolist()
-        return row.count(row[0]) == len(row)
-    return bool(t[0] == t[-1] and (t == t[0]).all())
+        t0 = row[0]
+        return t0 if row.count(t0) == len(row) else None
+    return float(t[0]) if t[0] == t[-1] and (t == t[0]).all() else None
 
 
 def tracking_terms(D: np.ndarray, e: np.ndarray, e0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
