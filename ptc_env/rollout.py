@@ -200,11 +200,34 @@ def _run(
     still = not sim.leader_moves
     if still:
         xl[:] = xl[:, :1]
+    # Step k's values are written time-major, into a block of steps that is moved into the environment-major
+    # record a block at a time (one contiguous write per step instead of B scattered rows). With one
+    # environment both layouts are the same, and the block is the record itself.
+    records = [(v, 0), (rewards, 0), (x, 1), (e, 1)]
+    records += [] if sim.disturbance.is_zero else [(rho, 0)]
+    records += [] if still else [(xl, 1)]
+    if B == 1:
+        C = max(T, 1)
+        stages = [rec[:, off : off + T].swapaxes(0, 1) for rec, off in records]
+    else:
+        C = max(1, min(T, 256, (1 << 22) // (B * N * n)))  # a block of at most 4 M state entries
+        stages = [np.empty((C, B) + rec.shape[2:]) for rec, _ in records]
+    sv, sr, sx, se = stages[:4]
+    s_rho = stages[4] if not sim.disturbance.is_zero else None
+    s_xl = stages[-1] if not still else None
+    k0 = 0  # the first step of the block
+
+    def flush(k_end: int) -> None:  # steps k0 .. k_end - 1 into the record
+        if B > 1 and k_end > k0:
+            for (rec, off), stage in zip(records, stages, strict=True):
+                rec[:, k0 + off : k_end + off] = stage[: k_end - k0].swapaxes(0, 1)
+
     length = np.full(B, T)
     diverged = np.zeros(B, dtype=bool)
     done = np.zeros(B, dtype=bool)
     any_done = False
     last = cfg.max_steps - 1  # the step after which every episode is truncated
+    k = -1
     for k in range(T):
         flat = obs.reshape(B * N, d)
         if single is not None:
@@ -217,11 +240,15 @@ def _run(
         if any_done:  # finished environments idle until the batch ends; their record is complete
             a = np.where(done[:, None], 0.0, a)
         obs, r, term, trunc = batch.step(a)
-        v[:, k], rewards[:, k], x[:, k + 1], e[:, k + 1] = sim.v, r, sim.x, sim.e
-        if not sim.disturbance.is_zero:
-            rho[:, k] = sim.rho
-        if not still:
-            xl[:, k + 1] = sim.x_leader
+        j = k - k0
+        sv[j], sr[j], sx[j], se[j] = sim.v, r, sim.x, sim.e
+        if s_rho is not None:
+            s_rho[j] = sim.rho
+        if s_xl is not None:
+            s_xl[j] = sim.x_leader
+        if j == C - 1:
+            flush(k + 1)
+            k0 = k + 1
         if not (batch.any_diverged or k >= last):
             continue
         ends = (term | trunc) & ~done
@@ -235,6 +262,7 @@ def _run(
             restart = np.flatnonzero(term & ends)
             if restart.size:  # keep a diverged environment finite while the others run on
                 obs = batch.reset(restart)
+    flush(k + 1)
     agents = tuple(f"follower_{i}" for i in range(N))
     u = _physical_input(sim, x[:, :T], v)
     out = []
@@ -266,9 +294,12 @@ def _physical_input(sim: Any, x: np.ndarray, v: np.ndarray) -> np.ndarray:
     B, T, N, n = x.shape
     if B * T == 0 or sim.agents.is_integrator:  # f = 0, g = 1: u is v
         return np.array(v, dtype=float)
+    u = np.empty((B, T, N))
     with np.errstate(all="ignore"):  # a diverged record holds non-finite states
-        f, g = sim.agents.f_g(np.ascontiguousarray(x.transpose(2, 3, 0, 1)).reshape(N, n, B * T))
-        return ((v.transpose(2, 0, 1).reshape(N, B * T) - f) / g).reshape(N, B, T).transpose(1, 2, 0)
+        for b in range(B):  # one environment at a time: a single episode's layout (and rounding), and a
+            f, g = sim.agents.f_g(np.ascontiguousarray(x[b].transpose(1, 2, 0)))  # transpose of contiguous rows
+            u[b] = ((v[b].T - f) / g).T
+    return u
 
 
 def _check_record(B: int, T: int, N: int, n: int) -> None:
