@@ -173,7 +173,7 @@ class TBGSampled(TBGProtocol):
         e, e0 = obs[:, self._e], obs[:, self._e0]
         k = np.rint(obs[:, self._t] / self.h).astype(np.int64)
         before = k < self.K_f
-        kk = np.clip(k, 0, self.K_f - 1)
+        kk = np.minimum(np.maximum(k, 0), self.K_f - 1)  # np.clip is slower on small int arrays
         w_plan = np.einsum("mk,mk->m", self.P[kk], e0) - np.einsum("mk,mk->m", self.M[kk], e)
         w_after = -(e[:, 1:] @ self.K_fr) if self.n > 1 else np.zeros(obs.shape[0])
         return np.where(before, w_plan, w_after)

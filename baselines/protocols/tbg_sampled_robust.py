@@ -278,14 +278,17 @@ class TBGSampledRobust(Policy):
         A row seen at any other step (a new episode, a skipped step) has no usable residual: its
         history is cleared, so the clock alone tells an episode's start (``reset`` need not be called)."""
         cont = (self._k_prev >= 0) & (k == self._k_prev + 1)
-        self._count[~cont] = 0
-        self._normal[~cont] = 0.0
-        self._rhs[~cont] = 0.0
-        self._ss[~cont] = 0.0
-        self._neq[~cont] = 0.0
-        if not self.estimator or not cont.any():
+        every = bool(cont.all())
+        if not every:
+            restart = ~cont
+            self._count[restart] = 0
+            self._normal[restart] = 0.0
+            self._rhs[restart] = 0.0
+            self._ss[restart] = 0.0
+            self._neq[restart] = 0.0
+        if not self.estimator or not (every or cont.any()):
             return
-        idx = np.flatnonzero(cont) if not cont.all() else slice(None)
+        idx = slice(None) if every else np.flatnonzero(cont)
         h, n, m, s = self.h, self.n, self.means, self.slopes
         U = self._u_hist[idx]
         r = zoh_residual(e[idx], self._e_prev[idx], U[:, 0], self.Phi, self.Gamma)
@@ -370,7 +373,7 @@ class TBGSampledRobust(Policy):
         k = np.rint(obs[:, self._t] / self.h).astype(np.int64)
         self._update(e, k)
         before = k < self.K_f
-        kk = np.clip(k, 0, self.K_f - 1)
+        kk = np.minimum(np.maximum(k, 0), self.K_f - 1)  # np.clip is slower on small int arrays
         plan = np.einsum("mk,mk->m", self.P[kk], e0) - np.einsum("mk,mk->m", self.M[kk], e)
         hold = -(e @ self.M_hold)
         u = np.where(before, plan, hold)
