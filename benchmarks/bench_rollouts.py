@@ -72,7 +72,9 @@ def main() -> None:
     parser.add_argument("--dt", type=float, help="control period (default: the scenario's)")
     parser.add_argument("--max-batch", type=int, help="episodes per rollouts batch (default: all)")
     parser.add_argument(
-        "--batch-repeats", type=int, default=2,
+        "--batch-repeats",
+        type=int,
+        default=2,
         help="runs of the batch, the best kept (default 2: the first pays for touching its fresh record memory, "
         "which the serial calls reuse from one episode to the next)",
     )

@@ -96,7 +96,11 @@ def make_supersuit(notes: list[str], scenario: dict[str, Any] = SCENARIO):
 CHECK_SCENARIOS = {
     "benchmark": SCENARIO,
     "5-step episodes": dict(
-        scenario="paper_g2", dt=1e-3, max_cycles=5, initial_state="uniform", disturbance="bounded_random",
+        scenario="paper_g2",
+        dt=1e-3,
+        max_cycles=5,
+        initial_state="uniform",
+        disturbance="bounded_random",
         obs_dtype="float64",
     ),
 }

@@ -33,7 +33,14 @@ LEARNING: dict[str, Any] = {"action_bound": 10.0, "normalize_actions": True, "ob
 # The quick task: the smoke-test scenario (a ring of 3 single integrators, 12 control steps per episode).
 QUICK_ENV: dict[str, Any] = {"scenario": "smoke", **LEARNING}
 # The SB3 training env's settings (hyperparams/ppo.yaml), for a named scenario.
-TRAIN_ENV: dict[str, Any] = {"dt": 0.1, "t_f": 5.0, "horizon": 6.0, "integrator": "exact", "initial_state": "uniform", **LEARNING}
+TRAIN_ENV: dict[str, Any] = {
+    "dt": 0.1,
+    "t_f": 5.0,
+    "horizon": 6.0,
+    "integrator": "exact",
+    "initial_state": "uniform",
+    **LEARNING,
+}
 
 
 def make_env(env_config: dict[str, Any], seed: int = 0):

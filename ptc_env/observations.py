@@ -73,10 +73,6 @@ class ObservationLayout:
         return out
 
 
-# Fields that are a BatchSim read-out of the same name and shape.
-_READ_OUTS = frozenset({"e", "neighbour_input", "leader_feedforward", "e0", "beta"})
-
-
 def field_value(sim: BatchSim, name: str, inv_t_f: float) -> np.ndarray | float:
     """The value of field ``name`` for every agent of every environment (broadcastable to ``(B, N[, n])``)."""
     if name == "e":
@@ -146,8 +142,5 @@ class ObservationWriter:
             for index, name in self._clock:
                 out[..., index] = t if name == "t" else t * inv
         for index, name in self._dynamic:
-            if name in _READ_OUTS:  # the simulator's read-out itself
-                out[..., index] = getattr(sim, name)
-            else:
-                out[..., index] = field_value(sim, name, inv)
+            out[..., index] = field_value(sim, name, inv)
         return out

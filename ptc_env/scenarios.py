@@ -115,10 +115,17 @@ SCENARIOS: dict[str, dict[str, Any]] = {
     "path": dict(_GENERIC, graph="path"),
     "star": dict(_GENERIC, graph="star"),
     "random_tree": dict(_GENERIC, graph="random_spanning_tree"),
-    # A smoke-test task (the examples' --quick and the learning tests): a ring of 3 single integrators,
-    # t_f = 1 s at a control period of 0.1 s with zero-order hold, 12 control steps per episode.
+    # A smoke-test task (the RLlib, Tune and TorchRL examples' --quick, and their tests): a ring of 3 single
+    # integrators, t_f = 1 s at a control period of 0.1 s with zero-order hold, 12 control steps per episode.
     "smoke": dict(
-        _GENERIC, n_followers=3, order=1, graph="ring", dt=0.1, t_f=1.0, horizon=1.2, integrator="exact",
+        _GENERIC,
+        n_followers=3,
+        order=1,
+        graph="ring",
+        dt=0.1,
+        t_f=1.0,
+        horizon=1.2,
+        integrator="exact",
         action_bound=10.0,
     ),
 }

@@ -288,7 +288,12 @@ def test_divergence_done_not_truncated_saturated(obs_dtype):
 
 def test_partial_auto_reset_only_resets_the_diverged_env():
     kw = dict(
-        scenario="paper_g2", dt=1e-3, initial_state="uniform", action_bound=1e9, divergence_bound=1e3, obs_dtype="float64"
+        scenario="paper_g2",
+        dt=1e-3,
+        initial_state="uniform",
+        action_bound=1e9,
+        divergence_bound=1e3,
+        obs_dtype="float64",
     )
     B, N = 3, 8
     vec = PTCVecEnv(n_envs=B, seed=20, **kw)
