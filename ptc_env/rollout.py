@@ -143,8 +143,9 @@ def rollouts(
     return out
 
 
-def _groups(policies: Sequence[Any], N: int) -> list[tuple[Any, list[int], np.ndarray | None]]:
-    """``(policy, its environments, its observation rows)`` per distinct policy (rows None: all of them)."""
+def _groups(policies: Sequence[Any], N: int) -> list[tuple[Any, list[int], np.ndarray | slice | None]]:
+    """``(policy, its environments, its observation rows)`` per distinct policy (rows None: all of them; a
+    slice when its environments are consecutive, as one policy per environment gives)."""
     envs: dict[int, list[int]] = {}
     first: dict[int, Any] = {}
     for b, p in enumerate(policies):
@@ -152,10 +153,14 @@ def _groups(policies: Sequence[Any], N: int) -> list[tuple[Any, list[int], np.nd
         first.setdefault(id(p), p)
     if len(envs) == 1:
         return [(policies[0], list(range(len(policies))), None)]
-    return [
-        (first[key], ids, (np.asarray(ids)[:, None] * N + np.arange(N)[None, :]).reshape(-1))
-        for key, ids in envs.items()
-    ]
+    out: list[tuple[Any, list[int], np.ndarray | slice | None]] = []
+    for key, ids in envs.items():
+        if ids == list(range(ids[0], ids[-1] + 1)):
+            rows: np.ndarray | slice = slice(ids[0] * N, (ids[-1] + 1) * N)
+        else:
+            rows = (np.asarray(ids)[:, None] * N + np.arange(N)[None, :]).reshape(-1)
+        out.append((first[key], ids, rows))
+    return out
 
 
 def _run(
@@ -189,14 +194,12 @@ def _run(
     xl = np.empty((B, T + 1, n))
     e = np.empty((B, T + 1, N, n))
     v = np.empty((B, T, N))
-    rho = np.empty((B, T, N))
+    rho = np.zeros((B, T, N)) if sim.disturbance.is_zero else np.empty((B, T, N))  # zeros: mapped lazily
     rewards = np.empty((B, T, N))
     t[:, 0], x[:, 0], xl[:, 0], e[:, 0] = sim.t, sim.x, sim.x_leader, sim.e
     # What cannot change needs no copy per step: the clock is k dt (a product, as the simulator's), a zero
-    # disturbance stays zero, a leader without input or velocity stays where it is.
+    # disturbance stays zero (the record above), a leader without input or velocity stays where it is.
     t[:] = np.arange(T + 1) * cfg.dt
-    if sim.disturbance.is_zero:
-        rho[...] = 0.0
     still = not sim.leader_moves
     if still:
         xl[:] = xl[:, :1]

@@ -92,8 +92,11 @@ class TBGSampledDelay(TBGSampledRobust):
         self.memory = 0.2 * self.spec.t_f if memory is None else float(memory)
         self._forget = float(np.exp(-self.h / self.memory)) if self.memory < np.inf else 1.0
         self._nbr = self.spec.slices["neighbour_input"].start
-        # Kbar_k, 0 from t_f on (the reference input is 0 there); row k < 0 is 0 too (nothing received).
-        self._Kb = np.vstack([self.Kbar, np.zeros((1, self.n))])
+        # Kbar_k at row k + 1, with zero rows before (k < 0: nothing received) and after (from t_f on the
+        # reference input is 0); and its differences Kbar_k - Kbar_{k-1} at row k + 1, zero outside.
+        zero = np.zeros((1, self.n))
+        self._Kb = np.vstack([zero, self.Kbar, zero])
+        self._dKb = np.vstack([zero, self._Kb[1:] - self._Kb[:-1], zero])
         if min_horizon is None:
             min_horizon = min(MIN_HORIZON, self.K_f)
         self.min_horizon = _check_int("min_horizon", min_horizon, 1, self.K_f)
@@ -130,8 +133,7 @@ class TBGSampledDelay(TBGSampledRobust):
 
     def _kbar(self, k: np.ndarray) -> np.ndarray:
         """Kbar_k per row ``(M, n)`` (0 for k < 0 and k >= K_f)."""
-        idx = np.where((k >= 0) & (k < self.K_f), k, self.K_f)
-        return self._Kb[idx]
+        return self._Kb[np.minimum(np.maximum(k + 1, 0), self.K_f + 1)]
 
     def basis_coefficients(self) -> np.ndarray:
         """gamma^_i per row ``(M, n)``: the least-squares fit of the received sums on the TBG basis, 0 while
@@ -150,7 +152,8 @@ class TBGSampledDelay(TBGSampledRobust):
         """(Kbar_k - Kbar_{k-1}) . gamma^_i: the change of s_i from period k-1 to k the TBG basis predicts."""
         if not self.basis or self.comm_delay == 0:
             return np.zeros(obs.shape[0])
-        return np.einsum("mc,mc->m", self._kbar(k) - self._kbar(k - 1), self.basis_coefficients())
+        change = self._dKb[np.minimum(np.maximum(k + 1, 0), self.K_f + 2)]  # Kbar_k - Kbar_{k-1}
+        return np.einsum("mc,mc->m", change, self.basis_coefficients())
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         if obs.shape[0] != self._rows:
