@@ -270,6 +270,7 @@ class SpecifiedTimeMP(Policy):
             q[small] = 0.0
             self._q[new] = q
             self._k[new] = k[new]
-        G = self._G[np.clip(j, 0, self._G.shape[0] - 1)] if self._G.shape[0] else np.zeros_like(self._q)
+        # minimum/maximum: np.clip is slower on small int arrays
+        G = self._G[np.minimum(np.maximum(j, 0), self._G.shape[0] - 1)] if self._G.shape[0] else np.zeros_like(self._q)
         v = np.sum(G * self._q, axis=1)
         return np.where(inside, v, 0.0)
