@@ -204,7 +204,6 @@ class BatchSim:
         self._initial_state = self._check_initial_state(initial_state)
         # The transformation cancels f, g exactly when plant == nominal: skip them on the hot path.
         self._linear = self.action_mode == "v" and self.plant is self.agents
-        self._plain_step = self.substeps == 1 and integrator != "rk4" and self._linear and self.disturbance.is_zero
         self._Phi, self._Gamma = zoh(n, self.h)
 
         # Two sparse-or-dense products give the coupling of every environment at once. S stacks the
@@ -631,11 +630,7 @@ class BatchSim:
         X = self._X
         leader_moves = self._leader_moves
         XL = self._XL[None] if leader_moves else None
-        if self._plain_step:  # one linear step with nothing time-varying: the loop below, unrolled
-            self._advance_chain(X, self._V, self._tmp)
-            if leader_moves:
-                self._advance_chain(XL, self.leader.input(self._t)[None])
-        for s in range(0 if self._plain_step else self.substeps):
+        for s in range(self.substeps):
             t = self._t if s == 0 else (self._k + s / self.substeps) * self.dt
             if self.integrator == "rk4":
                 self._rk4(X, t, self._w)

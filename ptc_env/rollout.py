@@ -196,7 +196,7 @@ def _run(
     v = np.empty((B, T, N))
     rho = np.zeros((B, T, N)) if sim.disturbance.is_zero else np.empty((B, T, N))  # zeros: mapped lazily
     rewards = np.empty((B, T, N))
-    t[:, 0], x[:, 0], xl[:, 0], e[:, 0] = sim.t, sim.x, sim.x_leader, sim.e
+    x[:, 0], xl[:, 0], e[:, 0] = sim.x, sim.x_leader, sim.e
     # What cannot change needs no copy per step: the clock is k dt (a product, as the simulator's), a zero
     # disturbance stays zero (the record above), a leader without input or velocity stays where it is.
     t[:] = np.arange(T + 1) * cfg.dt
@@ -206,24 +206,26 @@ def _run(
     # Step k's values are written time-major, into a block of steps that is moved into the environment-major
     # record a block at a time (one contiguous write per step instead of B scattered rows). With one
     # environment both layouts are the same, and the block is the record itself.
-    records = [(v, 0), (rewards, 0), (x, 1), (e, 1)]
-    records += [] if sim.disturbance.is_zero else [(rho, 0)]
-    records += [] if still else [(xl, 1)]
+    # name -> (record, offset): step k's value goes to record[:, k + offset]
+    records = {"v": (v, 0), "rewards": (rewards, 0), "x": (x, 1), "e": (e, 1)}
+    if not sim.disturbance.is_zero:
+        records["rho"] = (rho, 0)
+    if not still:
+        records["xl"] = (xl, 1)
     if B == 1:
         C = max(T, 1)
-        stages = [rec[:, off : off + T].swapaxes(0, 1) for rec, off in records]
+        stages = {name: rec[:, off : off + T].swapaxes(0, 1) for name, (rec, off) in records.items()}
     else:
         C = max(1, min(T, 256, (1 << 22) // (B * N * n)))  # a block of at most 4 M state entries
-        stages = [np.empty((C, B) + rec.shape[2:]) for rec, _ in records]
-    sv, sr, sx, se = stages[:4]
-    s_rho = stages[4] if not sim.disturbance.is_zero else None
-    s_xl = stages[-1] if not still else None
+        stages = {name: np.empty((C, B) + rec.shape[2:]) for name, (rec, _) in records.items()}
+    sv, sr, sx, se = stages["v"], stages["rewards"], stages["x"], stages["e"]
+    s_rho, s_xl = stages.get("rho"), stages.get("xl")
     k0 = 0  # the first step of the block
 
     def flush(k_end: int) -> None:  # steps k0 .. k_end - 1 into the record
         if B > 1 and k_end > k0:
-            for (rec, off), stage in zip(records, stages, strict=True):
-                rec[:, k0 + off : k_end + off] = stage[: k_end - k0].swapaxes(0, 1)
+            for name, (rec, off) in records.items():
+                rec[:, k0 + off : k_end + off] = stages[name][: k_end - k0].swapaxes(0, 1)
 
     length = np.full(B, T)
     diverged = np.zeros(B, dtype=bool)

@@ -143,11 +143,12 @@ class TBG:
         t = np.asarray(t, dtype=float)
         t0 = _common_time(t) if t.ndim == 1 and t.shape[0] > 2 else None
         if t0 is not None:
-            # Every row at one time (all agents of environments in lockstep): evaluate two rows, which round
-            # exactly as many do (one row would take another matmul kernel), and repeat the first.
+            # Every row at one time (all agents of environments in lockstep): read the row from a block of
+            # the control grid, or evaluate two rows, which round exactly as many do (one row would take
+            # another matmul kernel); then repeat it.
             row = self._grid_row(t0, m) if self.dt is not None else None
             if row is None:
-                row = self._two_rows(t0, m)[0]
+                row = self.derivatives(t[:2], m)[0]
             view = np.ndarray(t.shape + row.shape, row.dtype, row, 0, (0,) + row.strides)
             view.flags.writeable = False
             return view
@@ -174,19 +175,6 @@ class TBG:
             block = self.derivatives(np.arange(start, start + rows) * dt, m)
             self._blocks[m] = (start, block)
         return block[k - start]
-
-    def _two_rows(self, t0: float, m: int) -> np.ndarray:
-        """``derivatives`` of two rows at time ``t0``, ``(2, m+1, n)``: the general path's operations on the same
-        shapes, with s clamped in Python floats (the same IEEE operations; -0 maps to +0 as np.maximum does)."""
-        s = t0 / self.t_f
-        if s <= 0.0:
-            s = 0.0
-        elif s > 1.0:
-            s = 1.0
-        s2 = np.full(2, s)
-        out = ((s2[:, None] ** self._powers) @ self._coef[m]).reshape(2, m + 1, self.order)
-        out *= (1.0 - s2)[:, None, None] ** self._mult[: m + 1]
-        return out
 
     def H(self, t: np.ndarray | float) -> np.ndarray:
         """H(t), eq. defH: row j holds the j-th derivatives of h_1..h_n."""
