@@ -10,7 +10,9 @@ from __future__ import annotations
 import functools
 import math
 
-__all__ = ["TIME_RTOL", "time_threshold", "sample_index"]
+import numpy as np
+
+__all__ = ["TIME_RTOL", "time_threshold", "sample_index", "common_time"]
 
 #: Relative slack of a time look-up on the grid.
 TIME_RTOL: float = 1e-9
@@ -37,3 +39,12 @@ def sample_index(time: float, dt: float) -> int:
     while k * dt < thr:
         k += 1
     return k
+
+
+def common_time(t: np.ndarray) -> float | None:
+    """The time every entry of the 1-d clock ``t`` holds (environments in lockstep), or None."""
+    if t.shape[0] <= 64:  # a Python scan is cheaper for a few entries
+        row = t.tolist()
+        t0 = row[0]
+        return t0 if row.count(t0) == len(row) else None
+    return float(t[0]) if t[0] == t[-1] and (t == t[0]).all() else None

@@ -86,6 +86,12 @@ def overall_error_norm(traj: Trajectory) -> np.ndarray:
     return np.sqrt(np.sum(e * e, axis=(-2, -1)))
 
 
+def _overall(traj: Trajectory, norms: np.ndarray | None) -> np.ndarray:
+    """``norms`` if the caller has the record's :func:`overall_error_norm` (every verdict of :func:`summarize`
+    reads it, and it is the costly part of each), else computed."""
+    return overall_error_norm(traj) if norms is None else norms
+
+
 def index_at(traj: Trajectory, time: float) -> int:
     """Index of the sample that represents ``time`` on the record's grid.
 
@@ -129,7 +135,9 @@ def _settling_from_below(t: np.ndarray, below: np.ndarray) -> np.ndarray:
     return np.where(any_stays, t[first], np.inf)
 
 
-def settling_time(traj: Trajectory, tol: float, *, per_agent: bool = False) -> Metric:
+def settling_time(
+    traj: Trajectory, tol: float, *, per_agent: bool = False, norms: np.ndarray | None = None
+) -> Metric:
     """Settling time to the tolerance ``tol``.
 
     The settling time is the first sample time ``t_k`` such that the error norm is strictly
@@ -149,7 +157,7 @@ def settling_time(traj: Trajectory, tol: float, *, per_agent: bool = False) -> M
         return _settling_from_below(t, error_norms(traj) < tol).astype(float)
     if traj.diverged:
         return math.inf
-    return float(_settling_from_below(t, overall_error_norm(traj) < tol))
+    return float(_settling_from_below(t, _overall(traj, norms) < tol))
 
 
 #: The relative tolerances epsilon of the benchmark's settling time T_s(eps) and success(eps).
@@ -162,7 +170,7 @@ def eps_name(eps: float) -> str:
     return f"{mant}e{int(exp)}"
 
 
-def relative_settling_time(traj: Trajectory, eps: float) -> float:
+def relative_settling_time(traj: Trajectory, eps: float, *, norms: np.ndarray | None = None) -> float:
     """The benchmark's settling time T_s(eps): the first sample time t_k such that
     ``||e^f(t_j)|| <= eps ||e^f(0)||`` at every sample j >= k up to the end of the record (the horizon).
 
@@ -171,7 +179,7 @@ def relative_settling_time(traj: Trajectory, eps: float) -> float:
     """
     if traj.diverged:
         return math.inf
-    return float(settling_of_norms(np.asarray(traj.t, dtype=float), overall_error_norm(traj), eps))
+    return float(settling_of_norms(np.asarray(traj.t, dtype=float), _overall(traj, norms), eps))
 
 
 def settling_of_norms(t: np.ndarray, norms: np.ndarray, eps: float) -> np.ndarray:
@@ -181,17 +189,17 @@ def settling_of_norms(t: np.ndarray, norms: np.ndarray, eps: float) -> np.ndarra
     return _settling_from_below(np.asarray(t, dtype=float), norms <= eps * norms[:1])
 
 
-def success(traj: Trajectory, eps: float) -> bool:
+def success(traj: Trajectory, eps: float, *, norms: np.ndarray | None = None) -> bool:
     """success(eps): T_s(eps) <= the first sample at or after t_f (:func:`index_at`), i.e. the error is within
     ``eps ||e^f(0)||`` at the prescribed time and stays there to the horizon. False if t_f is beyond the record."""
     try:
         k = index_at(traj, traj.t_f)
     except ValueError:
         return False
-    return bool(relative_settling_time(traj, eps) <= traj.t[k])
+    return bool(relative_settling_time(traj, eps, norms=norms) <= traj.t[k])
 
 
-def hold_error(traj: Trajectory) -> float:
+def hold_error(traj: Trajectory, *, norms: np.ndarray | None = None) -> float:
     """The hold error ``max ||e^f(t_k)||`` over the samples from t_f (:func:`index_at`) to the horizon: how
     well consensus is kept after it is due. ``inf`` if the episode diverged, nan if t_f is beyond the record."""
     if traj.diverged:
@@ -200,7 +208,7 @@ def hold_error(traj: Trajectory) -> float:
         k = index_at(traj, traj.t_f)
     except ValueError:
         return math.nan
-    return float(np.max(overall_error_norm(traj)[k:]))
+    return float(np.max(_overall(traj, norms)[k:]))
 
 
 # --------------------------------------------------------------------------- inputs
@@ -280,7 +288,7 @@ def as_agreement(traj: Trajectory, adjacency: np.ndarray) -> Trajectory:
     return dataclasses.replace(traj, e=disagreement(traj, adjacency))
 
 
-def consensus_reached(traj: Trajectory, tol: float = 1e-4) -> bool:
+def consensus_reached(traj: Trajectory, tol: float = 1e-4, *, norms: np.ndarray | None = None) -> bool:
     """Whether prescribed-time consensus was reached to ``tol``.
 
     True iff the trajectory did not diverge, ``t_f`` lies within the record, and the overall
@@ -294,7 +302,7 @@ def consensus_reached(traj: Trajectory, tol: float = 1e-4) -> bool:
         k = index_at(traj, traj.t_f)
     except ValueError:
         return False
-    return bool(np.all(overall_error_norm(traj)[k:] < tol))
+    return bool(np.all(_overall(traj, norms)[k:] < tol))
 
 
 SUMMARY_KEYS: tuple[str, ...] = (
@@ -333,19 +341,20 @@ def summarize(traj: Trajectory, tol: float = 1e-4) -> dict[str, float]:
     ``consensus_at_tf``: 1.0 if :func:`consensus_reached` to ``tol`` (absolute) else 0.0;
     ``diverged``: 1.0 if the episode diverged else 0.0.
     """
+    norms = overall_error_norm(traj)
     try:
-        _, e_tf = error_at(traj)
+        e_tf = norms[index_at(traj, traj.t_f)]  # error_at's overall value
     except ValueError:
         e_tf = math.nan
-    out = {"e_tf": float(e_tf), "e0": float(overall_error_norm(traj)[0])}
+    out = {"e_tf": float(e_tf), "e0": float(norms[0])}
     for e in BENCHMARK_EPS:
-        out[f"T_s_{eps_name(e)}"] = relative_settling_time(traj, e)
+        out[f"T_s_{eps_name(e)}"] = relative_settling_time(traj, e, norms=norms)
     for e in BENCHMARK_EPS:
-        out[f"success_{eps_name(e)}"] = 1.0 if success(traj, e) else 0.0
+        out[f"success_{eps_name(e)}"] = 1.0 if success(traj, e, norms=norms) else 0.0
     out.update(
         {
-            "hold_error": hold_error(traj),
-            "settling_time": float(settling_time(traj, tol)),
+            "hold_error": hold_error(traj, norms=norms),
+            "settling_time": float(settling_time(traj, tol, norms=norms)),
             "max_abs_v": float(max_abs_input(traj)),
             "int_v2": float(input_energy(traj)),
             "int_abs_v": float(input_l1(traj)),
@@ -354,7 +363,7 @@ def summarize(traj: Trajectory, tol: float = 1e-4) -> dict[str, float]:
             "int_u2": float(input_energy(traj, signal="u")),
             "total_variation_u": float(total_variation(traj, signal="u")),
             "return": float(episode_return(traj)),
-            "consensus_at_tf": 1.0 if consensus_reached(traj, tol) else 0.0,
+            "consensus_at_tf": 1.0 if consensus_reached(traj, tol, norms=norms) else 0.0,
             "diverged": 1.0 if traj.diverged else 0.0,
         }
     )

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .grid import time_threshold
+from .grid import common_time, time_threshold
 
 __all__ = ["RewardConfig", "compute_reward", "squared_norms"]
 
@@ -61,8 +61,9 @@ def compute_reward(
     # In place, in the order -dt (w e_term + w_effort v^2): every step of the hot path allocates once.
     effort = np.multiply(v, v)
     effort *= cfg.w_effort
-    if t.size == 1:  # the ParallelEnv's case: one branch instead of a masked blend
-        if float(t[0]) >= time_threshold(t_f):  # t = k dt: the samples from the one of t_f on
+    t0 = float(t[0]) if t.size == 1 else common_time(t.reshape(-1))
+    if t0 is not None:  # one clock (one env, or a batch in lockstep): one branch instead of a masked blend
+        if t0 >= time_threshold(t_f):  # t = k dt: the samples from the one of t_f on
             error = np.sqrt(err2)
             error *= cfg.w_post
         else:

@@ -26,6 +26,7 @@ comparison puts every policy on the same task at the cost of one simulator.
 
 from __future__ import annotations
 
+import mmap
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, TypeVar
 
@@ -43,6 +44,17 @@ R = TypeVar("R")
 
 #: The most memory one batch's record may take; a larger request fails before allocating, with its size.
 MAX_RECORD_BYTES = 8 * 2**30
+
+
+def _record(*shape: int) -> np.ndarray:
+    """An uninitialised float64 record of ``shape``, zero until written, in its own anonymous mapping.
+
+    Not ``np.empty``: numpy advises the kernel to back every large allocation with huge pages, and where
+    transparent huge pages are set to ``defrag=madvise`` (a common default) a first touch may then stall on
+    memory compaction. A record is written once, in order, and read a few times; huge pages buy it little,
+    and ordinary pages cost the same on every machine (the README's Performance section has the measurement)."""
+    count = int(np.prod(shape))
+    return np.frombuffer(mmap.mmap(-1, max(8 * count, 1)), dtype=np.float64, count=count).reshape(shape)
 
 
 def _is_array_policy(policy: Any) -> bool:
@@ -189,13 +201,13 @@ def _run(
     single = groups[0][0] if len(groups) == 1 else None
     T = cfg.max_steps if max_steps is None else min(int(max_steps), cfg.max_steps)
     _check_record(B, T, N, n)
-    t = np.empty((B, T + 1))
-    x = np.empty((B, T + 1, N, n))
-    xl = np.empty((B, T + 1, n))
-    e = np.empty((B, T + 1, N, n))
-    v = np.empty((B, T, N))
-    rho = np.zeros((B, T, N)) if sim.disturbance.is_zero else np.empty((B, T, N))  # zeros: mapped lazily
-    rewards = np.empty((B, T, N))
+    t = _record(B, T + 1)
+    x = _record(B, T + 1, N, n)
+    xl = _record(B, T + 1, n)
+    e = _record(B, T + 1, N, n)
+    v = _record(B, T, N)
+    rho = _record(B, T, N)  # a zero disturbance's stays unwritten: zero pages
+    rewards = _record(B, T, N)
     x[:, 0], xl[:, 0], e[:, 0] = sim.x, sim.x_leader, sim.e
     # What cannot change needs no copy per step: the clock is k dt (a product, as the simulator's), a zero
     # disturbance stays zero (the record above), a leader without input or velocity stays where it is.
@@ -297,9 +309,10 @@ def _physical_input(sim: Any, x: np.ndarray, v: np.ndarray) -> np.ndarray:
     ``(B, T, N)`` from states ``x`` ``(B, T, N, n)`` and inputs ``v`` ``(B, T, N)``, with the controller's
     model (``sim.agents``), the one that turns v into the u the plant receives."""
     B, T, N, n = x.shape
+    u = _record(B, T, N)
     if B * T == 0 or sim.agents.is_integrator:  # f = 0, g = 1: u is v
-        return np.array(v, dtype=float)
-    u = np.empty((B, T, N))
+        u[...] = v
+        return u
     with np.errstate(all="ignore"):  # a diverged record holds non-finite states
         for b in range(B):  # one environment at a time: a single episode's layout (and rounding), and a
             f, g = sim.agents.f_g(np.ascontiguousarray(x[b].transpose(1, 2, 0)))  # transpose of contiguous rows
@@ -344,13 +357,8 @@ def _dict_rollout(
     T = env.config.max_steps if max_steps is None else min(max_steps, env.config.max_steps)
     N, n = env.config.n_followers, env.config.order
     _check_record(1, T, N, n)
-    t = np.empty(T + 1)
-    x = np.empty((T + 1, N, n))
-    xl = np.empty((T + 1, n))
-    e = np.empty((T + 1, N, n))
-    v = np.empty((T, N))
-    rho = np.empty((T, N))
-    rewards = np.empty((T, N))
+    t, x, xl, e = _record(T + 1), _record(T + 1, N, n), _record(T + 1, n), _record(T + 1, N, n)
+    v, rho, rewards = _record(T, N), _record(T, N), _record(T, N)
     t[0], x[0], xl[0], e[0] = sim.t[0], sim.x[0], sim.x_leader[0], sim.e[0]
     agents = env.possible_agents
     k = 0

@@ -20,6 +20,8 @@ from functools import cache
 
 import numpy as np
 
+from .grid import common_time
+
 __all__ = ["TBG", "tbg_coefficients", "tracking_error", "tracking_terms"]
 
 
@@ -141,7 +143,7 @@ class TBG:
         if not 0 <= m <= self.order:
             raise ValueError(f"m must be in [0, {self.order}]; got {m}")
         t = np.asarray(t, dtype=float)
-        t0 = _common_time(t) if t.ndim == 1 and t.shape[0] > 2 else None
+        t0 = common_time(t) if t.ndim == 1 and t.shape[0] > 2 else None
         if t0 is not None:
             # Every row at one time (all agents of environments in lockstep): read the row from a block of
             # the control grid, or evaluate two rows, which round exactly as many do (one row would take
@@ -190,15 +192,6 @@ class TBG:
         return np.einsum("...jk,ik->...ij", H, np.asarray(e0, dtype=float).reshape(-1, self.order)).reshape(
             np.shape(t) + np.shape(e0)
         )
-
-
-def _common_time(t: np.ndarray) -> float | None:
-    """The time every entry of the 1-d ``t`` holds, or None (a Python scan is cheaper for a few rows)."""
-    if t.shape[0] <= 64:
-        row = t.tolist()
-        t0 = row[0]
-        return t0 if row.count(t0) == len(row) else None
-    return float(t[0]) if t[0] == t[-1] and (t == t[0]).all() else None
 
 
 def tracking_terms(D: np.ndarray, e: np.ndarray, e0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -143,6 +143,8 @@ class TBGSampledDelay(TBGSampledRobust):
         lam = np.linalg.eigvalsh(N)  # ascending
         ok = lam[:, -1] > 0.0
         ok &= lam[:, 0] * self.max_condition >= lam[:, -1]
+        if ok.all():  # every row determined (most of an episode): no masked copies
+            return np.linalg.solve(N, b[:, :, None])[:, :, 0]
         gamma = np.zeros_like(b)
         if ok.any():
             gamma[ok] = np.linalg.solve(N[ok], b[ok][:, :, None])[:, :, 0]
@@ -160,8 +162,9 @@ class TBGSampledDelay(TBGSampledRobust):
             self._alloc(obs.shape[0])
         k = np.rint(obs[:, self._t] / self.h).astype(np.int64)
         restart = (self._k_prev < 0) | (k != self._k_prev + 1)
-        self._bn[restart] = 0.0
-        self._br[restart] = 0.0
+        if restart.any():
+            self._bn[restart] = 0.0
+            self._br[restart] = 0.0
         D = self.comm_delay
         if D > 0 and self.basis:  # the sum received now, s_i(k - D), against its basis row
             got = k - D >= 0
