@@ -51,8 +51,8 @@ def _record(*shape: int) -> np.ndarray:
 
     Not ``np.empty``: numpy advises the kernel to back every large allocation with huge pages, and where
     transparent huge pages are set to ``defrag=madvise`` (a common default) a first touch may then stall on
-    memory compaction. A record is written once, in order, and read a few times; huge pages buy it little,
-    and ordinary pages cost the same on every machine (the README's Performance section has the measurement)."""
+    memory compaction. A record is written once, in order, and read a few times: huge pages buy it little,
+    and ordinary pages never wait for compaction (the README's Performance section has the measurement)."""
     count = int(np.prod(shape))
     return np.frombuffer(mmap.mmap(-1, max(8 * count, 1)), dtype=np.float64, count=count).reshape(shape)
 
