@@ -13,6 +13,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from .core import BatchSim
+from .grid import common_time
 
 __all__ = ["FIELDS", "DEFAULT_FIELDS", "ObservationLayout", "ObservationWriter", "field_value"]
 
@@ -121,12 +122,11 @@ class ObservationWriter:
             for name, sl in layout.slices.items()
             if name not in static
         ]
+        # The clock fields, written as plain floats while every environment is at one time (one
+        # environment, or a batch in lockstep), else through the general path.
+        self._clock = [(index, name) for index, name in self._dynamic if name in ("t", "tau")]
+        self._moving = [(index, name) for index, name in self._dynamic if name not in ("t", "tau")]
         self._single = sim.n_envs == 1
-        if self._single:  # the clock is the same for every agent: written as plain floats
-            self._clock = [(index, name) for index, name in self._dynamic if name in ("t", "tau")]
-            self._dynamic = [(index, name) for index, name in self._dynamic if name not in ("t", "tau")]
-        else:
-            self._clock = []
         self._template = np.zeros((sim.n_envs, sim.n_followers, layout.size))
 
     def refresh(self, sim: BatchSim) -> None:
@@ -137,10 +137,13 @@ class ObservationWriter:
         """Every agent's observation, a fresh ``(B, N, size)`` array of ``dtype``."""
         out = self._template.copy() if dtype == self._template.dtype else self._template.astype(dtype)
         inv = self.layout.inv_t_f
-        if self._clock:
-            t = float(sim.t[0])
+        t = None if not self._clock else float(sim.t[0]) if self._single else common_time(sim.t)
+        if t is None:
+            fields = self._dynamic
+        else:
+            fields = self._moving
             for index, name in self._clock:
                 out[..., index] = t if name == "t" else t * inv
-        for index, name in self._dynamic:
+        for index, name in fields:
             out[..., index] = field_value(sim, name, inv)
         return out

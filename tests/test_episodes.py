@@ -214,3 +214,36 @@ def test_learned_policy_batched_equals_serial(tmp_path):
         serial = ptc_env.rollout(env, policy, seed=s)
         np.testing.assert_allclose(traj.x, serial.x, rtol=0, atol=1e-6)
         np.testing.assert_allclose(traj.v, serial.v, rtol=0, atol=1e-6)
+
+
+def test_environments_at_different_times_match_single_environments():
+    """A batch in lockstep takes the one-clock branches (reward, observed clock); once one environment restarts,
+    the batch is not in lockstep and takes the general ones. Either way, each environment observes and is
+    rewarded exactly as it is alone, on both sides of t_f."""
+    from ptc_env.batch_env import BatchEnv
+
+    env = ptc_env.parallel_env(
+        scenario="paper_g2", dt=0.1, disturbance="paper", observation_fields=("e", "t", "tau", "neighbour_input")
+    )
+    cfg, B = env.config, 3
+    batch = BatchEnv(cfg, n_envs=B)
+    alone = [BatchEnv(cfg, n_envs=1) for _ in range(B)]
+    batch.reset(seeds=[0, 1, 2])
+    for b, single in enumerate(alone):
+        single.reset(seeds=[b])
+    rng = np.random.default_rng(0)
+    seen = set()
+    restart = cfg.max_steps - 8  # after t_f
+    for k in range(cfg.max_steps - 1):
+        if k == restart:  # environment 1 starts over: from here on the batch holds two clocks
+            batch.reset([1], seeds=[5])
+            alone[1].reset(seeds=[5])
+        a = rng.uniform(-1.0, 1.0, (B, cfg.n_followers))
+        obs, r, _, _ = batch.step(a)
+        for b, single in enumerate(alone):
+            obs_b, r_b, _, _ = single.step(a[b : b + 1])
+            np.testing.assert_array_equal(obs[b], obs_b[0])
+            np.testing.assert_array_equal(r[b], r_b[0])
+        seen.add((k < restart, tuple(batch.sim.t >= cfg.t_f)))
+    # lockstep before and after t_f, then environments on both sides of it in one step
+    assert {(True, (False,) * 3), (True, (True,) * 3), (False, (True, False, True))} <= seen

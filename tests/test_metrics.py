@@ -302,6 +302,23 @@ def test_tf_beyond_record_not_diverged():
 # ----------------------------------------------------------------- summaries
 
 
+@pytest.mark.parametrize("diverged", [False, True])
+def test_summarize_equals_each_metric_on_its_own(diverged):
+    """summarize reads the error norm once and hands it to every verdict: the same values as each call alone."""
+    t = grid(6.0, 0.1)
+    rng = np.random.default_rng(3)
+    e = rng.standard_normal((t.shape[0], 3, 2)) * np.exp(-2.0 * t)[:, None, None]
+    tr = make_traj(t, e, v=rng.standard_normal((t.shape[0] - 1, 3)), t_f=5.0, diverged=diverged)
+    s = M.summarize(tr, tol=1e-3)
+    assert s["e_tf"] == M.error_at(tr)[1] and s["e0"] == M.overall_error_norm(tr)[0]
+    for eps in M.BENCHMARK_EPS:
+        assert s[f"T_s_{M.eps_name(eps)}"] == M.relative_settling_time(tr, eps)
+        assert s[f"success_{M.eps_name(eps)}"] == float(M.success(tr, eps))
+    assert s["hold_error"] == M.hold_error(tr)
+    assert s["settling_time"] == M.settling_time(tr, 1e-3)
+    assert s["consensus_at_tf"] == float(M.consensus_reached(tr, 1e-3))
+
+
 def test_summarize_keys_and_values():
     tr = _decaying(v=None)
     s = M.summarize(tr)
