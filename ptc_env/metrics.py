@@ -135,9 +135,7 @@ def _settling_from_below(t: np.ndarray, below: np.ndarray) -> np.ndarray:
     return np.where(any_stays, t[first], np.inf)
 
 
-def settling_time(
-    traj: Trajectory, tol: float, *, per_agent: bool = False, norms: np.ndarray | None = None
-) -> Metric:
+def settling_time(traj: Trajectory, tol: float, *, per_agent: bool = False, norms: np.ndarray | None = None) -> Metric:
     """Settling time to the tolerance ``tol``.
 
     The settling time is the first sample time ``t_k`` such that the error norm is strictly
