@@ -217,13 +217,14 @@ def cmd_compare(args: argparse.Namespace) -> int:
         workers=args.workers,
         figures=not args.no_figures,
         per_run_figures=args.per_run_figures,
+        save_trajectories=args.trajectories,
         **scenario_config(args),
     )
     print(result.table())
-    print(
-        f"\nwrote {len(result.files)} files under {args.out} "
-        "(summary.md, summary.csv, summary.json, figures/, trajectories/)"
-    )
+    written = ["summary.md", "summary.csv", "summary.json"]
+    written += ["figures/"] * any(f.parent.name == "figures" for f in result.files)
+    written += ["trajectories/"] * args.trajectories
+    print(f"\nwrote {len(result.files)} files under {args.out} ({', '.join(written)})")
     return 0
 
 
@@ -488,7 +489,11 @@ def build_parser() -> argparse.ArgumentParser:
     )  # fmt: skip
     p.add_argument("--out", default="results/compare", help="results folder (default results/compare)")
     p.add_argument("--per-run-figures", action="store_true", help="also one figure per run (policy x disturbance)")
-    p.add_argument("--no-figures", action="store_true", help="no figures (tables and trajectories only)")
+    p.add_argument("--no-figures", action="store_true", help="no figures (tables only)")
+    p.add_argument(
+        "--trajectories", action="store_true",
+        help="also write every run's whole record, trajectories/<policy>__<disturbance>.npz (large at a small dt)",
+    )  # fmt: skip
     _add_workers(p)
     _add_overwrite(p)
     p.set_defaults(func=cmd_compare)

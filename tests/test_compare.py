@@ -29,6 +29,7 @@ def test_compare_rows_do_not_depend_on_the_workers(tmp_path):
     assert (tmp_path / "one" / "summary.csv").read_text() == (tmp_path / "two" / "summary.csv").read_text()
     assert not one.trajectories and set(two.trajectories) == set(two.rows)
     assert two.trajectories["tbg_robust [none]"].v.shape[0] == 600
+    assert not (tmp_path / "one" / "trajectories").exists()  # opt-in
     # the policies share a simulator; each run still equals its own single run
     for d in ("none", "paper"):
         for p in names:
@@ -181,3 +182,19 @@ def test_reproduce_summary_caption_reads_its_numerics_from_the_runs():
         assert needle in text, needle
     for column in ("objective_err_tf", "settling_time", "max_abs_v", "abs_v0", "consensus_at_tf", "`dt`"):
         assert column in text, column
+
+
+def test_compare_writes_the_trajectories_when_asked(tmp_path):
+    from ptc_env.trajectory import Trajectory
+
+    res = compare(
+        ["tbg_linear", "fixed_time"], disturbances=("paper",), out=tmp_path, workers=1, progress=False,
+        keep_trajectories=True, save_trajectories=True, figures=False, **COARSE,
+    )  # fmt: skip
+    npz = sorted(f.name for f in (tmp_path / "trajectories").iterdir())
+    assert npz == ["fixed_time__paper.npz", "tbg_linear__paper.npz"]
+    assert {tmp_path / "trajectories" / f for f in npz} <= set(res.files)
+    back = Trajectory.load_npz(tmp_path / "trajectories" / "tbg_linear__paper.npz")
+    kept = res.trajectories["tbg_linear [paper]"]
+    for name in ("t", "x", "x_leader", "e", "v", "rho", "rewards", "u"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(kept, name), err_msg=name)

@@ -11,10 +11,11 @@ the leader), both read with the benchmark's own :func:`ptc_env.metrics.summarize
 
 Files of :func:`compare` under ``out``: ``summary.md`` (a caption saying the numerics, what the rows and
 columns are, then the table, booleans as yes/no), ``summary.csv`` and ``summary.json`` (the same
-numbers, booleans as 1/0), ``trajectories/<policy>__<disturbance>.npz`` (every run) and
-``figures/overlay__<disturbance>.png`` (every protocol of one disturbance on one figure:
-:func:`overlay_figure`); ``per_run_figures=True`` adds ``figures/<policy>__<disturbance>.png``
-(:func:`ptc_env.render.plot_trajectory` of each run).
+numbers, booleans as 1/0) and ``figures/overlay__<disturbance>.png`` (every protocol of one disturbance
+on one figure: :func:`overlay_figure`); ``per_run_figures=True`` adds ``figures/<policy>__<disturbance>.png``
+(:func:`ptc_env.render.plot_trajectory` of each run), and ``save_trajectories=True`` every run's whole
+record, ``trajectories/<policy>__<disturbance>.npz`` (opt-in: at the paper's step they are most of the
+run's output and of its time).
 """
 
 from __future__ import annotations
@@ -285,14 +286,15 @@ class _CompareJob:
     keep: bool
     curves: bool = False
     per_run_figures: bool = False
+    save: bool = False
 
     def key(self, name: str) -> str:
         return f"{name} [{self.disturbance}]"
 
 
 def _compare_run(job: _CompareJob) -> list[tuple[dict[str, float], list[Path], Trajectory | None, OverlayCurve | None]]:
-    """The runs of one job of :func:`compare`: per policy its metrics row, npz, overlay curve and, if asked,
-    figure (written here, in the worker, so that trajectories do not travel back unless they are kept).
+    """The runs of one job of :func:`compare`: per policy its metrics row, overlay curve and, if asked, npz
+    and figure (written here, in the worker, so that trajectories do not travel back unless they are kept).
     The policies share one simulator (``ptc_env.rollouts`` with one policy per environment) on the union
     of their observation fields; each run equals its own ``run_policy`` bit for bit."""
     config = {**job.config, "scenario": job.scenario, "disturbance": job.disturbance}
@@ -311,7 +313,8 @@ def _compare_run(job: _CompareJob) -> list[tuple[dict[str, float], list[Path], T
             curve = overlay_curve(traj, name, judged=judged, objective=objective(name))
         if job.out is not None:
             stem = job.key(name).replace(" [", "__").rstrip("]")
-            files.append(traj.save_npz(job.out / "trajectories" / f"{stem}.npz"))
+            if job.save:
+                files.append(traj.save_npz(job.out / "trajectories" / f"{stem}.npz"))
             if job.per_run_figures:
                 try:
                     from ptc_env.render import plot_trajectory, save_figure
@@ -344,6 +347,7 @@ def compare(
     progress: bool = True,
     workers: int | None = None,
     keep_trajectories: bool = False,
+    save_trajectories: bool = False,
     figures: bool = True,
     per_run_figures: bool = False,
     **config: Any,
@@ -351,11 +355,12 @@ def compare(
     """Every policy x disturbance on ``scenario`` with the same seed; metrics per run, files under ``out``.
 
     The runs are independent: they run on ``workers`` processes (default :func:`default_workers`; 1 runs
-    them in this process), each writing its own trajectory npz; the rows do not depend on ``workers``.
+    them in this process), each writing its own files; the rows do not depend on ``workers``.
     With ``out``, ``summary.{md,csv,json}`` and, when ``figures`` (and matplotlib is installed), one
     overlay figure per disturbance, ``figures/overlay__<disturbance>.png`` (:func:`overlay_figure`);
-    ``per_run_figures`` also draws each run on its own (``figures/<policy>__<disturbance>.png``).
-    ``keep_trajectories`` also returns every trajectory (about 35 MB each at dt = 1e-4).
+    ``per_run_figures`` also draws each run on its own (``figures/<policy>__<disturbance>.png``), and
+    ``save_trajectories`` writes each run's record (``trajectories/<policy>__<disturbance>.npz``).
+    ``keep_trajectories`` also returns every trajectory (in memory: 8 (2 N n + n + 1 + 4 N) bytes a step).
     """
     names = list(POLICIES) if policies is None else list(policies)
     out = None if out is None else Path(out)
@@ -370,7 +375,9 @@ def compare(
     parts = max(1, min(n_workers, len(names)))
     chunks = [tuple(names[k::parts]) for k in range(parts)]
     jobs = [
-        _CompareJob(c, d, seed, scenario, tol, dict(config), out, keep, want_curves, per_run_figures and draw)
+        _CompareJob(
+            c, d, seed, scenario, tol, dict(config), out, keep, want_curves, per_run_figures and draw, save_trajectories
+        )
         for d in disturbances
         for c in chunks
         if c
