@@ -83,7 +83,12 @@ def overall_error_norm(traj: Trajectory) -> np.ndarray:
         Array of shape ``(T+1,)``.
     """
     e = np.asarray(traj.e, dtype=float)
-    return np.sqrt(np.sum(e * e, axis=(-2, -1)))
+    out = np.empty(e.shape[:-2])
+    rows = max(1, (1 << 16) // max(1, e.shape[-2] * e.shape[-1]))
+    for k in range(0, e.shape[0], rows):  # blocks of samples: e*e of a long record is a large temporary
+        block = e[k : k + rows]
+        out[k : k + rows] = np.sum(block * block, axis=(-2, -1))
+    return np.sqrt(out)
 
 
 def _overall(traj: Trajectory, norms: np.ndarray | None) -> np.ndarray:

@@ -46,15 +46,23 @@ R = TypeVar("R")
 MAX_RECORD_BYTES = 8 * 2**30
 
 
-def _record(*shape: int) -> np.ndarray:
-    """An uninitialised float64 record of ``shape``, zero until written, in its own anonymous mapping.
+def _record(*shape: int, zeros: bool = False) -> np.ndarray:
+    """A float64 record of ``shape``, uninitialised (or ``zeros``); a large one in its own anonymous mapping,
+    whose pages read as zero until written.
 
-    Not ``np.empty``: numpy advises the kernel to back every large allocation with huge pages, and where
-    transparent huge pages are set to ``defrag=madvise`` (a common default) a first touch may then stall on
-    memory compaction. A record is written once, in order, and read a few times: huge pages buy it little,
-    and ordinary pages never wait for compaction (the README's Performance section has the measurement)."""
+    Not ``np.empty`` for a large one: numpy advises the kernel to back every allocation of ``_HUGE_ADVICE``
+    bytes or more with huge pages, and where transparent huge pages are set to ``defrag=madvise`` (a common
+    default) a first touch may then stall on memory compaction. A record is written once, in order, and read
+    a few times: huge pages buy it little, and ordinary pages never wait for compaction (the README's
+    Performance section has the measurement). Smaller records stay on the heap, as numpy gives no advice there."""
     count = int(np.prod(shape))
-    return np.frombuffer(mmap.mmap(-1, max(8 * count, 1)), dtype=np.float64, count=count).reshape(shape)
+    if 8 * count < _HUGE_ADVICE:
+        return np.zeros(shape) if zeros else np.empty(shape)
+    return np.frombuffer(mmap.mmap(-1, 8 * count), dtype=np.float64, count=count).reshape(shape)
+
+
+#: The allocation size from which numpy advises huge pages (its ``NUMPY_MADVISE_HUGEPAGE`` behaviour).
+_HUGE_ADVICE = 1 << 22
 
 
 def _is_array_policy(policy: Any) -> bool:
@@ -206,7 +214,7 @@ def _run(
     xl = _record(B, T + 1, n)
     e = _record(B, T + 1, N, n)
     v = _record(B, T, N)
-    rho = _record(B, T, N)  # a zero disturbance's stays unwritten: zero pages
+    rho = _record(B, T, N, zeros=sim.disturbance.is_zero)  # a zero disturbance's is never written
     rewards = _record(B, T, N)
     x[:, 0], xl[:, 0], e[:, 0] = sim.x, sim.x_leader, sim.e
     # What cannot change needs no copy per step: the clock is k dt (a product, as the simulator's), a zero
@@ -313,11 +321,20 @@ def _physical_input(sim: Any, x: np.ndarray, v: np.ndarray) -> np.ndarray:
     if B * T == 0 or sim.agents.is_integrator:  # f = 0, g = 1: u is v
         u[...] = v
         return u
+    rows = max(1, _CHUNK_ENTRIES // (N * n))
     with np.errstate(all="ignore"):  # a diverged record holds non-finite states
-        for b in range(B):  # one environment at a time: a single episode's layout (and rounding), and a
-            f, g = sim.agents.f_g(np.ascontiguousarray(x[b].transpose(1, 2, 0)))  # transpose of contiguous rows
-            u[b] = ((v[b].T - f) / g).T
+        # One environment and a block of steps at a time: a single episode's layout (the same values for any
+        # batch), and temporaries that stay small (a transposed copy of a whole record is one more large
+        # allocation to fault in).
+        for b in range(B):
+            for k in range(0, T, rows):
+                f, g = sim.agents.f_g(np.ascontiguousarray(x[b, k : k + rows].transpose(1, 2, 0)))
+                u[b, k : k + rows] = ((v[b, k : k + rows].T - f) / g).T
     return u
+
+
+#: Entries of the largest temporary a post-processing pass over a record makes.
+_CHUNK_ENTRIES = 1 << 16
 
 
 def _check_record(B: int, T: int, N: int, n: int) -> None:

@@ -247,3 +247,24 @@ def test_environments_at_different_times_match_single_environments():
         seen.add((k < restart, tuple(batch.sim.t >= cfg.t_f)))
     # lockstep before and after t_f, then environments on both sides of it in one step
     assert {(True, (False,) * 3), (True, (True,) * 3), (False, (True, False, True))} <= seen
+
+
+@pytest.mark.parametrize("size", [10, (1 << 22) // 8])  # below and at numpy's huge-page advice
+def test_records_small_and_large(size):
+    """Records below 4 MiB live on the heap, larger ones in an anonymous mapping; both are writable float64,
+    and zeros=True (a zero disturbance's record, never written) reads as zeros either way."""
+    import mmap
+
+    from ptc_env.rollout import _record
+
+    for zeros in (False, True):
+        r = _record(2, size, zeros=zeros)
+        assert r.shape == (2, size) and r.dtype == np.float64 and r.flags.writeable and r.flags.c_contiguous
+        owner = r
+        while isinstance(owner, (np.ndarray, memoryview)):
+            owner = owner.base if isinstance(owner, np.ndarray) else owner.obj
+        assert isinstance(owner, mmap.mmap) == (16 * size >= 1 << 22)
+        if zeros:
+            assert not r.any()
+        r[...] = 1.5
+        assert pickle.loads(pickle.dumps(r)).sum() == 3.0 * size
