@@ -1,24 +1,27 @@
 """Whole episodes: one batched ``rollouts`` call against serial ``rollout`` calls, same episodes, same numbers.
 
     python benchmarks/bench_rollouts.py [--seeds 20] [--steps STEPS] [--policy tbg_linear]
-        [--scenario paper_g2] [--dt 1e-4] [--out results/bench]
+        [--scenario paper_g2] [--dt 1e-4] [--reduce] [--out results/bench]
 
 ``--seeds`` episodes (seeds 0, 1, ...) of a scripted policy on a scenario at the scenario's step (paper_g2:
 dt = 1e-4, 60,000 control steps per episode; ``--steps`` stops every episode earlier), three ways, in
-one process, one after the other:
+one process, one after the other (after an untimed warm-up of each), each keeping what it returns as a
+user's code would:
 
-* ``rollouts``: ``ptc_env.rollouts(env, policy, seeds, reduce=metrics.summarize)``, one batch of all
-  the episodes (``--max-batch`` splits it), the best of ``--batch-repeats`` runs;
-* serial, array path: ``ptc_env.rollout(env, policy, seed=s)`` per seed (the policy has ``predict``:
-  no dicts, one environment at a time);
-* serial, dict path: ``ptc_env.rollout(env, DictOnly(policy), seed=s)`` per seed, through the
-  ParallelEnv's ``reset`` / ``step`` with observation and action dicts (the wrapper forwards
-  ``__call__`` and ``reset`` only, so the policy's memory is reset per episode as in the other paths).
+* ``rollouts``: ``ptc_env.rollouts(env, policy, seeds)``, one batch of all the episodes (``--max-batch``
+  splits it; ``--batch-repeats`` keeps the best of several runs);
+* serial, array path: ``[ptc_env.rollout(env, policy, seed=s) for s in seeds]`` (the policy has
+  ``predict``: no dicts, one environment at a time);
+* serial, dict path: the same with ``DictOnly(policy)``, through the ParallelEnv's ``reset`` / ``step``
+  with observation and action dicts (the wrapper forwards ``__call__`` and ``reset`` only, so the
+  policy's memory is reset per episode as in the other paths).
 
-Every metric of :func:`ptc_env.metrics.summarize` must agree between the three (the max abs difference
-is printed and asserted <= ``--atol``, default 0: the episodes are the same bit for bit). Prints a table
-(wall seconds, microseconds per episode-step, speed-up over each serial path) and writes
-``bench_rollouts.json`` under ``--out``.
+The trajectories must be the same: every array of every episode is compared with the batch's, and the
+max abs difference printed and asserted <= ``--atol`` (default 0: bit for bit). ``--reduce`` instead maps
+every episode through :func:`ptc_env.metrics.summarize` inside the timing (``rollouts(..., reduce=...)``
+and ``[summarize(rollout(...)) ...]``: only the metrics are kept) and compares the metrics. Prints a
+table (wall seconds, microseconds per episode-step, speed-up over each serial path) and writes
+``bench_rollouts.json`` (``bench_rollouts_reduce.json`` with ``--reduce``) under ``--out``.
 """
 
 from __future__ import annotations
@@ -31,6 +34,8 @@ import platform
 import time
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 import ptc_env
 from baselines.registry import fields_for, make_policy
@@ -50,16 +55,26 @@ class DictOnly:
         return self.policy(observations)
 
 
-def _max_diff(a: list[dict[str, float]], b: list[dict[str, float]]) -> float:
-    """The largest |a_k[m] - b_k[m]| over episodes k and metrics m (equal values, inf included, give 0)."""
+ARRAYS = ("t", "x", "x_leader", "e", "v", "rho", "rewards", "u")
+
+
+def _max_diff(a: list[Any], b: list[Any]) -> float:
+    """The largest |a_k[m] - b_k[m]| over episodes k and metrics (or trajectory arrays) m; equal values, inf
+    and nan included, give 0."""
     worst = 0.0
     for x, y in zip(a, b, strict=True):
-        assert x.keys() == y.keys()
-        for k in x:
-            u, v = float(x[k]), float(y[k])
-            if u == v or (math.isnan(u) and math.isnan(v)):
-                continue
-            worst = max(worst, abs(u - v) if math.isfinite(u - v) else math.inf)
+        if isinstance(x, dict):
+            assert x.keys() == y.keys()
+            pairs = [(np.asarray(float(x[k])), np.asarray(float(y[k]))) for k in x]
+        else:
+            assert x.diverged == y.diverged
+            pairs = [(np.asarray(getattr(x, k)), np.asarray(getattr(y, k))) for k in ARRAYS]
+        for u, v in pairs:
+            assert u.shape == v.shape
+            same = (u == v) | (np.isnan(u) & np.isnan(v))
+            if not same.all():
+                d = np.abs(u[~same] - v[~same])
+                worst = max(worst, float(d.max()) if np.isfinite(d).all() else math.inf)
     return worst
 
 
@@ -74,11 +89,12 @@ def main() -> None:
     parser.add_argument(
         "--batch-repeats",
         type=int,
-        default=2,
-        help="runs of the batch, the best kept (default 2: the first pays for touching its fresh record memory, "
-        "which the serial calls reuse from one episode to the next)",
+        default=1,
+        help="runs of the batch, the best kept (default 1; every path first runs a short warm-up, so that none "
+        "of them pays for the first use of the policy's and the simulator's tables)",
     )
-    parser.add_argument("--atol", type=float, default=0.0, help="allowed max abs metric difference")
+    parser.add_argument("--reduce", action="store_true", help="keep only each episode's metrics (summarize)")
+    parser.add_argument("--atol", type=float, default=0.0, help="allowed max abs difference")
     parser.add_argument("--out", type=Path, default=Path("results/bench"))
     args = parser.parse_args()
 
@@ -90,31 +106,40 @@ def main() -> None:
     seeds = list(range(args.seeds))
     steps = env.config.max_steps if args.steps is None else min(args.steps, env.config.max_steps)
 
-    def batched() -> list[dict[str, float]]:
-        return ptc_env.rollouts(
-            env, policy, seeds, max_steps=steps, reduce=metrics.summarize, max_batch=args.max_batch or len(seeds)
-        )
+    reduce = metrics.summarize if args.reduce else None
+    batch = args.max_batch or len(seeds)
 
-    def serial(p: Any) -> list[dict[str, float]]:
-        return [metrics.summarize(ptc_env.rollout(env, p, seed=s, max_steps=steps)) for s in seeds]
+    def batched() -> list[Any]:
+        return ptc_env.rollouts(env, policy, seeds, max_steps=steps, reduce=reduce, max_batch=batch)
+
+    def serial(p: Any) -> list[Any]:
+        runs = (ptc_env.rollout(env, p, seed=s, max_steps=steps) for s in seeds)
+        return [reduce(r) for r in runs] if reduce else list(runs)
 
     cases = {
         "rollouts (one batch)": batched,
         "serial rollout, array path": lambda: serial(policy),
         "serial rollout, dict path": lambda: serial(DictOnly(policy)),
     }
+    for p in (policy, DictOnly(policy)):  # warm-up: both the batch's and a single env's first use, untimed
+        ptc_env.rollouts(env, p, seeds[:2], max_steps=min(steps, 100))
+    ref = "rollouts (one batch)"
     wall: dict[str, float] = {}
-    found: dict[str, list[dict[str, float]]] = {}
+    diffs: dict[str, float] = {}
+    found: list[Any] = []
     for name, fn in cases.items():
         for _ in range(max(1, args.batch_repeats) if fn is batched else 1):
+            out = None  # the previous run's episodes are freed before the next is timed
             t0 = time.perf_counter()
-            found[name] = fn()
+            out = fn()
             took = time.perf_counter() - t0
             wall[name] = min(wall.get(name, math.inf), took)
             print(f"  {name}: {took:.2f} s", flush=True)
-
-    ref = "rollouts (one batch)"
-    diffs = {name: _max_diff(found[ref], found[name]) for name in cases if name != ref}
+        if name == ref:
+            found = out
+        else:
+            diffs[name] = _max_diff(found, out)
+        out = None
     episode_steps = len(seeds) * steps
     rows = {
         name: {
@@ -136,8 +161,9 @@ def main() -> None:
             f"{r['batched_speedup']:>20.1f}  {r['max_abs_metric_diff']:>10.3g}"
         )
     args.out.mkdir(parents=True, exist_ok=True)
-    path = args.out / "bench_rollouts.json"
+    path = args.out / ("bench_rollouts_reduce.json" if args.reduce else "bench_rollouts.json")
     info = {
+        "kept": "metrics (summarize)" if args.reduce else "trajectories",
         "policy": args.policy,
         "scenario": args.scenario,
         "dt": env.config.dt,
@@ -151,7 +177,7 @@ def main() -> None:
     path.write_text(json.dumps(info, indent=2))
     print(f"wrote {path}")
     bad = {n: d for n, d in diffs.items() if not d <= args.atol}
-    assert not bad, f"metrics differ from the batched episodes by more than {args.atol:g}: {bad}"
+    assert not bad, f"the episodes differ from the batched ones by more than {args.atol:g}: {bad}"
 
 
 if __name__ == "__main__":
