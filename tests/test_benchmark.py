@@ -16,6 +16,7 @@ from baselines.rl.learned import DisturbanceEstimate, ResidualAction
 from ptc_env.disturbances import Constant
 from ptc_env.tasks import get_task
 
+pytestmark = pytest.mark.xdist_group("benchmark")  # one worker builds the module fixture (pyproject addopts)
 pytest.importorskip("stable_baselines3")
 
 NOMINAL = "consensus_nominal_v0"

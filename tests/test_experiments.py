@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.xdist_group("reproduce")  # one worker builds the module fixture (pyproject addopts)
 pytest.importorskip("matplotlib")
 
 from baselines.harness import reproduce as R  # noqa: E402

@@ -486,7 +486,10 @@ SETTINGS = dict(
 )
 COUNTS: Counter = Counter()
 
-pytestmark = pytest.mark.filterwarnings("ignore::RuntimeWarning")  # overflow that diverges, on purpose
+pytestmark = [
+    pytest.mark.filterwarnings("ignore::RuntimeWarning"),  # overflow that diverges, on purpose
+    pytest.mark.xdist_group("fuzz"),  # one worker: test_fuzz_case_counts reads what the others counted
+]
 
 
 @settings(max_examples=N_CONFIG_CASES, **SETTINGS)

@@ -15,6 +15,7 @@ import sys
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.xdist_group("rl")  # one worker builds the module fixture (pyproject addopts)
 pytest.importorskip("stable_baselines3")
 yaml = pytest.importorskip("yaml")
 
