@@ -43,6 +43,8 @@ def sample_index(time: float, dt: float) -> int:
 
 def common_time(t: np.ndarray) -> float | None:
     """The time every entry of the 1-d clock ``t`` holds (environments in lockstep), or None."""
+    if t.shape[0] == 1:  # one environment: the hot path of the ParallelEnv
+        return float(t[0])
     if t.shape[0] <= 64:  # a Python scan is cheaper for a few entries
         row = t.tolist()
         t0 = row[0]

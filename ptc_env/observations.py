@@ -126,7 +126,6 @@ class ObservationWriter:
         # environment, or a batch in lockstep), else through the general path.
         self._clock = [(index, name) for index, name in self._dynamic if name in ("t", "tau")]
         self._moving = [(index, name) for index, name in self._dynamic if name not in ("t", "tau")]
-        self._single = sim.n_envs == 1
         self._template = np.zeros((sim.n_envs, sim.n_followers, layout.size))
 
     def refresh(self, sim: BatchSim) -> None:
@@ -137,7 +136,7 @@ class ObservationWriter:
         """Every agent's observation, a fresh ``(B, N, size)`` array of ``dtype``."""
         out = self._template.copy() if dtype == self._template.dtype else self._template.astype(dtype)
         inv = self.layout.inv_t_f
-        t = None if not self._clock else float(sim.t[0]) if self._single else common_time(sim.t)
+        t = common_time(sim.t) if self._clock else None
         if t is None:
             fields = self._dynamic
         else:

@@ -61,7 +61,7 @@ def compute_reward(
     # In place, in the order -dt (w e_term + w_effort v^2): every step of the hot path allocates once.
     effort = np.multiply(v, v)
     effort *= cfg.w_effort
-    t0 = float(t[0]) if t.size == 1 else common_time(t.reshape(-1))
+    t0 = common_time(t.reshape(-1))
     if t0 is not None:  # one clock (one env, or a batch in lockstep): one branch instead of a masked blend
         if t0 >= time_threshold(t_f):  # t = k dt: the samples from the one of t_f on
             error = np.sqrt(err2)
