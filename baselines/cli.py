@@ -221,9 +221,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
         **scenario_config(args),
     )
     print(result.table())
-    written = ["summary.md", "summary.csv", "summary.json"]
-    written += ["figures/"] * any(f.parent.name == "figures" for f in result.files)
-    written += ["trajectories/"] * args.trajectories
+    parts = (f.relative_to(args.out).parts for f in result.files)
+    written = dict.fromkeys(p[0] + "/" * (len(p) > 1) for p in parts)  # files and folders, in order
     print(f"\nwrote {len(result.files)} files under {args.out} ({', '.join(written)})")
     return 0
 

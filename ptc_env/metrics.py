@@ -27,7 +27,7 @@ import numpy as np
 
 from ptc_env.graphs import disagreement as graph_disagreement
 from ptc_env.grid import TIME_RTOL, time_threshold
-from ptc_env.trajectory import Trajectory
+from ptc_env.trajectory import BLOCK_ENTRIES, Trajectory
 
 __all__ = [
     "TIME_RTOL",
@@ -84,8 +84,8 @@ def overall_error_norm(traj: Trajectory) -> np.ndarray:
     """
     e = np.asarray(traj.e, dtype=float)
     out = np.empty(e.shape[:-2])
-    rows = max(1, (1 << 16) // max(1, e.shape[-2] * e.shape[-1]))
-    for k in range(0, e.shape[0], rows):  # blocks of samples: e*e of a long record is a large temporary
+    rows = max(1, BLOCK_ENTRIES // max(1, e.shape[-2] * e.shape[-1]))
+    for k in range(0, e.shape[0], rows):  # blocks of samples (trajectory.BLOCK_ENTRIES)
         block = e[k : k + rows]
         out[k : k + rows] = np.sum(block * block, axis=(-2, -1))
     return np.sqrt(out)

@@ -35,7 +35,7 @@ import numpy as np
 from .batch_env import BatchEnv
 from .env import PrescribedTimeConsensusEnv
 from .scenarios import EnvConfig
-from .trajectory import Trajectory
+from .trajectory import BLOCK_ENTRIES, Trajectory
 
 __all__ = ["rollout", "rollouts", "Policy"]
 
@@ -321,20 +321,15 @@ def _physical_input(sim: Any, x: np.ndarray, v: np.ndarray) -> np.ndarray:
     if B * T == 0 or sim.agents.is_integrator:  # f = 0, g = 1: u is v
         u[...] = v
         return u
-    rows = max(1, _CHUNK_ENTRIES // (N * n))
+    rows = max(1, BLOCK_ENTRIES // (N * n))
     with np.errstate(all="ignore"):  # a diverged record holds non-finite states
         # One environment and a block of steps at a time: a single episode's layout (the same values for any
-        # batch), and temporaries that stay small (a transposed copy of a whole record is one more large
-        # allocation to fault in).
+        # batch), and small temporaries.
         for b in range(B):
             for k in range(0, T, rows):
                 f, g = sim.agents.f_g(np.ascontiguousarray(x[b, k : k + rows].transpose(1, 2, 0)))
                 u[b, k : k + rows] = ((v[b, k : k + rows].T - f) / g).T
     return u
-
-
-#: Entries of the largest temporary a post-processing pass over a record makes.
-_CHUNK_ENTRIES = 1 << 16
 
 
 def _check_record(B: int, T: int, N: int, n: int) -> None:

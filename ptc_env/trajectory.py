@@ -9,6 +9,10 @@ from pathlib import Path
 
 import numpy as np
 
+#: Entries of the largest temporary a pass over a long record makes (u, the overall error norm): it works
+#: in blocks of samples, so that post-processing allocates nothing large.
+BLOCK_ENTRIES = 1 << 16
+
 
 @dataclass(frozen=True)
 class Trajectory:
