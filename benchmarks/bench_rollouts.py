@@ -1,27 +1,34 @@
 """Whole episodes: one batched ``rollouts`` call against serial ``rollout`` calls, same episodes, same numbers.
 
     python benchmarks/bench_rollouts.py [--seeds 20] [--steps STEPS] [--policy tbg_linear]
-        [--scenario paper_g2] [--dt 1e-4] [--reduce] [--out results/bench]
+        [--scenario paper_g2] [--dt 1e-4] [--rounds 5] [--reduce] [--out results/bench]
 
 ``--seeds`` episodes (seeds 0, 1, ...) of a scripted policy on a scenario at the scenario's step (paper_g2:
-dt = 1e-4, 60,000 control steps per episode; ``--steps`` stops every episode earlier), three ways, in
-one process, one after the other (after an untimed warm-up of each), each keeping what it returns as a
-user's code would:
+dt = 1e-4, 60,000 control steps per episode; ``--steps`` stops every episode earlier), in one process,
+each path keeping what it returns as a user's code would:
 
 * ``rollouts``: ``ptc_env.rollouts(env, policy, seeds)``, one batch of all the episodes (``--max-batch``
-  splits it; ``--batch-repeats`` keeps the best of several runs);
+  splits it);
 * serial, array path: ``[ptc_env.rollout(env, policy, seed=s) for s in seeds]`` (the policy has
   ``predict``: no dicts, one environment at a time);
 * serial, dict path: the same with ``DictOnly(policy)``, through the ParallelEnv's ``reset`` / ``step``
   with observation and action dicts (the wrapper forwards ``__call__`` and ``reset`` only, so the
   policy's memory is reset per episode as in the other paths).
 
-The trajectories must be the same: every array of every episode is compared with the batch's, and the
-max abs difference printed and asserted <= ``--atol`` (default 0: bit for bit). ``--reduce`` instead maps
-every episode through :func:`ptc_env.metrics.summarize` inside the timing (``rollouts(..., reduce=...)``
-and ``[summarize(rollout(...)) ...]``: only the metrics are kept) and compares the metrics. Prints a
-table (wall seconds, microseconds per episode-step, speed-up over each serial path) and writes
-``bench_rollouts.json`` (``bench_rollouts_reduce.json`` with ``--reduce``) under ``--out``.
+After an untimed warm-up of each path, ``--rounds`` rounds (default 5) interleave the two timed paths:
+each round runs the whole batch once and the next chunk of the serial array path's episodes (20 / 5 = 4),
+so both sample the same minutes of a machine whose speed drifts (a single 5 s batch against one 50 s
+serial run compares two different periods). The batch's time is the mean of its runs, the array path's
+the sum of its chunks (every episode once): the speed-up is their ratio, and each round's own ratio is
+printed too. The dict path, about twice as slow again, runs once after the rounds (``--no-dict`` skips it).
+
+The trajectories must be the same: every array of every episode of every run is compared with the first
+batch's, and the max abs difference printed and asserted <= ``--atol`` (default 0: bit for bit).
+``--reduce`` instead maps every episode through :func:`ptc_env.metrics.summarize` inside the timing
+(``rollouts(..., reduce=...)`` and ``[summarize(rollout(...)) ...]``: only the metrics are kept) and
+compares the metrics. Prints a table (median wall seconds, microseconds per episode-step, speed-up) and
+writes ``bench_rollouts.json`` (``bench_rollouts_reduce.json`` with ``--reduce``) under ``--out``, with
+every round's times.
 """
 
 from __future__ import annotations
@@ -31,7 +38,9 @@ import json
 import math
 import os
 import platform
+import statistics
 import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -87,12 +96,9 @@ def main() -> None:
     parser.add_argument("--dt", type=float, help="control period (default: the scenario's)")
     parser.add_argument("--max-batch", type=int, help="episodes per rollouts batch (default: all)")
     parser.add_argument(
-        "--batch-repeats",
-        type=int,
-        default=1,
-        help="runs of the batch, the best kept (default 1; every path first runs a short warm-up, so that none "
-        "of them pays for the first use of the policy's and the simulator's tables)",
+        "--rounds", type=int, default=5, help="interleaved rounds: one batch and 1/rounds of the serial episodes each"
     )
+    parser.add_argument("--no-dict", action="store_true", help="skip the serial dict path")
     parser.add_argument("--reduce", action="store_true", help="keep only each episode's metrics (summarize)")
     parser.add_argument("--atol", type=float, default=0.0, help="allowed max abs difference")
     parser.add_argument("--out", type=Path, default=Path("results/bench"))
@@ -112,54 +118,73 @@ def main() -> None:
     def batched() -> list[Any]:
         return ptc_env.rollouts(env, policy, seeds, max_steps=steps, reduce=reduce, max_batch=batch)
 
-    def serial(p: Any) -> list[Any]:
-        runs = (ptc_env.rollout(env, p, seed=s, max_steps=steps) for s in seeds)
+    def serial(p: Any, chunk: Sequence[int]) -> list[Any]:
+        runs = (ptc_env.rollout(env, p, seed=s, max_steps=steps) for s in chunk)
         return [reduce(r) for r in runs] if reduce else list(runs)
 
-    cases = {
-        "rollouts (one batch)": batched,
-        "serial rollout, array path": lambda: serial(policy),
-        "serial rollout, dict path": lambda: serial(DictOnly(policy)),
-    }
     for p in (policy, DictOnly(policy)):  # warm-up: both the batch's and a single env's first use, untimed
         ptc_env.rollouts(env, p, seeds[:2], max_steps=min(steps, 100))
-    ref = "rollouts (one batch)"
-    wall: dict[str, float] = {}
+    names = ("rollouts (one batch)", "serial rollout, array path", "serial rollout, dict path")
+    times: dict[str, list[float]] = {name: [] for name in names}
     diffs: dict[str, float] = {}
     found: list[Any] = []
-    for name, fn in cases.items():
-        for _ in range(max(1, args.batch_repeats) if fn is batched else 1):
-            out = None  # the previous run's episodes are freed before the next is timed
-            t0 = time.perf_counter()
-            out = fn()
-            took = time.perf_counter() - t0
-            wall[name] = min(wall.get(name, math.inf), took)
-            print(f"  {name}: {took:.2f} s", flush=True)
-        if name == ref:
+
+    def timed(name: str, fn: Callable[[], list[Any]], ids: Sequence[int]) -> None:
+        nonlocal found
+        t0 = time.perf_counter()
+        out = fn()
+        took = time.perf_counter() - t0
+        times[name].append(took)
+        print(f"  {name}, {len(ids)} episode(s): {took:.2f} s", flush=True)
+        if not found:
             found = out
         else:
-            diffs[name] = _max_diff(found, out)
-        out = None
+            diffs[name] = max(diffs.get(name, 0.0), _max_diff([found[k] for k in ids], out))
+
+    rounds = max(1, min(args.rounds, len(seeds)))
+    chunks = [list(c) for c in np.array_split(np.arange(len(seeds)), rounds)]
+    for r, ids in enumerate(chunks):
+        print(f"round {r + 1} of {rounds}", flush=True)
+        timed(names[0], batched, range(len(seeds)))
+        timed(names[1], lambda ids=ids: serial(policy, [seeds[k] for k in ids]), ids)
+    if not args.no_dict:
+        timed(names[2], lambda: serial(DictOnly(policy), seeds), range(len(seeds)))
+    # Every path's time for all the episodes: the mean batch, the serial chunks' sum (the same conditions).
+    wall = {
+        names[0]: statistics.fmean(times[names[0]]),
+        names[1]: sum(times[names[1]]),
+        **({names[2]: times[names[2]][0]} if times[names[2]] else {}),
+    }
     episode_steps = len(seeds) * steps
     rows = {
         name: {
             "wall_s": wall[name],
+            "wall_s_runs": times[name],
             "us_per_episode_step": 1e6 * wall[name] / episode_steps,
-            "batched_speedup": wall[name] / wall[ref],
+            "batched_speedup": wall[name] / wall[names[0]],
             "max_abs_metric_diff": diffs.get(name, 0.0),
         }
-        for name in cases
+        for name in wall
     }
+    per_round = [len(seeds) * s_ / (len(ids) * b_) for ids, b_, s_ in zip(chunks, times[names[0]], times[names[1]])]
+    rows[names[1]]["batched_speedup_per_round"] = per_round
     print(
-        f"\n{args.policy} on {args.scenario}, dt = {env.config.dt:g}, {len(seeds)} episodes x {steps} control steps\n"
+        f"\n{args.policy} on {args.scenario}, dt = {env.config.dt:g}, {len(seeds)} episodes x {steps} control steps, "
+        f"{rounds} round(s)\n"
     )
     width = max(len(n) for n in rows)
     print(f"{'path':<{width}}  {'wall s':>8}  {'us/ep-step':>10}  {'rollouts is x faster':>20}  {'max |diff|':>10}")
-    for name, r in rows.items():
+    for name, row in rows.items():
         print(
-            f"{name:<{width}}  {r['wall_s']:>8.2f}  {r['us_per_episode_step']:>10.1f}  "
-            f"{r['batched_speedup']:>20.1f}  {r['max_abs_metric_diff']:>10.3g}"
+            f"{name:<{width}}  {row['wall_s']:>8.2f}  {row['us_per_episode_step']:>10.1f}  "
+            f"{row['batched_speedup']:>20.1f}  {row['max_abs_metric_diff']:>10.3g}"
         )
+    batch_runs = times[names[0]]
+    print(
+        f"batch: mean of {len(batch_runs)} runs ({min(batch_runs):.2f} .. {max(batch_runs):.2f} s); array path: "
+        f"the sum of its {rounds} chunks, each run after a batch. Per round (the chunk scaled to {len(seeds)} "
+        f"episodes over that round's batch): {', '.join(f'{x:.1f}' for x in per_round)}"
+    )
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / ("bench_rollouts_reduce.json" if args.reduce else "bench_rollouts.json")
     info = {
@@ -169,6 +194,7 @@ def main() -> None:
         "dt": env.config.dt,
         "episodes": len(seeds),
         "steps_per_episode": steps,
+        "rounds": rounds,
         "rows": rows,
         "cpus": os.cpu_count(),
         "loadavg": os.getloadavg() if hasattr(os, "getloadavg") else None,

@@ -124,7 +124,7 @@ class BatchEnv:
         v, or a in [-1, 1] when ``normalize_actions``).
 
         Returns ``(obs (B, N, d), rewards (B, N), terminated (B,), truncated (B,))``; ``terminated`` is
-        divergence (a read-only array when no environment diverged; ``truncated`` too, for one environment before
+        divergence (a read-only array when no environment diverged; ``truncated`` too, while no environment is at
         its time limit)."""
         cfg, sim = self.config, self.sim
         a = actions if type(actions) is np.ndarray else np.asarray(actions)
@@ -162,7 +162,7 @@ class BatchEnv:
             truncated = sim.steps >= self.max_steps
             truncated &= ~diverged
             return obs, r, diverged, truncated
-        if self.n_envs == 1 and sim.steps[0] < self.max_steps:  # the shared all-False array: nothing ended
+        if sim.most_steps < self.max_steps:  # the shared all-False array: nothing ended
             return obs, r, self._none_diverged, self._none_diverged
         return obs, r, self._none_diverged, sim.steps >= self.max_steps
 

@@ -251,6 +251,7 @@ class BatchSim:
                 self._lu = sla.lu_factor(np.asarray(graph.pinned_laplacian, dtype=float))
         self._vpos = 0
         self._k = np.zeros(B, dtype=np.int64)
+        self._k_max = 0  # the largest entry of _k: whether any environment can be at its time limit
         self._t = np.zeros(B)
         self._tmp = np.empty((N, max(n - 1, 1), B))
         self._tmp_w = np.empty((N, B))
@@ -501,6 +502,7 @@ class BatchSim:
                 self._drop_rngs[b] = np.random.default_rng(int(rng.integers(2**63)))
         self._XL[:, ids] = self.leader.x0[:, None]
         self._k[ids] = 0
+        self._k_max = int(self._k.max())
         self._t[ids] = 0.0
         self._slot[:, ids] = 0.0
         if self._vbuf is not None:
@@ -652,6 +654,7 @@ class BatchSim:
         else:
             np.add(self._k, 1, out=self._k)
             np.multiply(self._k, self.dt, out=self._t)
+        self._k_max += 1
 
         # Buffer: neighbours see the input of comm_delay steps ago.
         if self.comm_delay > 1:  # ring buffer of the last comm_delay inputs; neighbours read the oldest
@@ -673,6 +676,11 @@ class BatchSim:
     @property
     def steps(self) -> np.ndarray:
         return self._k
+
+    @property
+    def most_steps(self) -> int:
+        """The largest step count of any environment (``int(steps.max())``, kept as the counts change)."""
+        return self._k_max
 
     @property
     def x(self) -> np.ndarray:
@@ -758,8 +766,7 @@ class BatchSim:
         """u_i applied to the plant over the last step (eq. CLtransformation at the step's end state), ``(B, N)``."""
         if self.action_mode == "u":
             return self._U.T.copy()
-        fn, gn = self.agents.f_g(self._X)
-        return ((self._V - fn) / gn).T
+        return self.agents.physical_input(self._X, self._V).T
 
     def any_diverged(self, bound: float) -> bool:
         """Whether any environment diverged (cheaper than ``diverged(bound).any()``)."""

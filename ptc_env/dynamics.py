@@ -111,6 +111,18 @@ class AgentModels:
             g[idx] = model.eval_g(xs)
         return f, g
 
+    def physical_input(self, x: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """u_i = (v_i - f_i(x_i)) / g_i(x_i) (eq. CLtransformation) for states ``x`` ``(N, n, B)`` and inputs ``v``
+        ``(N, B)``: a new ``(N, B)`` array. An integrator's u is its v, copied without arithmetic (the same
+        value: v - 0 and v / 1 round to v), so only the other models are evaluated."""
+        u = np.array(v, dtype=float)
+        for model, idx in zip(self.models, self._groups):
+            if idx.size == 0 or model.is_integrator:
+                continue
+            xs = x[idx].transpose(1, 0, 2)  # axis 0 = state component, as the models expect
+            u[idx] = (u[idx] - model.eval_f(xs)) / model.eval_g(xs)
+        return u
+
     def check_order(self, order: int) -> None:
         """Evaluate every model once on a zero state so a wrong-order model fails at construction."""
         x = np.zeros((self.n_followers, order, 1))

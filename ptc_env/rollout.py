@@ -327,8 +327,8 @@ def _physical_input(sim: Any, x: np.ndarray, v: np.ndarray) -> np.ndarray:
         # batch), and small temporaries.
         for b in range(B):
             for k in range(0, T, rows):
-                f, g = sim.agents.f_g(np.ascontiguousarray(x[b, k : k + rows].transpose(1, 2, 0)))
-                u[b, k : k + rows] = ((v[b, k : k + rows].T - f) / g).T
+                xk = np.ascontiguousarray(x[b, k : k + rows].transpose(1, 2, 0))
+                u[b, k : k + rows] = sim.agents.physical_input(xk, v[b, k : k + rows].T).T
     return u
 
 

@@ -185,6 +185,40 @@ def test_raw_input_mode_applies_u_to_the_plant():
     np.testing.assert_allclose(sim.v[0], f[:, 0] + g[:, 0] * u[0])  # what neighbours receive
 
 
+def test_physical_input_inverts_the_normal_form():
+    """u = (v - f(x)) / g(x) (eq. CLtransformation): f + g u gives v back, an integrator's u is its v bit for bit
+    (-0.0 and non-finite values included), and the plant's own physical input is that of its last step."""
+    agents = paper_agents()
+    rng = np.random.default_rng(4)
+    x = rng.normal(size=(8, 3, 5))
+    v = rng.normal(size=(8, 5))
+    v[1, 0], v[3, 1], v[5, 2] = -0.0, np.inf, np.nan  # integrators (followers 2, 4, 6)
+    u = agents.physical_input(x, v)
+    f, g = agents.f_g(x)
+    finite = np.isfinite(v)
+    np.testing.assert_allclose((f + g * u)[finite], v[finite], rtol=1e-14, atol=1e-14)
+    integ = np.arange(8) % 2 == 1
+    assert u[integ].tobytes() == v[integ].tobytes()
+    assert not np.shares_memory(u, v)
+    sim = BatchSim(graph=graphs.paper_g2(), order=3, dt=1e-3, agents=agents, initial_state=x[:, :, 0], n_envs=2)
+    sim.reset()
+    sim.step(rng.normal(size=(2, 8)))
+    fn, gn = agents.f_g(sim.x.transpose(1, 2, 0))
+    np.testing.assert_array_equal(sim.physical_input(), ((sim.v.T - fn) / gn).T)
+
+
+def test_most_steps_follows_steps_and_resets():
+    sim = BatchSim(graph=graphs.path(2), order=1, dt=0.1, n_envs=3)
+    sim.reset()
+    for k in range(4):
+        assert sim.most_steps == int(sim.steps.max()) == k
+        sim.step(np.zeros((3, 2)))
+    sim.reset([0, 2])  # the others keep their count
+    assert sim.most_steps == int(sim.steps.max()) == 4
+    sim.reset([1])
+    assert sim.most_steps == 0
+
+
 def test_clipping_and_bad_actions():
     sim = BatchSim(graph=graphs.path(3), order=2, dt=1e-3, action_bound=2.0)
     sim.reset()

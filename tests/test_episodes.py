@@ -234,19 +234,21 @@ def test_environments_at_different_times_match_single_environments():
     rng = np.random.default_rng(0)
     seen = set()
     restart = cfg.max_steps - 8  # after t_f
-    for k in range(cfg.max_steps - 1):
+    for k in range(cfg.max_steps):
         if k == restart:  # environment 1 starts over: from here on the batch holds two clocks
             batch.reset([1], seeds=[5])
             alone[1].reset(seeds=[5])
         a = rng.uniform(-1.0, 1.0, (B, cfg.n_followers))
-        obs, r, _, _ = batch.step(a)
+        obs, r, term, trunc = batch.step(a)
         for b, single in enumerate(alone):
-            obs_b, r_b, _, _ = single.step(a[b : b + 1])
+            obs_b, r_b, term_b, trunc_b = single.step(a[b : b + 1])
             np.testing.assert_array_equal(obs[b], obs_b[0])
             np.testing.assert_array_equal(r[b], r_b[0])
+            assert (term[b], trunc[b]) == (term_b[0], trunc_b[0]) == (False, k == cfg.max_steps - 1 and b != 1)
         seen.add((k < restart, tuple(batch.sim.t >= cfg.t_f)))
     # lockstep before and after t_f, then environments on both sides of it in one step
     assert {(True, (False,) * 3), (True, (True,) * 3), (False, (True, False, True))} <= seen
+    np.testing.assert_array_equal(trunc, [True, False, True])  # each at its own time limit
 
 
 @pytest.mark.parametrize("size", [10, (1 << 22) // 8])  # below and at numpy's huge-page advice
