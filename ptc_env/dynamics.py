@@ -186,7 +186,8 @@ def with_mismatch(
     def wrap(m: NormalForm) -> NormalForm:
         return NormalForm(MismatchedF(m, f_scale, f_offset), MismatchedG(m, g_scale), name=f"{m.name}_mismatch")
 
-    return AgentModels(tuple(wrap(m) for m in nominal.models), nominal.assignment, name=f"{nominal.name}_mismatch")
+    name = f"{nominal.name}_mismatch(f_scale={f_scale:g}, g_scale={g_scale:g}, f_offset={f_offset:g})"
+    return AgentModels(tuple(wrap(m) for m in nominal.models), nominal.assignment, name=name)
 
 
 @dataclass(frozen=True, eq=False)

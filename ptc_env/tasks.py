@@ -21,9 +21,12 @@ is counted in the metrics regardless):
 * ``consensus_delayed_v0``: nominal, with neighbours' inputs one control step late (``comm_delay=1``).
 
 Generalization tasks reuse the models trained on their ``train_task``: the disturbed task on G1, on rings
-of 50 and 200 third-order integrator agents, and with t_f = 3 s; and, for the delayed task's models, two
-steps of delay and packet dropouts (each link loses its message with probability 0.3 at each step, the
-receiver keeping the last value it got; ``comm_dropout``).
+of 50 and 200 third-order integrator agents, and with t_f = 3 s; two assumptions of the planned protocols
+broken, still with the disturbed task's models: a plant that differs from the model every policy uses
+(input gain 0.8 g_i, drift 1.2 f_i, no disturbance) and a disturbance class none of them was designed or
+trained for (a random multisine, four components per agent at frequencies up to 10 rad/s, |rho_i| <= 1);
+and, for the delayed task's models, two steps of delay and packet dropouts (each link loses its message
+with probability 0.3 at each step, the receiver keeping the last value it got; ``comm_dropout``).
 """
 
 from __future__ import annotations
@@ -34,6 +37,8 @@ from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Any
 
+from .disturbances import BoundedRandom
+from .dynamics import AgentModels, paper_agents, with_mismatch
 from .metrics import BENCHMARK_EPS
 from .scenarios import EnvConfig, make_config
 
@@ -112,12 +117,19 @@ class Task:
             "name": self.name,
             "version": self.version,
             "description": self.description,
-            "config": {k: list(v) if isinstance(v, tuple) else v for k, v in self.config.items()},
+            "config": {k: _plain(v) for k, v in self.config.items()},
             "episodes": self.episodes,
             "seed": self.seed,
             "eps": list(self.eps),
             "train_task": self.train_task,
         }
+
+
+def _plain(value: Any) -> Any:
+    """A configuration value as a file records it: agent models by their name, tuples as lists."""
+    if isinstance(value, AgentModels):
+        return value.name
+    return list(value) if isinstance(value, tuple) else value
 
 
 TASKS: dict[str, Task] = {}
@@ -179,6 +191,16 @@ register_task(
 register_task(
     Task("consensus_disturbed_tf3_v0", "the disturbed task with t_f = 3 s (horizon 3.6 s)",
          dict(_DISTURBED, t_f=3.0, horizon=3.6), train_task="consensus_disturbed_v0")
+)  # fmt: skip
+register_task(
+    Task("consensus_mismatch_v0", "as nominal, the plant's input gain 0.8 g_i, drift 1.2 f_i (policies keep the model)",
+         dict(_DISTURBED, disturbance="none", plant=with_mismatch(paper_agents(8), g_scale=0.8, f_scale=1.2)),
+         train_task="consensus_disturbed_v0")
+)  # fmt: skip
+register_task(
+    Task("consensus_multisine_v0", "the disturbed task, rho a random multisine (4 sines <= 10 rad/s, |rho| <= 1)",
+         dict(_DISTURBED, disturbance=BoundedRandom(bound_=1.0, components=4, omega_max=10.0)),
+         train_task="consensus_disturbed_v0")
 )  # fmt: skip
 register_task(
     Task("consensus_delayed2_v0", "as delayed, two control steps (100 ms) late", dict(_BASE, comm_delay=2),

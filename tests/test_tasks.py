@@ -42,11 +42,32 @@ def test_the_headline_tasks_are_the_specified_configurations():
 
 def test_generalization_tasks_reuse_the_disturbed_models():
     for name in ("consensus_disturbed_g1_v0", "consensus_disturbed_ring50_v0", "consensus_disturbed_ring200_v0",
-                 "consensus_disturbed_tf3_v0"):  # fmt: skip
+                 "consensus_disturbed_tf3_v0", "consensus_mismatch_v0", "consensus_multisine_v0"):  # fmt: skip
         t = get_task(name)
         assert not t.headline and t.train_task == "consensus_disturbed_v0" and t.train_task in TASKS
     assert get_task("consensus_disturbed_ring200_v0").make_config().n_followers == 200
     assert get_task("consensus_disturbed_tf3_v0").make_config().t_f == 3.0
+
+
+def test_broken_assumption_tasks():
+    """The mismatch task's plant is not the policies' model (0.8 g, 1.2 f at a sampled state); the multisine
+    task's disturbance is another class, bounded by 1; both integrate a state-dependent or time-varying input."""
+    mis = get_task("consensus_mismatch_v0").make_config()
+    assert mis.disturbance.name == "none" and mis.plant is not None and mis.integrator == "rk4"
+    x = np.random.default_rng(0).normal(size=(8, 3, 4))
+    f, g = mis.agents.f_g(x)
+    fp, gp = mis.plant.f_g(x)
+    np.testing.assert_allclose(gp, 0.8 * g, rtol=1e-15)
+    np.testing.assert_allclose(fp, 1.2 * f, rtol=1e-15)
+    assert get_task("consensus_mismatch_v0").as_dict()["config"]["plant"] == (
+        "paper_mismatch(f_scale=1.2, g_scale=0.8, f_offset=0)"
+    )
+    multi = get_task("consensus_multisine_v0").make_config()
+    assert multi.disturbance.name == "bounded_random" and multi.integrator == "rk4"
+    rho = multi.disturbance.value(
+        np.linspace(0, 6, 601)[:, None], multi.disturbance.sample(np.random.default_rng(1), 8)
+    )
+    assert 0.2 < np.abs(rho).max() <= 1.0
 
 
 def test_a_task_is_frozen():
