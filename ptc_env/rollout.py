@@ -26,7 +26,10 @@ comparison puts every policy on the same task at the cost of one simulator.
 
 from __future__ import annotations
 
+import ctypes
 import mmap
+import sys
+import threading
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, TypeVar
 
@@ -63,6 +66,47 @@ def _record(*shape: int, zeros: bool = False) -> np.ndarray:
 
 #: The allocation size from which numpy advises huge pages (its ``NUMPY_MADVISE_HUGEPAGE`` behaviour).
 _HUGE_ADVICE = 1 << 22
+
+#: Linux's madvise advice that faults a range in, writable, in one call (kernel 5.14 and later).
+_MADV_POPULATE_WRITE = 23
+
+
+def _find_madvise() -> Callable[[int, int, int], int] | None:
+    """libc's ``madvise`` through ctypes (which releases the GIL during the call), on Linux only."""
+    if not sys.platform.startswith("linux"):
+        return None
+    try:
+        fn = ctypes.CDLL(None, use_errno=True).madvise
+    except (OSError, AttributeError):  # pragma: no cover - a libc without madvise
+        return None
+    fn.argtypes = [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_int]
+    fn.restype = ctypes.c_int
+    return fn
+
+
+_MADVISE = _find_madvise()
+
+
+def _prefault(records: Sequence[np.ndarray]) -> None:
+    """Fault the records' mapped pages in from another thread while the episodes run.
+
+    A record's first write to each page costs a page fault (a zeroed page from the kernel, and on a virtual
+    machine often from its host too), and a batch of B episodes writes its record B times faster than one
+    episode does, so the faults weigh B times more on its control loop. One ``madvise(MADV_POPULATE_WRITE)``
+    per record, on a thread: the call releases the GIL, so the kernel populates the pages on another core
+    while the loop runs, and the loop mostly writes into pages already there. Populating does not change a
+    page's contents, so it may overlap the loop's own writes. Where the call is unavailable (not Linux, a
+    kernel before 5.14) it fails at once and the loop faults its pages in itself, as without it."""
+    big = [r for r in records if r.nbytes >= _HUGE_ADVICE]  # the mapped ones (see _record)
+    if _MADVISE is None or not big:
+        return
+
+    def populate() -> None:
+        for r in big:  # the list keeps each mapping alive until its call returns
+            if _MADVISE(r.ctypes.data, r.nbytes, _MADV_POPULATE_WRITE) != 0:
+                return
+
+    threading.Thread(target=populate, name="ptc_env-prefault", daemon=True).start()
 
 
 def _is_array_policy(policy: Any) -> bool:
@@ -216,6 +260,8 @@ def _run(
     v = _record(B, T, N)
     rho = _record(B, T, N, zeros=sim.disturbance.is_zero)  # a zero disturbance's is never written
     rewards = _record(B, T, N)
+    u = _record(B, T, N)  # written after the loop (_physical_input)
+    _prefault([x, e, v, rewards, u, xl, t] + ([] if sim.disturbance.is_zero else [rho]))
     x[:, 0], xl[:, 0], e[:, 0] = sim.x, sim.x_leader, sim.e
     # What cannot change needs no copy per step: the clock is k dt (a product, as the simulator's), a zero
     # disturbance stays zero (the record above), a leader without input or velocity stays where it is.
@@ -289,7 +335,7 @@ def _run(
                 obs = batch.reset(restart)
     flush(k + 1)
     agents = tuple(f"follower_{i}" for i in range(N))
-    u = _physical_input(sim, x[:, :T], v)
+    _physical_input(sim, x[:, :T], v, u)
     out = []
     for b in range(B):
         m = int(length[b])
@@ -312,12 +358,13 @@ def _run(
     return out
 
 
-def _physical_input(sim: Any, x: np.ndarray, v: np.ndarray) -> np.ndarray:
+def _physical_input(sim: Any, x: np.ndarray, v: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
     """u_{k,i} = (v_{k,i} - f_i(x_{k,i})) / g_i(x_{k,i}) (eq. CLtransformation) at the start of each step,
     ``(B, T, N)`` from states ``x`` ``(B, T, N, n)`` and inputs ``v`` ``(B, T, N)``, with the controller's
-    model (``sim.agents``), the one that turns v into the u the plant receives."""
+    model (``sim.agents``), the one that turns v into the u the plant receives; into ``out`` ``(B, T', N)``,
+    T' >= T, if given (its first T steps)."""
     B, T, N, n = x.shape
-    u = _record(B, T, N)
+    u = _record(B, T, N) if out is None else out[:, :T]
     if B * T == 0 or sim.agents.is_integrator:  # f = 0, g = 1: u is v
         u[...] = v
         return u

@@ -270,3 +270,34 @@ def test_records_small_and_large(size):
             assert not r.any()
         r[...] = 1.5
         assert pickle.loads(pickle.dumps(r)).sum() == 3.0 * size
+
+
+def test_prefault_keeps_contents_and_skips_small_records():
+    """Populating a mapped record from another thread leaves what the loop already wrote, and what it writes
+    later, as written (Linux populates pages, it never rewrites them); heap records are left alone."""
+    import platform
+    import re
+    import sys
+    import threading
+
+    from ptc_env.rollout import _HUGE_ADVICE, _MADV_POPULATE_WRITE, _MADVISE, _prefault, _record
+
+    big = _record(4, _HUGE_ADVICE // 8)  # 16 MiB, mapped
+    small = _record(3, 10)
+    big[0] = np.arange(big.shape[1])
+    small[...] = 2.0
+    before = threading.active_count()
+    _prefault([small])
+    assert threading.active_count() == before  # nothing to populate: no thread
+    _prefault([big, small])
+    big[1] = -1.0  # while the thread may be populating
+    for t in threading.enumerate():
+        if t.name == "ptc_env-prefault":
+            t.join(10)
+    np.testing.assert_array_equal(big[0], np.arange(big.shape[1]))
+    assert (big[1] == -1.0).all() and not big[2:].any() and (small == 2.0).all()
+    kernel = tuple(int(p) for p in re.findall(r"\d+", platform.release())[:2])
+    if sys.platform.startswith("linux") and kernel >= (5, 14):  # the advice exists: the call must succeed
+        other = _record(1, _HUGE_ADVICE // 8)
+        assert _MADVISE(other.ctypes.data, other.nbytes, _MADV_POPULATE_WRITE) == 0
+        assert not other.any()
