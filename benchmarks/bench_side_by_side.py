@@ -70,6 +70,17 @@ def measure(tree: Path) -> dict[str, float]:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def _commit(tree: Path) -> str | None:
+    """The checkout's commit (``git rev-parse HEAD``, with ``+changes`` for a dirty tree), or None outside git."""
+    try:
+        sha = subprocess.run(["git", "-C", str(tree), "rev-parse", "HEAD"], capture_output=True, text=True, check=True)
+        dirty = subprocess.run(["git", "-C", str(tree), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, check=True)  # fmt: skip
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    return sha.stdout.strip() + ("+changes" if dirty.stdout.strip() else "")
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--baseline", required=True, help="path of the other checkout (e.g. a git worktree)")
@@ -93,7 +104,8 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     path = out / "side_by_side.json"
-    path.write_text(json.dumps({"baseline": str(base), "medians": med, "runs": runs}, indent=2))
+    info = {"baseline": str(base), "baseline_commit": _commit(base), "this_commit": _commit(here)}
+    path.write_text(json.dumps({**info, "medians": med, "runs": runs}, indent=2))
     print(f"\nwrote {path}")
     return 0
 
