@@ -87,7 +87,7 @@ def _find_madvise() -> Callable[[int, int, int], int] | None:
 _MADVISE = _find_madvise()
 
 
-def _prefault(records: Sequence[np.ndarray]) -> None:
+def _prefault(records: Sequence[np.ndarray]) -> threading.Thread | None:
     """Fault the records' mapped pages in from another thread while the episodes run.
 
     A record's first write to each page costs a page fault (a zeroed page from the kernel, and on a virtual
@@ -96,17 +96,21 @@ def _prefault(records: Sequence[np.ndarray]) -> None:
     per record, on a thread: the call releases the GIL, so the kernel populates the pages on another core
     while the loop runs, and the loop mostly writes into pages already there. Populating does not change a
     page's contents, so it may overlap the loop's own writes. Where the call is unavailable (not Linux, a
-    kernel before 5.14) it fails at once and the loop faults its pages in itself, as without it."""
+    kernel before 5.14) it fails at once and the loop faults its pages in itself, as without it. Returns the
+    thread (None if there was nothing to do), which the caller joins before it returns: no thread outlives a
+    rollout (a process that forks afterwards forks with one thread)."""
     big = [r for r in records if r.nbytes >= _HUGE_ADVICE]  # the mapped ones (see _record)
     if _MADVISE is None or not big:
-        return
+        return None
 
     def populate() -> None:
         for r in big:  # the list keeps each mapping alive until its call returns
             if _MADVISE(r.ctypes.data, r.nbytes, _MADV_POPULATE_WRITE) != 0:
                 return
 
-    threading.Thread(target=populate, name="ptc_env-prefault", daemon=True).start()
+    thread = threading.Thread(target=populate, name="ptc_env-prefault", daemon=True)
+    thread.start()
+    return thread
 
 
 def _is_array_policy(policy: Any) -> bool:
@@ -261,7 +265,7 @@ def _run(
     rho = _record(B, T, N, zeros=sim.disturbance.is_zero)  # a zero disturbance's is never written
     rewards = _record(B, T, N)
     u = _record(B, T, N)  # written after the loop (_physical_input)
-    _prefault([x, e, v, rewards, u, xl, t] + ([] if sim.disturbance.is_zero else [rho]))
+    populating = _prefault([x, e, v, rewards, u, xl, t] + ([] if sim.disturbance.is_zero else [rho]))
     x[:, 0], xl[:, 0], e[:, 0] = sim.x, sim.x_leader, sim.e
     # What cannot change needs no copy per step: the clock is k dt (a product, as the simulator's), a zero
     # disturbance stays zero (the record above), a leader without input or velocity stays where it is.
@@ -336,6 +340,8 @@ def _run(
     flush(k + 1)
     agents = tuple(f"follower_{i}" for i in range(N))
     _physical_input(sim, x[:, :T], v, u)
+    if populating is not None:  # long done: the loop takes far longer than populating its record
+        populating.join()
     out = []
     for b in range(B):
         m = int(length[b])

@@ -272,13 +272,38 @@ def test_records_small_and_large(size):
         assert pickle.loads(pickle.dumps(r)).sum() == 3.0 * size
 
 
+class _Zero:
+    def predict(self, obs, **kw):
+        return np.zeros((obs.shape[0], 1)), None
+
+
+def test_no_prefault_thread_outlives_a_rollout(monkeypatch):
+    """However slow the populating call, rollouts returns only after its thread has ended."""
+    import importlib
+    import threading
+    import time
+
+    module = importlib.import_module("ptc_env.rollout")
+    sizes = []
+
+    def slow_madvise(addr: int, size: int, advice: int) -> int:
+        time.sleep(0.2)
+        sizes.append(size)
+        return 0
+
+    monkeypatch.setattr(module, "_MADVISE", slow_madvise)
+    before = threading.active_count()
+    env = ptc_env.parallel_env(scenario="paper_g2", dt=1e-2)
+    ptc_env.rollouts(env, _Zero(), list(range(200)), max_steps=400)  # x, e, v, rewards, u: 5 records >= 4 MiB
+    assert len(sizes) == 5 and threading.active_count() == before  # a second of populating, all done
+
+
 def test_prefault_keeps_contents_and_skips_small_records():
     """Populating a mapped record from another thread leaves what the loop already wrote, and what it writes
     later, as written (Linux populates pages, it never rewrites them); heap records are left alone."""
     import platform
     import re
     import sys
-    import threading
 
     from ptc_env.rollout import _HUGE_ADVICE, _MADV_POPULATE_WRITE, _MADVISE, _prefault, _record
 
@@ -286,14 +311,11 @@ def test_prefault_keeps_contents_and_skips_small_records():
     small = _record(3, 10)
     big[0] = np.arange(big.shape[1])
     small[...] = 2.0
-    before = threading.active_count()
-    _prefault([small])
-    assert threading.active_count() == before  # nothing to populate: no thread
-    _prefault([big, small])
+    assert _prefault([small]) is None  # nothing to populate: no thread
+    thread = _prefault([big, small])
     big[1] = -1.0  # while the thread may be populating
-    for t in threading.enumerate():
-        if t.name == "ptc_env-prefault":
-            t.join(10)
+    if thread is not None:
+        thread.join(10)
     np.testing.assert_array_equal(big[0], np.arange(big.shape[1]))
     assert (big[1] == -1.0).all() and not big[2:].any() and (small == 2.0).all()
     kernel = tuple(int(p) for p in re.findall(r"\d+", platform.release())[:2])
