@@ -57,13 +57,18 @@ TRAIN_PLAN: dict[str, dict[str, dict]] = {
         # the same residual with SAC (its settings: the tasks section of sac.yaml)
         "sac_gain_tbg_sampled": dict(algo="sac", residual="tbg_sampled"),
     },
-    "consensus_delayed_v0": {"ppo_residual_tbg_linear": dict(algo="ppo", residual="tbg_linear")},
+    "consensus_delayed_v0": {
+        "ppo_residual_tbg_linear": dict(algo="ppo", residual="tbg_linear"),
+        # a residual with memory (sb3-contrib's RecurrentPPO: one LSTM state per agent) on the delay-aware
+        # protocol; its settings: the tasks section of recurrent_ppo.yaml
+        "rppo_residual_tbg_sampled_delay": dict(algo="recurrent_ppo", residual="tbg_sampled_delay"),
+    },
 }
 #: explicit cross-task evaluations: models of another training task, labelled with it in the table
 ALSO_FROM: dict[str, tuple[str, ...]] = {"consensus_nominal_v0": ("consensus_disturbed_v0",)}
 SEEDS = (0, 1, 2)
 #: --quick's training budget per algorithm (SAC's one gradient step per transition is ~80x slower per step)
-QUICK_STEPS = {"ppo": 60_000, "sac": 6_000, "td3": 6_000}
+QUICK_STEPS = {"ppo": 60_000, "sac": 6_000, "td3": 6_000, "recurrent_ppo": 30_000}
 RUNS = Path(__file__).resolve().parents[1] / "benchmarks" / "results" / "runs"
 
 

@@ -288,6 +288,32 @@ def test_off_policy_algorithms_train_save_and_load(tmp_path, algo, capsys):
     assert v.shape == (5,) and np.all(np.abs(v) <= 10.0)
 
 
+def test_recurrent_ppo_trains_and_keeps_one_memory_per_row(tmp_path):
+    """sb3-contrib's RecurrentPPO through the same train(): each row (agent) carries its own LSTM state from
+    its episode start, so a batch acts as separate episodes do, and reset(rows) restarts only those rows."""
+    pytest.importorskip("sb3_contrib")
+    hp = {**HP, "n_envs": 4, "n_steps": 12, "batch_size": 48, "n_epochs": 2, "eval.every": 100, "eval.episodes": 4}
+    hp["policy_kwargs"] = {"net_arch": {"pi": [16], "vf": [16]}, "lstm_hidden_size": 8}
+    out = train("recurrent_ppo", scenario="ring", timesteps=300, seed=0, out=tmp_path / "rppo", hyperparams=hp,
+                progress=False, verbose=0, **TINY)  # fmt: skip
+    assert load_run_config(out / "config.yaml")["algo"] == "recurrent_ppo"
+    assert (out / "evaluations.csv").is_file()
+    env = tiny_env()
+    policy = LearnedPolicy(env, out)
+    batch = ptc_env.rollouts(env, policy, [0, 1, 2])
+    for seed, traj in zip([0, 1, 2], batch):
+        alone = ptc_env.rollout(env, policy, seed=seed)
+        np.testing.assert_allclose(alone.v, traj.v, rtol=0, atol=1e-5)  # float32 network, other batch shapes
+    obs = np.tile(np.linspace(-1.0, 1.0, env.observation_layout.size), (3, 1))
+    policy.reset()
+    first = policy.act(obs)
+    second = policy.act(obs)
+    assert not np.allclose(first, second)  # the same row one step later: the memory changed the action
+    policy.reset(np.array([1]))
+    third = policy.act(obs)
+    assert third[1] == first[1] and third[0] != first[0]  # row 1 starts over, rows 0 and 2 go on
+
+
 def test_hyperparameter_files_are_versioned_and_overridable():
     for algo in ALGOS:
         hp = load_hyperparams(algo)

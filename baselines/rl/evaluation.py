@@ -31,10 +31,12 @@ def evaluate_model(model: Any, raw_env: Any, vecnorm: Any | None, seed: int) -> 
     alive = np.ones(B, dtype=bool)
     norms = np.full((T + 1, B), np.inf)  # ||e^f(t_k)||; a diverged episode stays inf from its end on
     norms[0] = _norm(raw_env.sim.e)
+    state, starts = None, np.ones(raw_env.num_envs, dtype=bool)  # a recurrent policy's memory, per slot
     for k in range(T):
         o = vecnorm.normalize_obs(obs) if vecnorm is not None and vecnorm.norm_obs else obs
-        a, _ = model.predict(o, deterministic=True)
+        a, state = model.predict(o, state=state, episode_start=starts, deterministic=True)
         obs, r, done, infos = raw_env.step(a)
+        starts = np.asarray(done, dtype=bool)
         ret += np.where(alive, r.reshape(B, N).sum(axis=1), 0.0)
         done_env = done.reshape(B, N)[:, 0]
         now = _norm(raw_env.sim.e)  # a finished env has been reset: read its episode-end infos instead

@@ -17,7 +17,7 @@ import numpy as np
 
 __all__ = ["ALGOS", "HYPERPARAMS_DIR", "load_hyperparams", "algo_class"]
 
-ALGOS = ("ppo", "sac", "td3")
+ALGOS = ("ppo", "sac", "td3", "recurrent_ppo")
 HYPERPARAMS_DIR = Path(__file__).with_name("hyperparams")
 _SECTIONS = (
     "default_scenario",
@@ -100,6 +100,12 @@ def algo_class(algo: str) -> type:
 
     if algo not in ALGOS:
         raise ValueError(f"algo must be one of {ALGOS}; got {algo!r}")
+    if algo == "recurrent_ppo":  # sb3-contrib's PPO with an LSTM policy (the rl extra installs it)
+        try:
+            from sb3_contrib import RecurrentPPO
+        except ImportError as exc:
+            raise ValueError("algo 'recurrent_ppo' needs sb3-contrib: pip install 'ptc-env[rl]'") from exc
+        return RecurrentPPO
     return {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3}[algo]
 
 

@@ -344,7 +344,8 @@ class LearnedPolicy(Policy):
     The saved VecNormalize statistics normalize each row as in training; the network's action in
     [-1, 1] becomes v = action_bound * a with the *training* action_bound (or, for residual runs,
     v = clip(v^scripted + residual_scale * a, +-action_bound)); the base class then maps v to this env's
-    action convention. Rows are independent: any number of agents.
+    action convention. Rows are independent: any number of agents (a recurrent model, ``recurrent_ppo``, keeps
+    one memory per row, from the row's episode start).
     """
 
     name = "learned"
@@ -385,17 +386,30 @@ class LearnedPolicy(Policy):
         # Not checked against this env's dt: a learned policy is a map of observations, but it was tuned to
         # one control period; the evaluation harness reports train_dt next to the evaluation dt.
         self.train_dt = float(resolved["dt"])
+        # A recurrent model's hidden state per row (None: every row at its start); unused by the others.
+        self._state: Any = None
+        self._starts: np.ndarray | None = None
 
     def reset(self, rows: np.ndarray | None = None) -> None:
         if self.residual is not None:
             self.residual.reset(rows)
+        if rows is None or self._starts is None:  # a recurrent policy's memory: per row, from the row's start
+            self._state = self._starts = None
+        else:
+            self._starts[rows] = True
 
     def correction(self, obs: np.ndarray) -> np.ndarray:
         """The network's action a in [-1, 1] for raw observation rows ``(M, d)``, flat ``(M * action_dim,)``."""
         if self.residual is not None:
             obs = self.residual.observe(obs)
         o = self.vecnorm.normalize_obs(np.asarray(obs, dtype=np.float64)) if self.vecnorm.norm_obs else obs
-        a, _ = self.model.predict(np.asarray(o, dtype=np.float32), deterministic=self.deterministic)
+        if self._starts is None or self._starts.shape[0] != obs.shape[0]:  # new rows: every memory starts
+            self._state, self._starts = None, np.ones(obs.shape[0], dtype=bool)
+        a, self._state = self.model.predict(
+            np.asarray(o, dtype=np.float32), state=self._state, episode_start=self._starts,
+            deterministic=self.deterministic,
+        )  # fmt: skip
+        self._starts[:] = False
         return np.clip(np.asarray(a, dtype=float).reshape(-1), -1.0, 1.0)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
