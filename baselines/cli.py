@@ -21,7 +21,7 @@ from ptc_env import metrics
 from ptc_env.tasks import list_tasks
 from ptc_env.validation import INTEGRATORS
 
-from .registry import list_policies
+from .registry import list_policies, parse_policy_spec
 from .rl.learned import FEATURES
 
 DISTURBANCES = ["none", "paper", "constant", "sinusoid", "bounded_random"]
@@ -371,7 +371,7 @@ def _run_task(spec: str) -> str | None:
     from .harness.benchmark import resolve_policy
     from .rl.runs import load_run_config
 
-    if spec in list_policies() or spec in ("zero", "random"):
+    if parse_policy_spec(spec) is not None or spec in ("zero", "random"):
         return None
     _, runs = resolve_policy(spec)
     return (load_run_config(Path(runs[0]) / "config.yaml").get("task") or {}).get("name")
@@ -586,7 +586,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--policy",
         action="append",
-        help="a registered policy, 'zero', 'random', a run folder / model.zip, or (with --task) a folder of run "
+        help="a registered policy (with gains: tbg_sampled_delay:min_horizon=50), 'zero', 'random', a run folder / "
+        "model.zip, or (with --task) a folder of run "
         "folders = the training seeds of one method (repeatable; with --task the default is every TBG protocol "
         "and local comparator; trusted sources only: model.zip holds cloudpickle data)",
     )

@@ -1,4 +1,5 @@
-"""Names of the scripted policies: ``make_policy(name, env, **gains)`` and ``list_policies()``."""
+"""Names of the scripted policies: ``make_policy(name, env, **gains)``, ``list_policies()`` and the spec
+``name:gain=value,...`` (:func:`parse_policy_spec`) that the command line and the harness accept."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ from typing import Any, TypeVar
 
 from .policy import Policy
 
-__all__ = ["register", "make_policy", "list_policies", "fields_for", "POLICIES"]
+__all__ = ["register", "make_policy", "list_policies", "fields_for", "parse_policy_spec", "POLICIES"]
 
 POLICIES: dict[str, type[Policy]] = {}
 P = TypeVar("P", bound=type[Policy])
@@ -35,6 +36,24 @@ def make_policy(name: str, env: Any, **gains: Any) -> Policy:
 
 def list_policies() -> list[str]:
     return list(POLICIES)
+
+
+def parse_policy_spec(spec: str) -> tuple[str, dict[str, Any]] | None:
+    """``"tbg_sampled_delay:min_horizon=50"`` -> ``("tbg_sampled_delay", {"min_horizon": 50})`` (values parsed
+    as YAML); a bare registered name gets no gains; None when ``spec`` names no registered policy (a path)."""
+    name, sep, rest = str(spec).partition(":")
+    if name not in POLICIES:
+        return None
+    gains: dict[str, Any] = {}
+    if sep:
+        import yaml
+
+        for item in rest.split(","):
+            key, eq, value = item.partition("=")
+            if not eq or not key.strip():
+                raise ValueError(f"policy spec {spec!r}: expected {name}:gain=value[,gain=value...], got {item!r}")
+            gains[key.strip()] = yaml.safe_load(value)
+    return name, gains
 
 
 def fields_for(names: list[str] | tuple[str, ...], base: tuple[str, ...] | None = None) -> tuple[str, ...]:

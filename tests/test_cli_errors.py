@@ -30,6 +30,9 @@ def _run(argv, capsys):
         (["evaluate", "--policy", "tbg_linear", "--episodes", "0"], "--episodes"),
         (["evaluate", "--policy", "tbg_linear", "--seed", "-1"], "--seed"),
         (["evaluate", "--policy", "no_such_policy", "--dt", "0.1"], "no_such_policy"),
+        (["evaluate", "--policy", "tbg_sampled_delay:no_such_gain=1", "--dt", "0.1"], "no_such_gain"),
+        (["evaluate", "--task", "consensus_delayed_v0", "--policy", "tbg_sampled_delay:min_horizon=0"], "min_horizon"),
+        (["evaluate", "--task", "consensus_delayed_v0", "--policy", "tbg_sampled_delay:min_horizon"], "gain=value"),
         (["simulate", "--policy", "tbg_linear", "--scenario", "nope"], "--scenario"),
     ],
 )

@@ -7,6 +7,7 @@ import pytest
 
 import ptc_env
 from baselines.harness.evaluate import RandomPolicy, ZeroPolicy, evaluate, parse_scenario
+from baselines.registry import parse_policy_spec
 from ptc_env import metrics
 
 # Coarse and short: 12 control steps per episode.
@@ -96,6 +97,14 @@ def test_scenario_specs_and_policy_specs():
         {"scenario": "ring", "n_followers": 200, "order": 3, "initial_range": [-2, 2]},
     )
     assert parse_scenario("paper_g1") == ("paper_g1", {"scenario": "paper_g1"})
+    assert parse_policy_spec("tbg_sampled_delay:min_horizon=50,memory=1.5") == (
+        "tbg_sampled_delay",
+        {"min_horizon": 50, "memory": 1.5},
+    )
+    assert parse_policy_spec("tbg_linear") == ("tbg_linear", {})
+    assert parse_policy_spec("runs/tbg_linear:x=1") is None  # not a registered name: a path
+    with pytest.raises(ValueError, match="gain=value"):
+        parse_policy_spec("tbg_linear:k1")
     with pytest.raises(ValueError, match="neither a registered policy"):
         evaluate(["no_such_policy"], scenario=RING, episodes=1, progress=False, **FAST)
 

@@ -7,8 +7,9 @@ or ``run_benchmark("consensus_disturbed_v0", ["tbg_sampled", "runs/ppo_res"], ou
 
 Every policy runs the task's episodes (``task.seeds()``: the same x(0), disturbance draws and graph), at
 the task's control period, as :func:`ptc_env.rollouts` batches. A policy spec is a registered scripted
-name, ``zero``, a run folder written by ``ptc-env train``, or a folder of such run folders: the
-independent training seeds of one learned method, evaluated each and aggregated across runs. A leaderless
+name (optionally with gains of its own: ``tbg_sampled_delay:min_horizon=50``), ``zero``, a run folder
+written by ``ptc-env train``, or a folder of such run folders: the independent training seeds of one
+learned method, evaluated each and aggregated across runs. A leaderless
 protocol is judged on its own objective (agreement), as in ``compare``.
 
 Per policy the table holds, with :mod:`baselines.harness.stats`' 95 % bootstrap intervals (resampled by
@@ -37,7 +38,7 @@ from ptc_env.tasks import Task, get_task
 from ptc_env.trajectory import Trajectory
 
 from .._jsonable import json_default
-from ..registry import POLICIES
+from ..registry import POLICIES, parse_policy_spec
 from .compare import objective_error
 from .evaluate import make_eval_policy, policy_fields
 from .io import csv_text
@@ -65,7 +66,7 @@ def _is_run(path: Path) -> bool:
 def resolve_policy(spec: str) -> tuple[str, list[str]]:
     """``(label, runs)``: a scripted name is one run of itself; a run folder is one run; a folder of run
     folders is the training seeds of one method (sorted by name)."""
-    if spec in POLICIES or spec == "zero":
+    if parse_policy_spec(spec) is not None or spec == "zero":
         return spec, [spec]
     p = Path(spec)
     if p.is_dir() and not _is_run(p):
@@ -172,6 +173,7 @@ def _run_episodes(
     its times, and the policy's training task (None for a scripted policy)."""
     env = task.parallel_env(observation_fields=policy_fields(spec))
     policy = make_eval_policy(spec, env, allow_pickle=allow_pickle)
+    scripted = parse_policy_spec(spec)
     adjacency = env.sim.graph.adjacency
     bound = float(task.config["action_bound"])
     rows: list[dict] = []
@@ -179,7 +181,7 @@ def _run_episodes(
     t_ref: list[np.ndarray] = []
 
     def reduce(traj: Trajectory) -> None:
-        judged = objective_error(traj, spec, adjacency) if spec in POLICIES else traj
+        judged = objective_error(traj, scripted[0], adjacency) if scripted is not None else traj
         m = metrics.summarize(judged)
         m["saturation"] = _saturation(traj, bound)
         rows.append(m)
@@ -216,6 +218,9 @@ def run_benchmark(
     task = get_task(task) if isinstance(task, str) else task
     specs = [str(p) for p in (policies or default_policies())]
     resolved = [resolve_policy(p) for p in specs]  # errors before any episode
+    for p in specs:  # ... a wrong gain too: the policy is built once
+        if (parse_policy_spec(p) or ("", {}))[1]:
+            make_eval_policy(p, task.parallel_env(observation_fields=policy_fields(p)))
     spec_of = {label: p for (label, _), p in zip(resolved, specs, strict=True)}
     result = BenchmarkResult(task=task)
     eps_names = [metrics.eps_name(x) for x in task.eps]
@@ -242,7 +247,7 @@ def run_benchmark(
 
         row: dict[str, Any] = {
             "policy": label,
-            "kind": "scripted" if runs[0] in POLICIES or runs[0] == "zero" else "learned",
+            "kind": "scripted" if parse_policy_spec(runs[0]) is not None or runs[0] == "zero" else "learned",
             "runs": len(runs),
             "spec": spec_of[label],
             "runs_paths": list(runs),

@@ -10,7 +10,8 @@ configuration (all episodes of one policy run as :func:`ptc_env.rollouts` batche
 these episodes): the same initial states, disturbance parameters and graph (the observation fields may
 differ per policy - opt-in fields a comparator needs, or a learned policy's training layout - but they
 do not touch the episode's random stream; the result records every policy's initial states so that this
-is checked, not assumed). Policy specs: a registered scripted name, ``zero`` (v = 0), ``random`` (v
+is checked, not assumed). Policy specs: a registered scripted name (with gains of its own:
+``tbg_sampled_delay:min_horizon=50``), ``zero`` (v = 0), ``random`` (v
 uniform in the action box, seeded with the episode's seed; [-10, 10] when the box is unbounded), or a
 run folder / model.zip written by ``ptc-env train`` (:class:`~baselines.rl.learned.LearnedPolicy`; its
 row also gets a ``trained_dt`` column, and a warning says so when the evaluation's dt differs).
@@ -49,7 +50,7 @@ from ptc_env.trajectory import Trajectory
 
 from .._jsonable import json_default
 from ..policy import Policy
-from ..registry import POLICIES, fields_for, make_policy
+from ..registry import POLICIES, fields_for, make_policy, parse_policy_spec
 from .compare import describe_disturbance, describe_numerics
 from .figures import format_number, overlay_curve, plot_overlay
 from .io import csv_text
@@ -112,13 +113,14 @@ class RandomPolicy(Policy):
 
 
 def _is_path_spec(spec: str) -> bool:
-    return spec not in POLICIES and spec not in ("zero", "random")
+    return parse_policy_spec(spec) is None and spec not in ("zero", "random")
 
 
 def policy_fields(spec: str) -> tuple[str, ...]:
     """The observation fields the env must have for ``spec`` (a learned run's training layout)."""
-    if spec in POLICIES:
-        return fields_for([spec])
+    scripted = parse_policy_spec(spec)
+    if scripted is not None:
+        return fields_for([scripted[0]])
     if spec in ("zero", "random"):
         return fields_for([])
     if not Path(spec).exists():
@@ -135,8 +137,13 @@ def make_eval_policy(spec: str, env: Any, *, allow_pickle: bool = False) -> Poli
     """The policy named by ``spec`` (scripted name, ``zero``, ``random``, run folder / model path) for ``env``.
 
     ``allow_pickle`` lets a learned run's old pickled normalization statistics load (trusted runs only)."""
-    if spec in POLICIES:
-        return make_policy(spec, env)
+    scripted = parse_policy_spec(spec)
+    if scripted is not None:
+        name, gains = scripted
+        try:
+            return make_policy(name, env, **gains)
+        except TypeError as exc:  # an unknown gain keyword
+            raise ValueError(f"policy {spec!r}: {exc}") from None
     if spec == "zero":
         return ZeroPolicy(env)
     if spec == "random":
@@ -397,10 +404,13 @@ def evaluate(
             lab += "'"
         labels.append(lab)
     result = EvalResult(tol=tol)
-    for pspec in policies:  # every spec is checked before any episode runs
-        policy_fields(str(pspec))
     for spec in specs:
         parse_scenario(spec)
+    for pspec in policies:  # every spec is checked before any episode runs (a wrong gain: built once)
+        fields = policy_fields(str(pspec))
+        if (parse_policy_spec(str(pspec)) or ("", {}))[1]:
+            first = {**config, **parse_scenario(specs[0])[1], "disturbance": dists[0], "observation_fields": fields}
+            make_eval_policy(str(pspec), ptc_env.parallel_env(**first))
     total = len(specs) * len(dists) * len(policies) * episodes
     bar = tqdm(total=total, desc="evaluate", unit="ep", disable=not progress)
     for spec in specs:
