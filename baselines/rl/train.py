@@ -340,6 +340,8 @@ def train(
                 + f"timesteps={timesteps}, "
                 f"n_envs={n_envs}, seed={seed}, out={str(out)!r}, residual={residual!r}, "
                 f"hyperparams={dict(hyperparams or {})!r}"
+                + (f", residual_gains={dict(residual_gains)!r}" if residual_gains else "")
+                + (f", features={list(features)!r}" if features is not None else "")
                 + (f", resume={str(resume)!r}" if resume is not None else "")
                 + "".join(f", {k}={v!r}" for k, v in env_config.items())
                 + ")"
