@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -12,7 +13,9 @@ from baselines.cli import main
 from baselines.harness.benchmark import resolve_policy, run_benchmark
 from baselines.harness.stats import iqm
 from baselines.policy import PolicySpec
+from baselines.registry import fields_for, make_policy
 from baselines.rl.learned import DisturbanceEstimate, ResidualAction
+from ptc_env import metrics
 from ptc_env.disturbances import Constant
 from ptc_env.tasks import get_task
 
@@ -57,6 +60,33 @@ def test_scripted_rows_are_on_the_same_episodes_with_their_statistics(tmp_path):
     assert "95 % percentile-bootstrap" in text and "consensus_nominal_v0" in text and "| tbg_sampled | 1 |" in text
     assert json.loads((tmp_path / "summary.json").read_text())["task"]["name"] == NOMINAL
     assert (tmp_path / "figures" / f"{NOMINAL}.png").stat().st_size > 10_000
+
+
+def test_a_scripted_spec_with_gains_is_that_policy_on_the_same_episodes(tmp_path):
+    """``name:gain=value`` is ``make_policy(name, env, gain=value)``: its episodes equal independent rollouts."""
+    task = dataclasses.replace(get_task("consensus_delayed_v0"), episodes=6)
+    r = run_benchmark(task, ["tbg_sampled_delay:min_horizon=50", "tbg_sampled_delay"], progress=False, n_resamples=50)
+    tuned, default = r.rows
+    assert tuned["policy"] == "tbg_sampled_delay:min_horizon=50" and tuned["kind"] == "scripted"
+    env = task.parallel_env(observation_fields=fields_for(["tbg_sampled_delay"]))
+    for h, row in ((50, tuned), (40, default)):
+        found = ptc_env.rollouts(env, make_policy("tbg_sampled_delay", env, min_horizon=h), task.seeds(),
+                                 reduce=metrics.summarize)  # fmt: skip
+        got = [e["e_tf"] for e in r.episodes if e["policy"] == row["policy"]]
+        assert got == [m["e_tf"] for m in found]
+    assert tuned["e_tf"][0] != default["e_tf"][0]  # the gain reached the policy
+
+
+def test_a_residual_on_a_tuned_protocol_keeps_its_gains(tmp_path):
+    """The base's gains reach the run's config, its command line and the policy evaluation rebuilds."""
+    from baselines.harness.evaluate import make_eval_policy, policy_fields
+    from baselines.rl.train import train
+
+    run = train("ppo", task="consensus_delayed_v0", residual="tbg_sampled_delay", residual_gains={"min_horizon": 50},
+                timesteps=240, seed=0, out=tmp_path / "r", hyperparams=TINY_HP, progress=False, verbose=0)  # fmt: skip
+    assert (run / "command.txt").read_text().count("residual_gains={'min_horizon': 50}") == 1
+    env = get_task("consensus_delayed_v0").parallel_env(observation_fields=policy_fields(str(run)))
+    assert make_eval_policy(str(run), env).residual.base.min_horizon == 50
 
 
 def test_a_learned_method_is_its_training_runs(method, tmp_path):
