@@ -8,6 +8,8 @@
 Learned methods are trained on the headline tasks only (``TRAIN_PLAN``: task -> method -> how), with the
 versioned hyperparameters of ``baselines/rl/hyperparams/ppo.yaml`` (its ``tasks:`` section), seeds 0, 1, 2,
 into ``<runs>/<task>/<method>/seed<k>``; the generalization tasks reuse the models of their ``train_task``.
+A scripted protocol whose gains were tuned on a training task (``TUNED``, on episodes that are not the
+task's) joins the protocols on that task and on the tasks that reuse its models.
 Every task is then evaluated with :func:`baselines.harness.benchmark.run_benchmark` on its own frozen
 episodes: ``<out>/<task>/summary.{md,csv,json}``, ``episodes.csv``, ``figures/``, and all tables in
 ``<out>/headline.md``.
@@ -62,7 +64,20 @@ TRAIN_PLAN: dict[str, dict[str, dict]] = {
         # a residual with memory (sb3-contrib's RecurrentPPO: one LSTM state per agent) on the delay-aware
         # protocol; its settings: the tasks section of recurrent_ppo.yaml
         "rppo_residual_tbg_sampled_delay": dict(algo="recurrent_ppo", residual="tbg_sampled_delay"),
+        # the same on the protocol with its end-game horizon tuned on this task's training seeds
+        # (benchmarks/delay_horizon.py), with a quarter of the reach: the exploration noise in v shrinks with it
+        "rppo_residual_tbg_sampled_delay_mh50": dict(
+            algo="recurrent_ppo",
+            residual="tbg_sampled_delay",
+            gains={"min_horizon": 50},
+            hyperparams={"residual_scale": 0.25},
+        ),
     },
+}
+#: scripted protocols with gains tuned on a training task's tuning episodes (not its evaluation seeds), shown
+#: on that task and on the tasks that reuse its models: the strongest scripted baseline there
+TUNED: dict[str, tuple[str, ...]] = {
+    "consensus_delayed_v0": ("tbg_sampled_delay:min_horizon=50",),  # python benchmarks/delay_horizon.py
 }
 #: explicit cross-task evaluations: models of another training task, labelled with it in the table
 ALSO_FROM: dict[str, tuple[str, ...]] = {"consensus_nominal_v0": ("consensus_disturbed_v0",)}
@@ -122,6 +137,7 @@ def main() -> None:
                         kw["algo"],
                         task=task_name,
                         residual=kw.get("residual"),
+                        residual_gains=kw.get("gains"),
                         timesteps=(QUICK_STEPS[kw["algo"]] if args.quick else None),
                         seed=seed,
                         out=runs / task_name / method / f"seed{seed}",
@@ -138,7 +154,7 @@ def main() -> None:
         task = get_task(name)
         if args.quick:
             task = dataclasses.replace(task, episodes=20)
-        policies = default_policies() + methods_for(name, runs)
+        policies = default_policies() + list(TUNED.get(task.train_task, ())) + methods_for(name, runs)
         result = run_benchmark(task, policies, out=out / name)
         print(f"## {name}\n\n{result.caption()}\n\n{result.markdown()}\n")
     # every task evaluated in this folder so far, in the registry's order
