@@ -24,7 +24,11 @@ _FLOAT64 = np.dtype(np.float64)
 
 @dataclass(frozen=True)
 class PolicySpec:
-    """What a policy may know about the environment: nothing that is not public or local."""
+    """What a policy may know about the environment: nothing that is not public or local.
+
+    ``comm_delay`` (the buffer's length in control periods), ``integrator`` and ``substeps`` are public
+    constants of the network and the plant a protocol may design for; None where not known (a spec built
+    by hand), and then each protocol says what it assumes."""
 
     order: int
     t_f: float
@@ -33,6 +37,9 @@ class PolicySpec:
     action_bound: float
     normalize_actions: bool
     agents: tuple[str, ...]
+    comm_delay: int | None = None
+    integrator: str | None = None
+    substeps: int = 1
 
     @classmethod
     def from_env(cls, env: Any) -> PolicySpec:
@@ -45,6 +52,9 @@ class PolicySpec:
             action_bound=cfg.action_bound,
             normalize_actions=cfg.normalize_actions,
             agents=tuple(env.possible_agents),
+            comm_delay=int(cfg.comm_delay),
+            integrator=str(cfg.integrator),
+            substeps=int(cfg.substeps),
         )
 
 

@@ -13,6 +13,7 @@ The 100-episode statistics are in benchmarks/sampled_robust.py and docs/sampled_
 from __future__ import annotations
 
 import copy
+import dataclasses
 import pickle
 
 import numpy as np
@@ -197,6 +198,28 @@ def test_delay_protocol_at_dt_005() -> None:
     a, b = ptc_env.rollouts(env, [make_policy("tbg_sampled_delay", env), make_policy("tbg_sampled", env)], [3, 3])
     assert metrics.error_at(b)[1] > 5.0  # measured 19
     assert metrics.error_at(a)[1] < 4e-2  # measured 1.2e-2
+
+
+@pytest.mark.parametrize("over", [dict(comm_delay=2), dict(comm_delay=0, comm_dropout=0.3),
+                                  dict(integrator="euler", substeps=50, comm_delay=1)])  # fmt: skip
+def test_built_from_a_policy_spec_it_knows_the_networks_constants(over) -> None:
+    """A residual's base is built from a PolicySpec, not the env: it must still see D, the integrator and
+    the substeps, and act exactly as the protocol built from the env (a spec without them would take D = 1
+    on a network of two steps or none)."""
+    env = make_env(0.05, **over)
+    spec = PolicySpec.from_env(env)
+    cfg = env.config
+    assert (spec.comm_delay, spec.integrator, spec.substeps) == (cfg.comm_delay, cfg.integrator, cfg.substeps)
+    for name in ("tbg_sampled_delay", "tbg_sampled_robust"):
+        from_env, from_spec = make_policy(name, env), make_policy(name, spec)
+        adapts = name == "tbg_sampled_robust" and cfg.comm_delay == 0  # the delay protocol's default: off
+        assert from_env.gain_adaptation == from_spec.gain_adaptation == adapts
+        assert from_env.discretization == from_spec.discretization and from_env.substeps == from_spec.substeps
+        if name == "tbg_sampled_delay":
+            assert from_env.comm_delay == from_spec.comm_delay == cfg.comm_delay
+        a, b = ptc_env.rollouts(env, [from_env, from_spec], [3, 3])
+        np.testing.assert_array_equal(a.v, b.v)
+    assert make_policy("tbg_sampled_delay", dataclasses.replace(spec, comm_delay=None)).comm_delay == 1
 
 
 # ------------------------------------------------------------------------ policy contract

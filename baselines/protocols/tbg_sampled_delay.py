@@ -29,9 +29,9 @@ What the basis misses (the plan's corrections, a disturbance's cancellation by t
 moving leader) is held from the last period, as in ``tbg_sampled_robust``. The input-gain adaptation
 is off by default: the neighbours' inputs change with the agent's own and would be read as a gain.
 
-The delay D is a public constant of the network (read from the env when the policy is built from
-it, else the ``comm_delay`` gain). Local information only: the agent's own row (with
-``neighbour_input``), its past actions, and dt, t_f, n, D.
+The delay D is a public constant of the network (the spec's ``comm_delay``, which an env or a VecEnv
+fills in; 1 where the spec does not know it; or the ``comm_delay`` gain). Local information only: the
+agent's own row (with ``neighbour_input``), its past actions, and dt, t_f, n, D.
 """
 
 from __future__ import annotations
@@ -53,7 +53,7 @@ MIN_HORIZON = 40
 @register("tbg_sampled_delay")
 class TBGSampledDelay(TBGSampledRobust):
     """``tbg_sampled_robust`` through a D-period buffer with the TBG-basis prediction of the neighbours'
-    inputs (module docstring). Gains: ``comm_delay`` (D; default: the env's, else 1), ``basis``
+    inputs (module docstring). Gains: ``comm_delay`` (D; default: the spec's, else 1), ``basis``
     (False: predict s_i(k) by the last received value, as ``tbg_sampled``), ``max_condition`` (the fit
     is used once its condition number is below this), ``memory`` (its exponential memory [s]; default
     0.2 t_f), ``min_horizon`` (the fewest periods the plan is solved over; default 40, at most K_f) and
@@ -85,9 +85,9 @@ class TBGSampledDelay(TBGSampledRobust):
         onset: float = 0.0,
         **gains: Any,
     ) -> None:
-        if comm_delay is None:
-            comm_delay = getattr(getattr(spec, "config", None), "comm_delay", 1)
         super().__init__(spec, gain_adaptation=gain_adaptation, onset=onset, **gains)
+        if comm_delay is None:
+            comm_delay = 1 if self.spec.comm_delay is None else self.spec.comm_delay
         self.comm_delay = _check_int("comm_delay", comm_delay, 0, 10_000)
         self.basis = bool(basis)
         self.max_condition = float(max_condition)

@@ -63,7 +63,7 @@ import numpy as np
 from ptc_env.chain import zoh, zoh_residual
 from ptc_env.grid import sample_index
 
-from ..policy import Policy
+from ..policy import Policy, PolicySpec
 from ..registry import register
 from .tbg_sampled import plan_tables, window_plan
 
@@ -186,8 +186,8 @@ class TBGSampledRobust(Policy):
         onset: float = 0.2,
         discretization: str = "auto",
     ) -> None:
-        model, substeps = _plant_model(spec, discretization)
         super().__init__(spec)
+        model, substeps = _plant_model(self.spec, discretization)
         n = self.n
         self.discretization, self.substeps = model, substeps
         # The first moment needs the period's inside: n = 1 has none, an Euler-integrated plant shows none.
@@ -195,7 +195,7 @@ class TBGSampledRobust(Policy):
         self.means = _check_int("means", means, 1, 8)
         self.estimator = bool(estimator)
         if gain_adaptation is None:  # through a buffer the neighbours' inputs would be read as a gain
-            gain_adaptation = int(getattr(getattr(spec, "config", None), "comm_delay", 0) or 0) == 0
+            gain_adaptation = (self.spec.comm_delay or 0) == 0
         self.gain_adaptation = bool(gain_adaptation)
         if isinstance(gain_bound, bool) or not isinstance(gain_bound, (int, float, np.floating, np.integer)):
             raise ValueError(f"gain_bound must be a number in [0, 1); got {gain_bound!r}")
@@ -402,13 +402,12 @@ class TBGSampledRobust(Policy):
         return (obs[:, self._ff] - u) / obs[:, self._beta]
 
 
-def _plant_model(spec: Any, discretization: str) -> tuple[str, int]:
-    """``(model, substeps)`` of the one-period model: ``"auto"`` takes the env's integrator when the policy
-    is built from an env (Euler: its substeps; RK4 and the exact integrator: the zero-order hold), and the
-    zero-order hold from a bare :class:`PolicySpec`."""
-    cfg = getattr(spec, "config", None)
-    integrator = getattr(cfg, "integrator", None)
-    substeps = int(getattr(cfg, "substeps", 1) or 1)
+def _plant_model(spec: PolicySpec, discretization: str) -> tuple[str, int]:
+    """``(model, substeps)`` of the one-period model: ``"auto"`` takes the spec's integrator (Euler: its
+    substeps; RK4 and the exact integrator: the zero-order hold), and the zero-order hold where the spec
+    does not know it."""
+    integrator = spec.integrator
+    substeps = int(spec.substeps or 1)
     if discretization == "auto":
         return ("euler", substeps) if integrator == "euler" else ("zoh", 1)
     if discretization == "zoh":
