@@ -16,10 +16,12 @@ steps of delay, packet dropouts):
   and the method, with the benchmark's statistics;
 - **open loop**: the base plus a constant input bias, and plus the method's own mean correction over
   time (measured on the first 20 episodes of the task, seed 0's run) applied as a schedule of t. If
-  those matched the method, what it learned would be a bias a scripted rule could add.
+  those matched the method, what it learned would be a bias a scripted rule could add;
+- **untrained**: the same recurrent residual at its initialization (three seeds trained for one rollout at
+  learning rate 0, so that only the observation statistics move): what the network adds before learning.
 
-Writes ``paired.csv``, ``fresh.csv``, ``open_loop.csv`` and ``corrections.csv`` (the mean and largest
-|v - v^base| per half second) under ``--out`` and prints them.
+Writes ``paired.csv``, ``fresh.csv``, ``open_loop.csv``, ``untrained.csv`` and ``corrections.csv`` (the
+mean and largest |v - v^base| per half second) under ``--out`` and prints them.
 """
 
 from __future__ import annotations
@@ -99,6 +101,18 @@ def corrections(run: str, task_name: str, episodes: int = 20) -> list[dict[str, 
     return rows
 
 
+def untrained(folder: Path) -> str:
+    """Three runs of the shipped method's settings at initialization (learning rate 0, one rollout)."""
+    from baselines.rl.train import train
+
+    hp = {"residual_scale": 0.25, "algo.learning_rate": 0.0, "eval.every": 10**9, "checkpoint_every": 0}
+    for seed in (0, 1, 2):
+        out = folder / f"seed{seed}"
+        train("recurrent_ppo", task=TASKS[0], residual=BASE_NAME, residual_gains=BASE_GAINS, timesteps=15_360,
+              seed=seed, out=out, hyperparams=hp, progress=False, verbose=0, overwrite=True)  # fmt: skip
+    return str(folder)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--method", default=str(METHOD), help="a folder of run folders (default: %(default)s)")
@@ -109,7 +123,11 @@ def main() -> None:
         ap.error(f"--fresh must be an integer >= 1; got {args.fresh}")
     label, runs = resolve_policy(args.method)
 
-    paired, fresh, open_loop = [], [], []
+    paired, fresh, open_loop, initial = [], [], [], []
+    import tempfile
+
+    scratch = tempfile.TemporaryDirectory()
+    at_init = untrained(Path(scratch.name) / "untrained")
     prof_rows = corrections(runs[0], TASKS[0])
     profile = (np.array([r["t_low"] + BIN / 2 for r in prof_rows]), np.array([r["mean"] for r in prof_rows]))
     for name in TASKS:
@@ -132,6 +150,11 @@ def main() -> None:
             for k in ("success_1e-2", "e_tf", "int_v2"):  # point estimate and 95 % interval
                 fresh[-1].update({k: row[k][0], f"{k}_low": row[k][1], f"{k}_high": row[k][2]})
             print("fresh   ", fresh[-1], flush=True)
+        for row in run_benchmark(task, [at_init], progress=False, figures=False).rows:
+            initial.append({"task": name, "policy": "untrained (3 seeds)"})
+            for k in ("success_1e-2", "e_tf", "int_v2"):
+                initial[-1].update({k: row[k][0], f"{k}_low": row[k][1], f"{k}_high": row[k][2]})
+            print("untrained", initial[-1], flush=True)
         env = ptc_env.parallel_env(**dict(task.config), observation_fields=fields_for([BASE_NAME]))
         variants = [("constant", b, None) for b in (0.0, 0.003, -0.003, 0.01, -0.01)]
         variants.append(("mean correction of t", float("nan"), profile))
@@ -146,8 +169,10 @@ def main() -> None:
         write_csv(args.out / "paired.csv", paired),
         write_csv(args.out / "fresh.csv", fresh),
         write_csv(args.out / "open_loop.csv", open_loop),
+        write_csv(args.out / "untrained.csv", initial),
         write_csv(args.out / "corrections.csv", prof_rows),
     ]
+    scratch.cleanup()
     print(f"{label}: wrote " + ", ".join(str(f) for f in files))
 
 

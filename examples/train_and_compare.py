@@ -72,6 +72,17 @@ TRAIN_PLAN: dict[str, dict[str, dict]] = {
             gains={"min_horizon": 50},
             hyperparams={"residual_scale": 0.25},
         ),
+        # its memoryless twin (PPO, an MLP on the row and the one-step estimate): does the memory matter?
+        "ppo_residual_tbg_sampled_delay_mh50": dict(
+            algo="ppo",
+            residual="tbg_sampled_delay",
+            gains={"min_horizon": 50},
+            hyperparams={
+                "residual_scale": 0.25,
+                "env": {"reward": {"w_pre": 0.0, "w_post": 30.0, "w_effort": 0.01}},
+                "algo": {"policy_kwargs": {"log_std_init": -3.0}},
+            },
+        ),
     },
 }
 #: scripted protocols with gains tuned on a training task's tuning episodes (not its evaluation seeds), shown
