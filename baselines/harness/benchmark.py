@@ -40,7 +40,7 @@ from ptc_env.trajectory import Trajectory
 from .._jsonable import json_default
 from ..registry import POLICIES, parse_policy_spec
 from .compare import objective_error
-from .evaluate import make_eval_policy, policy_fields
+from .evaluate import check_gains, make_eval_policy, policy_fields
 from .io import csv_text
 from .stats import ScoreCI, aggregate
 
@@ -218,9 +218,8 @@ def run_benchmark(
     task = get_task(task) if isinstance(task, str) else task
     specs = [str(p) for p in (policies or default_policies())]
     resolved = [resolve_policy(p) for p in specs]  # errors before any episode
-    for p in specs:  # ... a wrong gain too: the policy is built once
-        if (parse_policy_spec(p) or ("", {}))[1]:
-            make_eval_policy(p, task.parallel_env(observation_fields=policy_fields(p)))
+    for p in specs:  # ... a wrong gain too
+        check_gains(p, lambda fields: task.parallel_env(observation_fields=fields))
     spec_of = {label: p for (label, _), p in zip(resolved, specs, strict=True)}
     result = BenchmarkResult(task=task)
     eps_names = [metrics.eps_name(x) for x in task.eps]

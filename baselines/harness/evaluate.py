@@ -37,7 +37,7 @@ import hashlib
 import json
 import math
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -60,6 +60,7 @@ __all__ = [
     "RandomPolicy",
     "EvalResult",
     "evaluate",
+    "check_gains",
     "make_eval_policy",
     "parse_scenario",
     "policy_fields",
@@ -131,6 +132,13 @@ def policy_fields(spec: str) -> tuple[str, ...]:
     from ..rl.runs import load_run_config
 
     return tuple(load_run_config(spec)["observation"]["fields"])
+
+
+def check_gains(spec: str, make_env: Callable[[tuple[str, ...]], Any]) -> None:
+    """Build a scripted spec with gains once on ``make_env(its observation fields)``, so that a wrong gain is
+    an error before any episode runs (other specs: nothing to do)."""
+    if (parse_policy_spec(spec) or ("", {}))[1]:
+        make_eval_policy(spec, make_env(policy_fields(spec)))
 
 
 def make_eval_policy(spec: str, env: Any, *, allow_pickle: bool = False) -> Policy:
@@ -406,11 +414,10 @@ def evaluate(
     result = EvalResult(tol=tol)
     for spec in specs:
         parse_scenario(spec)
-    for pspec in policies:  # every spec is checked before any episode runs (a wrong gain: built once)
-        fields = policy_fields(str(pspec))
-        if (parse_policy_spec(str(pspec)) or ("", {}))[1]:
-            first = {**config, **parse_scenario(specs[0])[1], "disturbance": dists[0], "observation_fields": fields}
-            make_eval_policy(str(pspec), ptc_env.parallel_env(**first))
+    first = {**config, **parse_scenario(specs[0])[1], "disturbance": dists[0]}
+    for pspec in policies:  # every spec is checked before any episode runs
+        policy_fields(str(pspec))
+        check_gains(str(pspec), lambda fields: ptc_env.parallel_env(**first, observation_fields=fields))
     total = len(specs) * len(dists) * len(policies) * episodes
     bar = tqdm(total=total, desc="evaluate", unit="ep", disable=not progress)
     for spec in specs:
