@@ -6,6 +6,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any, TypeVar
 
+from ._overrides import parse_overrides
 from .policy import Policy
 
 __all__ = ["register", "make_policy", "list_policies", "fields_for", "parse_policy_spec", "POLICIES"]
@@ -41,19 +42,9 @@ def list_policies() -> list[str]:
 def parse_policy_spec(spec: str) -> tuple[str, dict[str, Any]] | None:
     """``"tbg_sampled_delay:min_horizon=50"`` -> ``("tbg_sampled_delay", {"min_horizon": 50})`` (values parsed
     as YAML); a bare registered name gets no gains; None when ``spec`` names no registered policy (a path)."""
-    name, sep, rest = str(spec).partition(":")
-    if name not in POLICIES:
+    if str(spec).partition(":")[0] not in POLICIES:
         return None
-    gains: dict[str, Any] = {}
-    if sep:
-        import yaml
-
-        for item in rest.split(","):
-            key, eq, value = item.partition("=")
-            if not eq or not key.strip():
-                raise ValueError(f"policy spec {spec!r}: expected {name}:gain=value[,gain=value...], got {item!r}")
-            gains[key.strip()] = yaml.safe_load(value)
-    return name, gains
+    return parse_overrides(str(spec), "policy", key="gain")
 
 
 def fields_for(names: list[str] | tuple[str, ...], base: tuple[str, ...] | None = None) -> tuple[str, ...]:

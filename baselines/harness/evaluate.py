@@ -49,6 +49,7 @@ from ptc_env import metrics
 from ptc_env.trajectory import Trajectory
 
 from .._jsonable import json_default
+from .._overrides import parse_overrides
 from ..policy import Policy
 from ..registry import POLICIES, fields_for, make_policy, parse_policy_spec
 from .compare import describe_disturbance, describe_numerics
@@ -177,35 +178,13 @@ def _label(spec: str) -> str:
 
 def parse_scenario(spec: str | Mapping[str, Any]) -> tuple[str, dict[str, Any]]:
     """``"ring:n_followers=200,order=3"`` -> (label, {"scenario": "ring", "n_followers": 200, "order": 3})."""
-    import yaml
-
     if isinstance(spec, Mapping):
         d = dict(spec)
         label = d.pop("label", None) or ",".join(f"{k}={v}" for k, v in d.items() if k != "scenario")
         label = d["scenario"] + (f":{label}" if label else "")
         return label, d
-    name, _, rest = str(spec).partition(":")
-    out: dict[str, Any] = {"scenario": name}
-    for item in filter(None, _split_top(rest)):
-        if "=" not in item:
-            raise ValueError(f"scenario spec {spec!r}: expected key=value, got {item!r}")
-        k, v = item.split("=", 1)
-        out[k.strip()] = yaml.safe_load(v)
-    return str(spec), out
-
-
-def _split_top(text: str) -> list[str]:
-    """Split on commas outside brackets: ``a=1,b=[-2,2]`` -> ``["a=1", "b=[-2,2]"]``."""
-    parts, depth, cur = [], 0, ""
-    for ch in text:
-        depth += ch in "[{("
-        depth -= ch in "]})"
-        if ch == "," and depth == 0:
-            parts.append(cur)
-            cur = ""
-        else:
-            cur += ch
-    return parts + [cur]
+    name, over = parse_overrides(str(spec), "scenario")
+    return str(spec), {"scenario": name, **over}
 
 
 @dataclass
