@@ -21,6 +21,7 @@ from ptc_env import metrics
 from ptc_env.tasks import list_tasks
 from ptc_env.validation import INTEGRATORS
 
+from .extras import missing_dependency
 from .registry import list_policies, parse_policy_spec
 from .rl.learned import FEATURES
 
@@ -174,9 +175,20 @@ def _parse_hp(items: list[str] | None) -> dict[str, Any]:
 
 # ------------------------------------------------------------------ commands
 def cmd_simulate(args: argparse.Namespace) -> int:
-    from .harness.compare import run_policy
+    from .harness.compare import run_policy, yes_no
 
     _check_out(args)
+    if args.animate is not None:  # refused before the episode runs, not after
+        try:
+            import matplotlib  # noqa: F401
+
+            from ptc_env.animation import check_animation_path
+
+            check_animation_path(args.animate)
+        except ImportError:
+            raise _OptionError("--animate needs matplotlib: pip install 'ptc-env[plots]'") from None
+        except ValueError as exc:
+            raise _OptionError(f"--animate: {exc}") from None
     cfg = scenario_config(args)
     traj = run_policy(args.policy, seed=args.seed, disturbance=args.disturbance, **cfg)
     summary = metrics.summarize(traj, tol=args.tol)
@@ -184,7 +196,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     rows = {a: {k: float(v[i]) for k, v in per_agent.items()} for i, a in enumerate(traj.agents)}
     rows["overall"] = summary
     print(f"{args.policy} on {args.scenario} (disturbance: {args.disturbance}, seed {args.seed})\n")
-    print(metrics.format_table(rows, index_name="agent"))
+    print(metrics.format_table(yes_no(rows), index_name="agent"))  # verdicts as yes / no; metrics.json keeps 1 / 0
     out = Path(args.out)
     files = [
         traj.save_npz(out / "trajectory.npz"),
@@ -192,12 +204,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     ]
     (out / "metrics.json").write_text(json.dumps({"overall": summary, "per_agent": rows}, indent=2))
     files.append(out / "metrics.json")
+    title = f"{args.policy} on {args.scenario}"
     try:
-        from ptc_env.render import plot_trajectory, save_figure
+        from ptc_env.render import animate, plot_trajectory, save_figure
 
-        files.append(
-            save_figure(plot_trajectory(traj, title=f"{args.policy} on {args.scenario}"), out / "trajectory.png")
-        )
+        files.append(save_figure(plot_trajectory(traj, title=title), out / "trajectory.png"))
+        if args.animate is not None:
+            files.append(animate(traj, args.animate, title=title))
     except ImportError:
         print("(matplotlib not installed: no figure; pip install 'ptc-env[plots]')")
     print("\nwrote:\n" + "\n".join(f"  {f}" for f in files))
@@ -367,11 +380,13 @@ def cmd_tasks(args: argparse.Namespace) -> int:
 
 
 def _run_task(spec: str) -> str | None:
-    """The benchmark task a learned run was trained on (None for a scripted name or a run without one)."""
+    """The benchmark task a learned run was trained on (None for a scripted name, a controller of your own or a
+    run without one)."""
     from .harness.benchmark import resolve_policy
+    from .harness.own_policy import is_own_spec
     from .rl.runs import load_run_config
 
-    if parse_policy_spec(spec) is not None or spec in ("zero", "random"):
+    if parse_policy_spec(spec) is not None or spec in ("zero", "random") or is_own_spec(spec):
         return None
     _, runs = resolve_policy(spec)
     return (load_run_config(Path(runs[0]) / "config.yaml").get("task") or {}).get("name")
@@ -476,6 +491,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--disturbance", default="none", choices=DISTURBANCES, help="matched disturbance (default none)")
     p.add_argument("--out", default="results/simulate", help="results folder (default results/simulate)")
+    p.add_argument(
+        "--animate",
+        metavar="PATH",
+        help="also write an animation of the episode to PATH: .gif, or .mp4 where ffmpeg is installed",
+    )
     _add_overwrite(p)
     p.set_defaults(func=cmd_simulate)
 
@@ -587,9 +607,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--policy",
         action="append",
         help="a registered policy (with gains: tbg_sampled_delay:min_horizon=50), 'zero', 'random', a run folder / "
-        "model.zip, or (with --task) a folder of run "
-        "folders = the training seeds of one method (repeatable; with --task the default is every TBG protocol "
-        "and local comparator; trusted sources only: model.zip holds cloudpickle data)",
+        "model.zip, (with --task) a folder of run folders = the training seeds of one method, or your own "
+        "controller's factory MODULE:NAME or FILE.py:NAME (NAME an identifier, no '='; MODULE imported from the "
+        "current directory, e.g. examples.my_controller:make_policy; docs/own-controller.md) (repeatable; with "
+        "--task the default is every TBG protocol and local comparator; trusted sources only: model.zip holds "
+        "cloudpickle data, a factory is your code)",
     )
     p.add_argument(
         "--scenario",
@@ -671,16 +693,45 @@ def main(argv: list[str] | None = None) -> int:
     """Run a subcommand. An error is one line on stderr naming the option (exit code 2); ``--debug``
     shows the traceback instead."""
     args = build_parser().parse_args(argv)
+    new_out = _new_folders(getattr(args, "out", None))
     try:
         return args.func(args)
     except KeyboardInterrupt:
         print(f"ptc-env {args.command}: interrupted", file=sys.stderr)
         return 130
+    except ImportError as exc:
+        hint = missing_dependency(exc)
+        if args.debug or hint is None:
+            raise
+        _remove_if_empty(new_out)
+        print(f"ptc-env {args.command}: error: {hint}", file=sys.stderr)
+        return 2
     except (_OptionError, ValueError, TypeError, OSError, zipfile.BadZipFile, KeyError) as exc:
         if args.debug:
             raise
+        _remove_if_empty(new_out)
         print(f"ptc-env {args.command}: error: {_one_line(exc)} (--debug shows the traceback)", file=sys.stderr)
         return 2
+
+
+def _new_folders(out: str | None) -> list[Path]:
+    """The folders that writing ``out`` would create, deepest first: a failed command removes those it left
+    empty, so an error leaves nothing behind."""
+    if out is None:
+        return []
+    path, new = Path(out).absolute(), []
+    while not path.exists() and path != path.parent:
+        new.append(path)
+        path = path.parent
+    return new
+
+
+def _remove_if_empty(folders: list[Path]) -> None:
+    for folder in folders:
+        try:
+            folder.rmdir()  # only an empty folder: results written before the error stay
+        except OSError:
+            return
 
 
 if __name__ == "__main__":

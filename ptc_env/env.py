@@ -35,8 +35,13 @@ episode rules live in :class:`ptc_env.batch_env.BatchEnv`; this class converts t
 ``state()`` is [x_1, ..., x_N, x_l] flattened (N n + n values): followers first, then the leader.
 
 ## Rendering
-``render_mode="rgb_array"``: ``render()`` returns the figure of states, consensus errors (TBG
-references dashed) and inputs so far. ``"human"`` shows it, redrawn every 5% of the episode.
+``render_mode="rgb_array"``: ``render()`` returns the current frame, an (H, W, 3) uint8 image of the
+episode up to now: every state component with the leader's, the per-agent consensus-error norms on a log
+axis against the TBG reference ||H(t) e^f_i(0)||, the inputs, t_f marked; its time axis covers the whole
+episode, so frames share one shape and show progress (a team of more than 12 followers is drawn as bands
+over the followers). ``"human"`` shows the same frame in a window, updated every 5% of the episode.
+``render_trajectory()`` returns the whole-record figure (:func:`ptc_env.render.plot_trajectory`: every
+component of states and errors); :func:`ptc_env.render.animate` writes a GIF / MP4 of a trajectory.
 
 ## Seeding
 ``reset(seed=s)`` (an integer >= 0) seeds the episode's generator (initial states when random,
@@ -52,7 +57,7 @@ from __future__ import annotations
 import operator
 import sys
 import warnings
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from gymnasium import spaces
@@ -63,6 +68,11 @@ from .core import BatchSim
 from .graphs import Graph
 from .scenarios import EnvConfig, make_config
 from .trajectory import Trajectory
+
+if TYPE_CHECKING:  # pragma: no cover - typing only (matplotlib is imported at the first render)
+    from matplotlib.figure import Figure
+
+    from .animation import EpisodeFrame
 
 __all__ = ["PrescribedTimeConsensusEnv", "ENV_NAME"]
 
@@ -99,6 +109,7 @@ class PrescribedTimeConsensusEnv(ParallelEnv):
         self.action_spaces = {a: act_space for a in self.possible_agents}
         self.state_space = spaces.Box(-np.inf, np.inf, ((N + 1) * config.order,), np.float64)
         self._history: list[tuple] | None = None
+        self._frame: EpisodeFrame | None = None  # the render figure, built at the first render()
         self._stride = max(1, config.max_steps // 2000)
         self._steps = 0
 
@@ -233,7 +244,10 @@ class PrescribedTimeConsensusEnv(ParallelEnv):
         )
 
     def render(self, mode: str | None = None) -> np.ndarray | None:
-        """The figure of the episode so far (``rgb_array``: an image; ``human``: shown). ``mode`` is for
+        """The current frame: states, consensus-error norms against the TBG reference and inputs up to now,
+        on a time axis fixed to the whole episode (``rgb_array``: an (H, W, 3) uint8 image, one shape for
+        every call; ``human``: shown in a window, updated in place). One figure serves the env's lifetime and
+        each call draws only what the curves gained, so rendering every step stays cheap. ``mode`` is for
         wrappers written against the pre-1.0 PettingZoo signature (RLlib's ``ParallelPettingZooEnv`` calls
         ``render(self.render_mode)`` with its own, unset mode): None or this env's own ``render_mode``."""
         if mode is not None and mode != self.render_mode:
@@ -246,17 +260,54 @@ class PrescribedTimeConsensusEnv(ParallelEnv):
 
             gymnasium.logger.warn("render() called without render_mode; pass render_mode='rgb_array' or 'human'")
             return None
-        if not self._history:
-            return None if self.render_mode == "human" else np.zeros((1, 1, 3), dtype=np.uint8)
-        from .render import figure_to_rgb, plot_trajectory, show
-
-        fig = plot_trajectory(self.trajectory_so_far())
+        frame = self._sync_frame()
         if self.render_mode == "rgb_array":
-            return figure_to_rgb(fig)
-        show(fig)
+            return frame.render()
+        from .render import show
+
+        frame.render()
+        show(frame.figure)
         return None
 
+    def _sync_frame(self) -> EpisodeFrame:
+        """The render figure, fed the samples recorded since the last call (a new episode starts it over)."""
+        if self._frame is None:
+            from .animation import EpisodeFrame
+
+            self._frame = EpisodeFrame(
+                self.possible_agents,
+                self.config.order,
+                self.config.t_f,
+                self._max_steps * self.config.dt,
+                capacity=self._max_steps // self._stride + 3,
+                blit=self.render_mode == "rgb_array",
+            )
+        frame, history = self._frame, self._history or []
+        if frame.token is not history:
+            frame.restart(history[0][3] if history else None, token=history)
+        new = history[frame.size :]
+        if new:
+            t, x, xl, e, v = zip(*new)
+            nan = np.full(len(self.possible_agents), np.nan)  # no input has acted at the reset sample
+            vs = np.array([nan if a is None else a for a in v])
+            frame.extend(np.array(t), np.array(x), np.array(xl), np.array(e), vs)
+        return frame
+
+    def render_trajectory(self, **kwargs: Any) -> Figure:
+        """The whole-record figure of the episode so far, every state and error component
+        (:func:`ptc_env.render.plot_trajectory`, whose keyword arguments it takes): a
+        ``matplotlib.figure.Figure``, for a report rather than for watching."""
+        from .render import plot_trajectory
+
+        return plot_trajectory(self.trajectory_so_far(), **kwargs)
+
     def close(self) -> None:
+        if self._frame is not None:
+            from .render import close_window
+
+            close_window(self._frame.figure)
+            self._frame.close()
+            self._frame = None
         self._history = None
 
 

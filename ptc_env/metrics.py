@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping, Sequence
 
 import numpy as np
 
@@ -53,6 +53,7 @@ __all__ = [
     "as_agreement",
     "summarize",
     "per_agent_table",
+    "markdown_table",
     "format_table",
 ]
 
@@ -410,7 +411,23 @@ def _cell(value: object, floatfmt: str) -> str:
             text = format(float(value), floatfmt)  # type: ignore[arg-type]
         except (TypeError, ValueError):
             text = str(value)
-    return text.replace("|", "\\|")
+    return text
+
+
+def markdown_table(header: Sequence[str], rows: Iterable[Sequence[str]], *, left: int = 1) -> str:
+    """A Markdown table: the first ``left`` columns left-aligned, the others right-aligned (numbers), no
+    trailing newline. Every table the project writes goes through here, because a ``|`` inside a cell
+    (``max|v|``) ends the cell unless it is escaped as ``\\|``: each cell is escaped here, once.
+    A row with another number of cells than the header raises ``ValueError``."""
+    header = list(header)
+
+    def line(cells: Sequence[str]) -> str:
+        if len(cells) != len(header):
+            raise ValueError(f"Markdown table: a row has {len(cells)} of the header's {len(header)} cells: {cells}")
+        return "| " + " | ".join(str(c).replace("|", "\\|") for c in cells) + " |"
+
+    align = ["---"] * min(left, len(header)) + ["---:"] * max(len(header) - left, 0)
+    return "\n".join([line(header), "|" + "|".join(align) + "|"] + [line(list(r)) for r in rows])
 
 
 def format_table(
@@ -423,8 +440,8 @@ def format_table(
 
     The columns are the union of the rows' keys, in first-seen (insertion) order; a row
     lacking a key gets an empty cell.  Numbers are written with ``format(x, floatfmt)``
-    (``nan``/``inf`` as such), strings verbatim; ``|`` is escaped.  The header of the name
-    column is ``index_name``.  No trailing newline.
+    (``nan``/``inf`` as such), strings verbatim (``|`` escaped by :func:`markdown_table`).
+    The header of the name column is ``index_name``.  No trailing newline.
     """
     columns: list[str] = []
     seen: set[str] = set()
@@ -434,11 +451,8 @@ def format_table(
                 seen.add(key)
                 columns.append(key)
     header = [_cell(index_name, floatfmt)] + [_cell(c, floatfmt) for c in columns]
-    lines = [
-        "| " + " | ".join(header) + " |",
-        "|" + "|".join(["---"] + ["---:"] * len(columns)) + "|",
-    ]
-    for name, metrics in rows.items():
-        cells = [_cell(str(name), floatfmt)] + [_cell(metrics[c], floatfmt) if c in metrics else "" for c in columns]
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+    body = (
+        [_cell(str(name), floatfmt)] + [_cell(metrics[c], floatfmt) if c in metrics else "" for c in columns]
+        for name, metrics in rows.items()
+    )
+    return markdown_table(header, body)

@@ -4,6 +4,7 @@ matplotlib is imported lazily inside the functions, so ``import ptc_env.render``
 works without it. Figures are built with the object-oriented API (``matplotlib.figure.Figure`` on a
 ``FigureCanvasAgg``), never through pyplot's global state, so rendering to an RGB array or a file is
 headless-safe and thread-safe; pyplot is only touched inside :func:`show` (render_mode="human").
+:func:`animate` (in :mod:`ptc_env.animation`) writes a GIF / MP4 of a rollout.
 
 Layout of :func:`plot_trajectory`, for n state components shown::
 
@@ -30,7 +31,7 @@ from .trajectory import Trajectory
 if TYPE_CHECKING:  # pragma: no cover - typing only
     from matplotlib.figure import Figure
 
-__all__ = ["plot_trajectory", "figure_to_rgb", "save_figure", "show"]
+__all__ = ["plot_trajectory", "figure_to_rgb", "save_figure", "show", "close_window", "animate"]
 
 _LEGEND_MAX_AGENTS = 10
 _NON_INTERACTIVE_BACKENDS = {"agg", "pdf", "ps", "svg", "pgf", "cairo", "template"}
@@ -118,6 +119,19 @@ def _autoscale(ax, t_lo: float, t_hi: float, *arrays: np.ndarray) -> None:
     ax.set_ylim(lo - pad, hi + pad)
 
 
+#: Room between the upper panels and the input panel [in]: their tick labels and ``t [s]`` labels, whatever
+#: the number of rows (a gap relative to the panels' height clipped them for a single row).
+_XLABEL_GAP_IN = 0.72
+
+
+def _hspace_for_gap(gap: float, available: float, rows: int) -> float:
+    """GridSpec ``hspace`` (a fraction of the mean row height) that leaves ``gap`` inches between rows
+    sharing ``available`` inches."""
+    gap = min(gap, 0.5 * available)
+    mean_row = (available - gap * (rows - 1)) / rows
+    return gap / mean_row
+
+
 def plot_trajectory(
     traj: Trajectory,
     *,
@@ -186,15 +200,16 @@ def plot_trajectory(
     height = 1.9 * n_rows + 2.6
     fig = Figure(figsize=(11.0, height), dpi=100)
     FigureCanvasAgg(fig)
+    top_margin, bottom_margin = (1.0 if few else 0.7), 0.55
     outer = fig.add_gridspec(
         2,
         1,
         height_ratios=[n_rows, 1.0],
-        hspace=0.16 + 0.06 / n_rows,
+        hspace=_hspace_for_gap(_XLABEL_GAP_IN, height - top_margin - bottom_margin, rows=2),
         left=0.07,
         right=0.985,
-        bottom=0.55 / height,
-        top=1.0 - (1.0 if few else 0.7) / height,
+        bottom=bottom_margin / height,
+        top=1.0 - top_margin / height,
     )
     gs = outer[0].subgridspec(n_rows, 2, hspace=0.12, wspace=0.18)
     axes_x = [fig.add_subplot(gs[k, 0]) for k in range(n_rows)]
@@ -318,6 +333,30 @@ def save_figure(fig: Figure, path: str | pathlib.Path) -> pathlib.Path:
         FigureCanvasAgg(fig)
     fig.savefig(path, format="png", dpi=120)
     return path
+
+
+def animate(
+    traj: Trajectory,
+    path: str | pathlib.Path,
+    *,
+    fps: int | None = None,
+    max_frames: int | None = None,
+    title: str | None = None,
+) -> pathlib.Path:
+    """Write an animation of ``traj`` to ``path`` (``.gif``, or ``.mp4`` where ffmpeg is installed) and return
+    the path: :func:`ptc_env.animation.animate`, whose docstring describes the frames."""
+    from .animation import animate as _animate
+
+    return _animate(traj, path, fps=fps, max_frames=max_frames, title=title)
+
+
+def close_window(fig: Figure) -> None:
+    """Close the pyplot window :func:`show` opened for ``fig``; nothing if it has none (pyplot stays unloaded)."""
+    import sys
+
+    plt = sys.modules.get("matplotlib.pyplot")
+    if plt is not None and getattr(fig.canvas, "manager", None) is not None:
+        plt.close(fig)
 
 
 def show(fig: Figure) -> None:

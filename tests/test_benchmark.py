@@ -101,6 +101,21 @@ def test_a_learned_method_is_its_training_runs(method, tmp_path):
     assert "success_1e-2" in header and "median_T_s_1e-2" in header
 
 
+def test_two_runs_both_named_seed0_are_two_rows_with_their_own_figures(method, tmp_path):
+    import shutil
+
+    for sub in ("a", "b"):
+        shutil.copytree(method / "seed0", tmp_path / "runs" / sub / "seed0")
+    task = dataclasses.replace(get_task(NOMINAL), episodes=3)
+    specs = [str(tmp_path / "runs" / sub / "seed0") for sub in ("a", "b")]
+    r = run_benchmark(task, specs, out=tmp_path / "out", progress=False, n_resamples=50)
+    assert [row["policy"] for row in r.rows] == ["a/seed0", "b/seed0"] and sorted(r.curves) == ["a/seed0", "b/seed0"]
+    assert [e["policy"] for e in r.episodes] == ["a/seed0"] * 3 + ["b/seed0"] * 3
+    assert "| a/seed0 | 1 |" in (tmp_path / "out" / "summary.md").read_text()
+    for sub in ("a", "b"):
+        assert (tmp_path / "out" / "figures" / f"learning_{sub}_seed0.png").is_file()
+
+
 def test_evaluate_a_run_without_task_uses_its_training_task(method, tmp_path, capsys):
     assert main(["evaluate", "--policy", str(method / "seed0"), "--out", str(tmp_path / "e")]) == 0
     assert f"training task {NOMINAL}" in capsys.readouterr().out

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+
 import pytest
 
 from baselines import cli
@@ -112,3 +114,23 @@ def test_hp_values_are_numbers_lists_and_strings(capsys, tmp_path):
     assert isinstance(got["n_steps"], int)
     code, err = _run(["train", "--hp", "oops", "--out", str(tmp_path / "o")], capsys)
     assert code == 2 and len(err) == 1 and "--hp" in err[0]
+
+
+@pytest.mark.parametrize("module,extra", [("torch", "rl"), ("stable_baselines3", "rl")])
+def test_a_missing_extra_is_one_line_naming_it_and_leaves_no_folder(module, extra, capsys, tmp_path, monkeypatch):
+    # None in sys.modules makes ``import module`` fail as if it were not installed
+    if module != "torch":
+        pytest.importorskip("torch")  # installed: the next import that fails is ``module``'s
+    monkeypatch.setitem(sys.modules, module, None)
+    out = tmp_path / "new" / "run"
+    code, err = _run(["train", "--task", "consensus_nominal_v0", "--timesteps", "10", "--out", str(out)], capsys)
+    assert code == 2
+    assert err == [f"ptc-env train: error: this needs {module}, which is not installed: pip install 'ptc-env[{extra}]'"]
+    assert not (tmp_path / "new").exists()
+
+
+def test_an_import_error_of_something_else_is_not_blamed_on_an_extra() -> None:
+    from baselines.extras import missing_dependency
+
+    assert missing_dependency(ModuleNotFoundError("No module named 'my_pkg'", name="my_pkg")) is None
+    assert "ptc-env[plots]" in missing_dependency(ModuleNotFoundError("x", name="matplotlib.pyplot"))

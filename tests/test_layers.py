@@ -92,8 +92,9 @@ def test_no_import_cycles() -> None:
 
 
 def test_no_importlib_indirection() -> None:
+    # the one exception imports the user's own controller by the name given on the command line
     users = [m for m, p in ((_module_name(p), p) for p in PKG.rglob("*.py")) if "importlib" in p.read_text()]
-    assert users == []
+    assert users == ["baselines.harness.own_policy"]
 
 
 def test_the_layers_are_what_the_readme_says() -> None:

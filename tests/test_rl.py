@@ -270,7 +270,7 @@ def test_off_policy_algorithms_train_save_and_load(tmp_path, algo, capsys):
     out = train(
         algo,
         scenario="ring",
-        timesteps=180,
+        timesteps=182,  # not a whole number of train_freq steps of the 6 slots: learning goes on to 186
         seed=0,
         out=tmp_path / algo,
         hyperparams=hp,
@@ -283,6 +283,9 @@ def test_off_policy_algorithms_train_save_and_load(tmp_path, algo, capsys):
         import tensorboard  # noqa: F401
     except ImportError:
         assert "tensorboard is not installed" in capsys.readouterr().out
+    cfg = load_run_config(out)
+    assert cfg["timesteps"] == 182 and cfg["timesteps_planned"] == 186
+    assert json.loads((out / "eval.json").read_text())["num_timesteps"] == 186
     env = tiny_env(n_followers=5)
     v = LearnedPolicy(env, out).act(np.zeros((5, env.observation_layout.size)))
     assert v.shape == (5,) and np.all(np.abs(v) <= 10.0)
@@ -354,6 +357,24 @@ def _small(out, **kw):
     return train(
         "ppo", scenario="ring", timesteps=288, out=out, hyperparams=SMALL, progress=False, verbose=0, **{**TINY, **kw}
     )
+
+
+def test_the_timesteps_trained_are_printed_and_recorded_when_sb3_rounds_them_up(tmp_path, capsys):
+    """SB3 learns in whole rollouts (n_steps 12 x 24 slots = 288 timesteps): 100 asked trains 288, and a
+    resumption to 300 from there trains one more rollout, to 576. Both are said before training and kept."""
+    out = train("ppo", scenario="ring", timesteps=100, out=tmp_path / "r", hyperparams=SMALL, progress=False,
+                verbose=1, **TINY)  # fmt: skip
+    said = capsys.readouterr().out
+    assert "training for 288 timesteps, not the 100 asked" in said and "12 steps x 24 slots = 288" in said
+    cfg = load_run_config(out)
+    assert (cfg["timesteps"], cfg["timesteps_planned"]) == (100, 288) and "not the 100 asked" in cfg["timesteps_note"]
+    assert json.loads((out / "eval.json").read_text())["num_timesteps"] == 288
+    train(resume=out, timesteps=300, progress=False, verbose=1)
+    assert "training for 288 timesteps (from 288 to 576), not the 12 asked" in capsys.readouterr().out
+    assert load_run_config(out)["timesteps_planned"] == 576
+    assert json.loads((out / "eval.json").read_text())["num_timesteps"] == 576
+    _small(tmp_path / "whole", seed=0)  # 288 asked: a whole rollout, nothing to explain
+    assert load_run_config(tmp_path / "whole")["timesteps_note"] == "training for 288 timesteps"
 
 
 def test_a_non_empty_out_is_refused_unless_overwrite(tmp_path, capsys):

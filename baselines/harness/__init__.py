@@ -7,6 +7,8 @@
 * :mod:`.reproduce`, :mod:`.runs`, :mod:`.figures`: the paper's Section 5 (experiments, the cached
   runner and per-run metrics, the figures ``ptc_env.render`` does not draw);
 * :mod:`.measurements`: the tables behind docs/measurements.md (``python -m baselines.harness.measurements``);
+* :mod:`.pages`: the documentation site's generated pages, one per task and the results page, from the
+  tasks and the shipped benchmark files (``python -m baselines.harness.pages``);
 * :mod:`.io`: the one CSV writer.
 
 Layering: the harness imports the policies, ``baselines.rl`` and ``ptc_env``; nothing below imports it,

@@ -8,8 +8,10 @@ or ``run_benchmark("consensus_disturbed_v0", ["tbg_sampled", "runs/ppo_res"], ou
 Every policy runs the task's episodes (``task.seeds()``: the same x(0), disturbance draws and graph), at
 the task's control period, as :func:`ptc_env.rollouts` batches. A policy spec is a registered scripted
 name (optionally with gains of its own: ``tbg_sampled_delay:min_horizon=50``), ``zero``, a run folder
-written by ``ptc-env train``, or a folder of such run folders: the independent training seeds of one
-learned method, evaluated each and aggregated across runs. A leaderless
+written by ``ptc-env train``, a folder of such run folders: the independent training seeds of one
+learned method, evaluated each and aggregated across runs, or a controller of your own
+(``my_pkg.my_module:make_policy``, ``path/to/file.py:make_policy``, or in Python the factory itself:
+:mod:`.own_policy`), one run like a scripted row, judged on the leader. A leaderless
 protocol is judged on its own objective (agreement), as in ``compare``.
 
 Per policy the table holds, with :mod:`baselines.harness.stats`' 95 % bootstrap intervals (resampled by
@@ -17,18 +19,25 @@ training run for a learned method, by episode for a scripted one): success(eps) 
 (the rate), median T_s(eps_1), the IQM of ||e^f(t_f)||, the hold error, int v^2, max|v| and int u^2 (the
 physical input), and the mean total variation, the fraction of inputs at the actuator bound (clipping)
 and the divergence rate. Metric definitions: :mod:`ptc_env.metrics`. Files under ``out``: summary.md
-(with a caption), summary.csv, summary.json, episodes.csv, and figures/<task>.png (the median relative
-error over time, and accuracy against effort).
+(with a caption), summary.csv, summary.json, episodes.csv, curves.csv (the figure's curves),
+figures/<task>.png (the median relative error over time, and accuracy against effort) and
+figures/learning_<method>.png (a learned method's training-time evaluations). Policies that would share a
+label (two run folders both named ``seed0``) are told apart by their paths (:func:`distinct_labels`).
+
+The figures and summary.md are drawn again from the files, without evaluating anything
+(:func:`replot`): ``python -m baselines.harness.benchmark --replot DIR [DIR ...]``.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -40,11 +49,29 @@ from ptc_env.trajectory import Trajectory
 from .._jsonable import json_default
 from ..registry import POLICIES, parse_policy_spec
 from .compare import objective_error
-from .evaluate import check_gains, make_eval_policy, policy_fields
+from .evaluate import PolicyLike, check_gains, make_eval_policy, policy_fields
+from .figures import SeriesStyle, figure_stem, legend_below, series_styles
 from .io import csv_text
+from .own_policy import is_own_spec, own_label, own_spec_text
 from .stats import ScoreCI, aggregate
 
-__all__ = ["run_benchmark", "BenchmarkResult", "resolve_policy", "default_policies", "plot_learning_curves"]
+if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+__all__ = [
+    "run_benchmark",
+    "BenchmarkResult",
+    "resolve_policy",
+    "default_policies",
+    "distinct_labels",
+    "plot_task",
+    "task_figure",
+    "plot_learning_curves",
+    "learning_figure",
+    "load_result",
+    "replot",
+]
 
 #: The TBG protocols (the paper's and the sampled-data ones) that exist in this installation, in order.
 TBG_PROTOCOLS = ("tbg_linear", "tbg_robust", "tbg_continuous", "tbg_sampled", "tbg_sampled_robust", "tbg_sampled_delay")
@@ -63,9 +90,12 @@ def _is_run(path: Path) -> bool:
     return (path / "config.yaml").is_file() and (path / "model.zip").is_file()
 
 
-def resolve_policy(spec: str) -> tuple[str, list[str]]:
-    """``(label, runs)``: a scripted name is one run of itself; a run folder is one run; a folder of run
-    folders is the training seeds of one method (sorted by name)."""
+def resolve_policy(spec: PolicyLike) -> tuple[str, list[PolicyLike]]:
+    """``(label, runs)``: a scripted name or a controller of your own is one run of itself; a run folder is one
+    run; a folder of run folders is the training seeds of one method (sorted by name)."""
+    if is_own_spec(spec):
+        policy_fields(spec)  # a clear error for a module that does not import
+        return own_label(spec), [spec]
     if parse_policy_spec(spec) is not None or spec == "zero":
         return spec, [spec]
     p = Path(spec)
@@ -111,7 +141,7 @@ class BenchmarkResult:
             f"median T_s({e[0]})", "IQM ‖e^f(t_f)‖", "IQM hold", "IQM ∫v²", "IQM max|v|", "IQM ∫u²", "TV", "sat",
             "diverged",
         ]  # fmt: skip
-        lines = ["| " + " | ".join(head) + " |", "|" + "|".join(["---"] * 3 + ["---:"] * (len(head) - 3)) + "|"]
+        body = []
         for r in self.rows:
             cells = [r["policy"], str(r["runs"]), r["trained_on"] or "—"]
             cells += [ScoreCI(*r[f"success_{x}"]).format(".2f") for x in e]
@@ -119,8 +149,8 @@ class BenchmarkResult:
             cells += [ScoreCI(*r[k]).format(".2e") for k in ("e_tf", "hold_error")]
             cells += [ScoreCI(*r[k]).format(".3g") for k in ("int_v2", "max_abs_v", "int_u2")]
             cells += [f"{r['total_variation']:.3g}", f"{r['saturation']:.3f}", f"{r['diverged']:.2f}"]
-            lines.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
-        return "\n".join(lines)
+            body.append(cells)
+        return metrics.markdown_table(head, body, left=3)
 
     def flat_rows(self) -> list[dict[str, Any]]:
         out = []
@@ -136,26 +166,51 @@ class BenchmarkResult:
             out.append(flat)
         return out
 
+    def summary(self) -> str:
+        """summary.md: the caption, then the table."""
+        return self.caption() + "\n\n" + self.markdown() + "\n"
+
+    def curves_rows(self) -> list[dict[str, float]]:
+        """curves.csv: a column ``t`` and one per policy, so that the figure can be drawn again from files."""
+        if self.t is None:
+            return []
+        return [{"t": float(t), **{p: float(c[k]) for p, c in self.curves.items()}} for k, t in enumerate(self.t)]
+
     def write(self, out: str | Path, figures: bool = True) -> list[Path]:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
         files = [out / "summary.md", out / "summary.csv", out / "summary.json", out / "episodes.csv"]
-        files[0].write_text(self.caption() + "\n\n" + self.markdown() + "\n")
+        files[0].write_text(self.summary())
         files[1].write_text(csv_text(self.flat_rows()))
         files[2].write_text(
             json.dumps({"task": self.task.as_dict(), "rows": self.flat_rows()}, indent=2, default=json_default)
         )
         files[3].write_text(csv_text(self.episodes))
+        files.append(self.write_curves(out))
         if figures:
-            fig = plot_task(self, out / "figures" / f"{self.task.name}.png")
-            if fig is not None:
-                files.append(fig)
-            for r in self.rows:
-                if r["kind"] == "learned" and all((Path(x) / "evaluations.csv").is_file() for x in r["runs_paths"]):
-                    fig = plot_learning_curves(r["spec"], out / "figures" / f"learning_{r['policy']}.png")
-                    if fig is not None:
-                        files.append(fig)
+            files += self.write_figures(out)
         self.files = files
+        return files
+
+    def write_curves(self, out: str | Path) -> Path:
+        """curves.csv under ``out`` (:meth:`curves_rows`)."""
+        path = Path(out) / "curves.csv"
+        path.write_text(csv_text(self.curves_rows()))
+        return path
+
+    def write_figures(self, out: str | Path) -> list[Path]:
+        """figures/<task>.png (:func:`plot_task`) and, per learned row whose runs all have evaluations.csv,
+        figures/learning_<policy>.png (:func:`plot_learning_curves`), named after the row's label."""
+        files = []
+        fig = plot_task(self, Path(out) / "figures" / f"{self.task.name}.png")
+        if fig is not None:
+            files.append(fig)
+        for r in self.rows:
+            if r["kind"] == "learned" and all((Path(x) / "evaluations.csv").is_file() for x in r["runs_paths"]):
+                path = Path(out) / "figures" / f"learning_{figure_stem(r['policy'])}.png"
+                fig = plot_learning_curves(r["spec"], path, eps=self.task.eps[0], label=r["policy"])
+                if fig is not None:
+                    files.append(fig)
         return files
 
 
@@ -167,13 +222,13 @@ def _saturation(traj: Trajectory, bound: float) -> float:
 
 
 def _run_episodes(
-    task: Task, spec: str, label: str, allow_pickle: bool
+    task: Task, spec: PolicyLike, label: str, allow_pickle: bool
 ) -> tuple[list[dict], np.ndarray, np.ndarray, Any]:
     """One policy run on every episode of the task: per-episode metrics, the median relative-error curve,
     its times, and the policy's training task (None for a scripted policy)."""
     env = task.parallel_env(observation_fields=policy_fields(spec))
     policy = make_eval_policy(spec, env, allow_pickle=allow_pickle)
-    scripted = parse_policy_spec(spec)
+    scripted = None if is_own_spec(spec) else parse_policy_spec(spec)
     adjacency = env.sim.graph.adjacency
     bound = float(task.config["action_bound"])
     rows: list[dict] = []
@@ -202,9 +257,16 @@ def _run_episodes(
     return rows, curve, t_ref[0], trained
 
 
+def _kind(spec: PolicyLike) -> str:
+    """A row's ``kind``: ``own`` (your controller: one run, intervals over episodes), ``scripted`` or ``learned``."""
+    if is_own_spec(spec):
+        return "own"
+    return "scripted" if parse_policy_spec(spec) is not None or spec == "zero" else "learned"
+
+
 def run_benchmark(
     task: str | Task,
-    policies: Sequence[str] | None = None,
+    policies: Sequence[PolicyLike] | None = None,
     *,
     out: str | Path | None = None,
     figures: bool = True,
@@ -212,15 +274,17 @@ def run_benchmark(
     allow_pickle: bool = False,
     n_resamples: int = 2000,
 ) -> BenchmarkResult:
-    """Evaluate ``policies`` (default: :func:`default_policies`) on ``task``; write the files to ``out`` if given."""
+    """Evaluate ``policies`` (default: :func:`default_policies`; specs as in the module docstring, a factory of
+    your own included) on ``task``; write the files to ``out`` if given."""
     from tqdm.auto import tqdm
 
     task = get_task(task) if isinstance(task, str) else task
-    specs = [str(p) for p in (policies or default_policies())]
+    specs = [p if callable(p) else str(p) for p in (policies or default_policies())]
     resolved = [resolve_policy(p) for p in specs]  # errors before any episode
+    resolved = _distinct(resolved, specs)  # two run folders both named seed0 are two rows
     for p in specs:  # ... a wrong gain too
         check_gains(p, lambda fields: task.parallel_env(observation_fields=fields))
-    spec_of = {label: p for (label, _), p in zip(resolved, specs, strict=True)}
+    spec_of = {label: own_spec_text(p) if is_own_spec(p) else p for (label, _), p in zip(resolved, specs, strict=True)}
     result = BenchmarkResult(task=task)
     eps_names = [metrics.eps_name(x) for x in task.eps]
     bar = tqdm(total=sum(len(r) for _, r in resolved), desc=task.name, unit="run", disable=not progress)
@@ -228,14 +292,17 @@ def run_benchmark(
         per_run: list[list[dict]] = []
         trained_on = None
         for k, spec in enumerate(runs):
-            rows, curve, t, trained_on = _run_episodes(task, spec, label, allow_pickle)
+            try:
+                rows, curve, t, trained_on = _run_episodes(task, spec, label, allow_pickle)
+            except BaseException:
+                bar.close()  # so that the error is a line of its own, below the bar
+                raise
             per_run.append(rows)
             if k == 0:
                 result.curves[label], result.t = curve, t
+            run = label if is_own_spec(spec) else Path(spec).name
             for j, m in enumerate(rows):
-                result.episodes.append(
-                    {"policy": label, "run": Path(spec).name, "episode": j, "seed": task.seed + j, **m}
-                )
+                result.episodes.append({"policy": label, "run": run, "episode": j, "seed": task.seed + j, **m})
             bar.update()
 
         def scores(key: str) -> np.ndarray:
@@ -246,10 +313,10 @@ def run_benchmark(
 
         row: dict[str, Any] = {
             "policy": label,
-            "kind": "scripted" if parse_policy_spec(runs[0]) is not None or runs[0] == "zero" else "learned",
+            "kind": _kind(runs[0]),
             "runs": len(runs),
             "spec": spec_of[label],
-            "runs_paths": list(runs),
+            "runs_paths": [own_spec_text(r) if is_own_spec(r) else r for r in runs],
             "episodes": task.episodes,
             "trained_on": trained_on,
         }
@@ -268,92 +335,359 @@ def run_benchmark(
     return result
 
 
-def _plt():
+def _figure(width: float, height: float) -> Figure | None:
+    """A constrained-layout Figure on the Agg canvas (no pyplot state to leak between figures), or None
+    without matplotlib."""
     try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
     except ImportError:
         print("(matplotlib not installed: no figures; pip install 'ptc-env[plots]')")
         return None
-    return plt
+    fig = Figure(figsize=(width, height), layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
 
 
 def plot_task(result: BenchmarkResult, path: Path) -> Path | None:
-    """Left: the median over episodes of ||e^f(t)|| / ||e^f(0)|| (semilog), eps lines and t_f marked. Right: IQM
-    ||e^f(t_f)|| against IQM int v^2 with their 95 % intervals, one point per policy."""
-    plt = _plt()
-    if plt is None:
+    """:func:`task_figure` as a PNG at ``path`` (None without matplotlib)."""
+    from ptc_env.render import save_figure
+
+    fig = task_figure(result)
+    return None if fig is None else save_figure(fig, path)
+
+
+def task_figure(result: BenchmarkResult) -> Figure | None:
+    """Left: the median over episodes of ||e^f(t)|| / ||e^f(0)|| (semilog; a learned method's first training
+    run), the eps lines and t_f marked. Right: IQM ||e^f(t_f)|| against IQM int v^2 with their 95 %
+    intervals, one point per policy. Each policy in its :func:`.figures.series_styles` colour and marker in
+    both panels (dashed: scripted, solid: learned), one legend under them; hollow markers, so that policies
+    on the same point all show. A policy without a curve (``result.curves``) is only a point."""
+    fig = _figure(13.0, 7.0)
+    if fig is None:
         return None
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(13, 5))
+    ax1, ax2 = fig.subplots(1, 2)
+    rows = result.rows
+    styles = series_styles([r["policy"] for r in rows], kinds=[0 if r["kind"] == "learned" else 1 for r in rows])
     floor = 1e-17
-    for r in result.rows:
-        style = "-" if r["kind"] == "learned" else "--"
-        ax1.semilogy(result.t, np.maximum(result.curves[r["policy"]], floor), style, label=r["policy"], lw=1.4)
+    for r in rows:
+        st = styles[r["policy"]]
+        curve = result.curves.get(r["policy"])
+        if curve is not None and result.t is not None:
+            gid = f"curve:{r['policy']}"
+            ax1.semilogy(result.t, np.maximum(curve, floor), lw=1.4, gid=gid, **st.line(curve.size))
         e, v = r["e_tf"], r["int_v2"]
         ax2.errorbar(
             v[0],
             max(e[0], floor),
             xerr=[[v[0] - v[1]], [v[2] - v[0]]] if np.isfinite(v).all() else None,
             yerr=[[max(e[0] - e[1], 0)], [e[2] - e[0]]] if np.isfinite(e).all() else None,
-            fmt="o" if r["kind"] == "learned" else "s",
             capsize=3,
-            label=r["policy"],
+            gid=f"point:{r['policy']}",
+            **st.point(),
         )
     t_f = result.task.config["t_f"]
     for x in result.task.eps:
         ax1.axhline(x, color="gray", ls=":", lw=1)
-        ax1.text(result.t[0], x, f" eps = {metrics.eps_name(x)}", va="bottom", fontsize=8, color="gray")
+        ax1.annotate(f"eps = {metrics.eps_name(x)}", xy=(0.0, x), xycoords=("axes fraction", "data"),
+                     xytext=(4, 2), textcoords="offset points", va="bottom", fontsize=8, color="0.35")  # fmt: skip
     ax1.axvline(t_f, color="k", ls=":", lw=1)
-    ax1.text(t_f, ax1.get_ylim()[1], " t_f", va="top", fontsize=8)
+    ax1.annotate(f"$t_f$ = {t_f:g} s", xy=(t_f, 1.0), xycoords=("data", "axes fraction"), xytext=(3, -12),
+                 textcoords="offset points", fontsize=8)  # fmt: skip
     ax1.set_xlabel("t [s]")
-    ax1.set_ylabel("median over episodes of ‖e^f(t)‖ / ‖e^f(0)‖")
-    ax1.grid(True, which="both", alpha=0.25)
-    ax1.legend(fontsize=7, ncol=2)
+    ax1.set_ylabel("median over episodes of ‖e$^f$(t)‖ / ‖e$^f$(0)‖")
     ax2.set_xscale("log")
     ax2.set_yscale("log")
     ax2.set_xlabel("IQM ∫Σv² dt")
-    ax2.set_ylabel("IQM ‖e^f(t_f)‖ (95 % CI)")
-    ax2.grid(True, which="both", alpha=0.25)
-    ax2.legend(fontsize=7)
-    fig.suptitle(f"{result.task.name}: {result.task.episodes} episodes; dashed/squares scripted, solid/dots learned")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    ax2.set_ylabel("IQM ‖e$^f$(t$_f$)‖ (95 % CI)")
+    for ax in (ax1, ax2):
+        ax.grid(True, which="both", alpha=0.25)
+    legend_below(fig, [styles[r["policy"]].handle() for r in rows], [r["policy"] for r in rows])
+    fig.suptitle(
+        f"{result.task.name}: {result.task.episodes} episodes; dashed: scripted, solid: learned (on the left, a "
+        "learned method's first training run)"
+    )
+    return fig
 
 
-def plot_learning_curves(method_folder: str | Path, path: str | Path, eps: float = 1e-2) -> Path | None:
-    """success(eps) and median T_s(eps) of the training-time evaluations against environment steps, one line
-    per training run (seed) of ``method_folder`` (a folder of run folders, or one run folder)."""
+def _evaluations(run: Path) -> dict[str, np.ndarray]:
+    """A run's evaluations.csv as columns of floats (inf where it never settled; nan where a column is empty)."""
     import csv
 
-    plt = _plt()
-    if plt is None:
+    with open(run / "evaluations.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    keys = rows[0].keys() if rows else []
+    return {k: np.array([float(r[k]) if r.get(k) not in (None, "") else np.nan for r in rows]) for k in keys}
+
+
+def _draw_settling(ax: Axes, steps: np.ndarray, t_s: np.ndarray, style: SeriesStyle) -> None:
+    """T_s where it is finite as a curve; where it is inf (never settled), a hollow marker on the top edge."""
+    finite = np.isfinite(t_s)
+    ax.plot(steps, np.where(finite, t_s, np.nan), lw=1.3, **style.line(steps.size))
+    never = np.isinf(t_s)
+    if never.any():
+        top = ax.get_xaxis_transform()  # x in steps, y in axes fractions: 1 is the top edge
+        ax.plot(steps[never], np.ones(int(never.sum())), transform=top, ls="none", marker=style.marker, mfc="none",
+                color=style.color, ms=6, clip_on=False, gid="never_settled")  # fmt: skip
+
+
+def _finish_settling(ax: Axes, name: str, t_s: list[np.ndarray], env: dict[str, Any]) -> None:
+    """The T_s panel's scale (0 to the horizon, t_f marked: success is settling by t_f) and its words: what
+    the markers on the top edge mean and, where no run ever settled, that in place of an empty axis."""
+    every = np.concatenate(t_s) if t_s else np.zeros(0)
+    if env.get("horizon"):
+        ax.set_ylim(0.0, 1.04 * float(env["horizon"]))
+    if env.get("t_f"):
+        ax.axhline(float(env["t_f"]), color="k", ls=":", lw=1)
+        ax.annotate("$t_f$", xy=(0.0, float(env["t_f"])), xycoords=("axes fraction", "data"), xytext=(3, 3),
+                    textcoords="offset points", fontsize=8)  # fmt: skip
+    if not np.isfinite(every).any():
+        text = f"never settled:\nT_s({name}) = inf at every evaluation of every run"
+        if not np.isinf(every).any():
+            text = f"no T_s({name}) in evaluations.csv"
+        ax.text(0.5, 0.5, text, transform=ax.transAxes, ha="center", va="center", fontsize=10, color="0.3",
+                gid="never_settled_text")  # fmt: skip
+    if np.isinf(every).any():  # above the axes, where no curve runs
+        ax.set_title("markers on the top edge: never settled (T$_s$ = inf)", fontsize=8, color="0.3", pad=9)
+    ax.set_ylabel(f"median T$_s$({name}) [s]")
+
+
+def plot_learning_curves(
+    method_folder: str | Path, path: str | Path, eps: float = 1e-2, label: str | None = None
+) -> Path | None:
+    """:func:`learning_figure` as a PNG at ``path`` (None without matplotlib)."""
+    from ptc_env.render import save_figure
+
+    fig = learning_figure(method_folder, eps, label)
+    return None if fig is None else save_figure(fig, path)
+
+
+def learning_figure(method_folder: str | Path, eps: float = 1e-2, label: str | None = None) -> Figure | None:
+    """The training-time evaluations (evaluations.csv) of ``method_folder`` (a folder of run folders, or one
+    run folder) against environment steps: the mean return (± one std over the evaluation episodes),
+    success(eps) and the median T_s(eps), one line per training run, labelled by its path relative to the
+    method folder (so that two runs named alike in different sub-folders stay apart).
+
+    A T_s of inf (never settled) has no height: it is a hollow marker on the panel's top edge, and a panel
+    where every T_s is inf says "never settled" in words instead of being an empty axis."""
+    from ..rl.runs import load_run_config
+
+    fig = _figure(15.0, 5.0)
+    if fig is None:
         return None
+    from matplotlib.ticker import EngFormatter
+
     folder = Path(method_folder)
     runs = [folder] if _is_run(folder) else sorted(c for c in folder.iterdir() if c.is_dir() and _is_run(c))
+    names = [folder.name if run == folder else run.relative_to(folder).as_posix() for run in runs]
+    styles = series_styles(names)
     name = metrics.eps_name(eps)
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.5))
-    for run in runs:
-        with open(run / "evaluations.csv") as fh:
-            rows = list(csv.DictReader(fh))
-        steps = [int(r["timesteps"]) for r in rows]
-        ax1.plot(steps, [float(r.get(f"success_{name}", "nan") or "nan") for r in rows], marker=".", label=run.name)
-        ax2.plot(steps, [float(r.get(f"median_T_s_{name}", "nan") or "nan") for r in rows], marker=".", label=run.name)
-    ax1.set_ylabel(f"success({name}) (training-time evaluation episodes)")
-    ax2.set_ylabel(f"median T_s({name}) [s] (inf not drawn)")
-    for ax in (ax1, ax2):
+    ax_r, ax_s, ax_t = fig.subplots(1, 3, sharex=True)
+    t_s_all = []
+    for run, label_k in zip(runs, names, strict=True):
+        st, ev = styles[label_k], _evaluations(run)
+        steps = ev.get("timesteps", np.zeros(0))
+        nan = np.full(steps.shape, np.nan)
+        ret, std = ev.get("mean_return", nan), ev.get("std_return", nan)
+        ax_r.plot(steps, ret, lw=1.3, **st.line(steps.size))
+        ax_r.fill_between(steps, ret - std, ret + std, color=st.color, alpha=0.1, lw=0)
+        ax_s.plot(steps, ev.get(f"success_{name}", nan), lw=1.3, **st.line(steps.size))
+        t_s_all.append(ev.get(f"median_T_s_{name}", nan))
+        _draw_settling(ax_t, steps, t_s_all[-1], st)
+    env = (load_run_config(runs[0]).get("env") or {}).get("resolved") or {} if runs else {}
+    _finish_settling(ax_t, name, t_s_all, env)
+    ax_r.set_ylabel("mean return ± std (evaluation episodes)")
+    ax_s.set_ylabel(f"success({name})")
+    ax_s.set_ylim(-0.05, 1.05)
+    for ax in (ax_r, ax_s, ax_t):
         ax.set_xlabel("environment steps (slot-steps)")
+        ax.xaxis.set_major_formatter(EngFormatter(sep=""))  # 750k, not 750000 running into its neighbour
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8)
-    ax1.set_ylim(-0.05, 1.05)
-    fig.suptitle(f"learning curves: {folder.name}")
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    legend_below(fig, [styles[n].handle() for n in names], names)
+    fig.suptitle(f"learning curves of {label or folder.name}: the training-time evaluations on fixed seeds")
+    return fig
+
+
+# ------------------------------------------------------------------------------------ labels, files, replot
+
+
+def distinct_labels(labels: Sequence[str], specs: Sequence[Any]) -> list[str]:
+    """``labels`` (one per spec) made distinct, so that every policy has its own table row, curve and figure
+    file. Labels that are unique stay. Run folders sharing a label (``method/a/seed0`` and ``method/b/seed0``,
+    both ``seed0``) are labelled by their path relative to where their paths part (``a/seed0``, ``b/seed0``);
+    what is still shared (one spec given twice) gets `` #2``, `` #3``, ..."""
+    out = list(labels)
+    for label in {x for x in out if out.count(x) > 1}:
+        group = [k for k, x in enumerate(out) if x == label]
+        paths = {k: Path(specs[k]).absolute() for k in group if isinstance(specs[k], str) and Path(specs[k]).exists()}
+        if len(paths) > 1:
+            root = Path(os.path.commonpath(list(paths.values())))
+            for k, p in paths.items():
+                rel = p.relative_to(root)
+                if p.is_file():  # a model file: its run folder, or the run folder and its name
+                    rel = rel.parent if rel.stem == "model" else rel.with_suffix("")
+                if rel.as_posix() not in ("", "."):
+                    out[k] = rel.as_posix()
+    for k, label in enumerate(out):
+        n = out[:k].count(label)
+        if n:
+            out[k] = f"{label} #{n + 1}"
+    return out
+
+
+def _distinct(resolved: list[tuple[str, list[Any]]], specs: Sequence[Any]) -> list[tuple[str, list[Any]]]:
+    """:func:`resolve_policy`'s ``(label, runs)`` pairs with :func:`distinct_labels`."""
+    labels = distinct_labels([label for label, _ in resolved], specs)
+    return [(label, runs) for label, (_, runs) in zip(labels, resolved, strict=True)]
+
+
+def _task_from_dict(d: dict[str, Any]) -> Task:
+    """The task a result file records (:meth:`Task.as_dict`). Where the registered task of that name has the
+    recorded configuration, it is that task's (agent models as objects, tuples as tuples) with the record's
+    episodes, seed and eps (a quick run's fewer episodes); else it is rebuilt from the record."""
+    fields = {k: d[k] for k in ("description", "episodes", "seed", "train_task")} | {"eps": tuple(d["eps"])}
+    try:
+        registered = get_task(d["name"])
+    except (KeyError, ValueError):
+        registered = None
+    recorded = None if registered is None else json.dumps(registered.as_dict()["config"], default=json_default)
+    if recorded is not None and json.loads(recorded) == d["config"]:
+        return dataclasses.replace(registered, **fields)
+    config = {k: tuple(v) if isinstance(v, list) else v for k, v in d["config"].items()}
+    return Task(name=d["name"], config=config, **fields)
+
+
+def _unflatten(flat: dict[str, Any]) -> dict[str, Any]:
+    """A row of :meth:`BenchmarkResult.rows` from its :meth:`~BenchmarkResult.flat_rows` form."""
+    row: dict[str, Any] = {}
+    for k, v in flat.items():
+        if k.endswith(("_low", "_high")) and k.rsplit("_", 1)[0] in row:
+            continue
+        if k == "runs_paths":
+            row[k] = v.split(";") if v else []
+        elif f"{k}_low" in flat and f"{k}_high" in flat:
+            row[k] = (v, flat[f"{k}_low"], flat[f"{k}_high"])
+        else:
+            row[k] = v
+    return row
+
+
+def _csv_rows(path: Path, text_columns: Sequence[str] = ()) -> list[dict[str, Any]]:
+    """The rows :func:`.io.csv_text` wrote: numbers back as the int or float they were (``text_columns``
+    stay text), so that writing them again gives the same file."""
+    import csv
+
+    def value(key: str, text: str) -> Any:
+        if key in text_columns or text == "":
+            return text
+        try:
+            return int(text)
+        except ValueError:
+            pass
+        try:
+            return float(text)
+        except ValueError:
+            return text
+
+    with open(path, newline="") as fh:
+        return [{k: value(k, v) for k, v in r.items()} for r in csv.DictReader(fh)]
+
+
+def load_result(out: str | Path) -> BenchmarkResult:
+    """The :class:`BenchmarkResult` a benchmark folder's files record: the task and rows of summary.json,
+    the episodes of episodes.csv and, where the folder has curves.csv, the curves of the figure. Writing it
+    again gives the same summary.md, summary.csv, summary.json and episodes.csv."""
+    out = Path(out)
+    data = json.loads((out / "summary.json").read_text())
+    result = BenchmarkResult(task=_task_from_dict(data["task"]), rows=[_unflatten(r) for r in data["rows"]])
+    result.episodes = _csv_rows(out / "episodes.csv", text_columns=("policy", "run"))
+    if (out / "curves.csv").is_file():
+        columns = _csv_rows(out / "curves.csv")
+        if columns:
+            result.t = np.array([float(r["t"]) for r in columns])
+            result.curves = {k: np.array([float(r[k]) for r in columns]) for k in columns[0] if k != "t"}
+    return result
+
+
+#: How closely a policy run again must reproduce episodes.csv. Each episode's e0 depends on its seed alone:
+#: it must match, or these are other episodes. The median over the episodes of e_tf (the figure's own
+#: quantity) says whether it is the same policy; it is a warning only, because other rounding (another
+#: machine, a reordered simulator step) is amplified by a closed loop that chatters or grows, whose median
+#: error then moves by percents while the episodes and the policy are the same.
+RERUN_E0_RTOL, RERUN_MEDIAN_RTOL, RERUN_ATOL = 1e-9, 1e-2, 1e-12
+
+
+def _same_episodes(label: str, found: list[dict], recorded: list[dict]) -> None:
+    """Raise unless ``found`` (episodes run again) are episodes.csv's ``recorded`` ones; warn where their
+    median e_tf differs by more than :data:`RERUN_MEDIAN_RTOL`."""
+    import warnings
+
+    if len(found) != len(recorded):
+        raise ValueError(f"{label}: {len(found)} episodes run again, {len(recorded)} in episodes.csv")
+
+    def column(rows: list[dict], key: str) -> np.ndarray:
+        return np.array([r[key] for r in rows], dtype=float)
+
+    e0, e0_rec = column(found, "e0"), column(recorded, "e0")
+    if not np.allclose(e0, e0_rec, rtol=RERUN_E0_RTOL, atol=RERUN_ATOL):
+        j = int(np.argmax(~np.isclose(e0, e0_rec, rtol=RERUN_E0_RTOL, atol=RERUN_ATOL)))
+        raise ValueError(f"{label}: episode {j} run again starts at e0 = {e0[j]!r}, episodes.csv {e0_rec[j]!r}")
+    with np.errstate(invalid="ignore"):
+        a, b = float(np.median(column(found, "e_tf"))), float(np.median(column(recorded, "e_tf")))
+    if not np.isclose(a, b, rtol=RERUN_MEDIAN_RTOL, atol=RERUN_ATOL, equal_nan=True):
+        warnings.warn(
+            f"{label}: run again, the median e_tf is {a:.4g}, episodes.csv's {b:.4g} ({abs(a - b) / abs(b):.1%} "
+            "apart): the figure's curve is of the same episodes, the table's numbers of an earlier run",
+            stacklevel=3,
+        )
+
+
+def _fill_curves(result: BenchmarkResult, allow_pickle: bool = False, progress: bool = True) -> None:
+    """The figure's curve of every row that has none: its first run on the task's episodes again, checked
+    against that run's rows of episodes.csv (:func:`_same_episodes`: the curve is of the table's episodes).
+    A row whose policy cannot be rebuilt here (a factory given in Python) stays without one."""
+    import warnings
+
+    for r in result.rows:
+        if r["policy"] in result.curves:
+            continue
+        if progress:
+            print(f"{result.task.name}: {r['policy']}: its first run again, for the figure's curve")
+        try:
+            found, curve, t, _ = _run_episodes(result.task, r["runs_paths"][0], r["policy"], allow_pickle)
+        except (ValueError, ImportError) as exc:
+            warnings.warn(f"{r['policy']}: no curve ({exc})", stacklevel=2)
+            continue
+        _same_episodes(r["policy"], found, [e for e in result.episodes if e["policy"] == r["policy"]][: len(found)])
+        result.curves[r["policy"]], result.t = curve, t
+
+
+def replot(out: str | Path, *, allow_pickle: bool = False, progress: bool = True) -> BenchmarkResult:
+    """Draw a benchmark folder's figures and write its summary.md again from its files (:func:`load_result`),
+    without evaluating the policies: a folder written before curves.csv existed runs each row's first run
+    once for its curve (:func:`_fill_curves`) and keeps it in curves.csv. summary.csv, summary.json and
+    episodes.csv are left as they are."""
+    out = Path(out)
+    result = load_result(out)
+    _fill_curves(result, allow_pickle, progress)
+    (out / "summary.md").write_text(result.summary())
+    result.files = [out / "summary.md", result.write_curves(out), *result.write_figures(out)]
+    return result
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m baselines.harness.benchmark --replot DIR [DIR ...]``: :func:`replot` each folder."""
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m baselines.harness.benchmark", description=main.__doc__)
+    ap.add_argument("--replot", nargs="+", required=True, metavar="DIR", help="benchmark folders (summary.json)")
+    ap.add_argument("--allow-pickle", action="store_true", help="let old runs' pickled statistics load (trusted)")
+    args = ap.parse_args(argv)
+    for folder in args.replot:
+        result = replot(folder, allow_pickle=args.allow_pickle)
+        print(f"{folder}: wrote {', '.join(str(f) for f in result.files)}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

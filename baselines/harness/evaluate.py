@@ -12,9 +12,11 @@ differ per policy - opt-in fields a comparator needs, or a learned policy's trai
 do not touch the episode's random stream; the result records every policy's initial states so that this
 is checked, not assumed). Policy specs: a registered scripted name (with gains of its own:
 ``tbg_sampled_delay:min_horizon=50``), ``zero`` (v = 0), ``random`` (v
-uniform in the action box, seeded with the episode's seed; [-10, 10] when the box is unbounded), or a
+uniform in the action box, seeded with the episode's seed; [-10, 10] when the box is unbounded), a
 run folder / model.zip written by ``ptc-env train`` (:class:`~baselines.rl.learned.LearnedPolicy`; its
-row also gets a ``trained_dt`` column, and a warning says so when the evaluation's dt differs).
+row also gets a ``trained_dt`` column, and a warning says so when the evaluation's dt differs), or a
+controller of your own: ``my_pkg.my_module:make_policy``, ``path/to/file.py:make_policy`` or, in Python,
+the factory itself (:mod:`.own_policy`, whose ``make_own_policy`` states the contract).
 
 A scenario spec is a scenario name with optional overrides: ``ring:n_followers=200,order=3,t_f=3`` (values
 parsed as YAML). Learned policies see only local observation rows, so one trained on 8 followers runs
@@ -33,7 +35,6 @@ per policy: :func:`.figures.plot_overlay`).
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 import math
 import warnings
@@ -53,8 +54,12 @@ from .._overrides import parse_overrides
 from ..policy import Policy
 from ..registry import POLICIES, fields_for, make_policy, parse_policy_spec
 from .compare import describe_disturbance, describe_numerics
-from .figures import format_number, overlay_curve, plot_overlay
+from .figures import figure_stem, format_number, overlay_curve, plot_overlay
 from .io import csv_text
+from .own_policy import is_own_spec, make_own_policy, own_fields, own_label, own_spec_text
+
+#: A policy spec: a string (module docstring) or, for a controller of your own, its factory.
+PolicyLike = str | Callable[..., Any]
 
 __all__ = [
     "ZeroPolicy",
@@ -114,38 +119,50 @@ class RandomPolicy(Policy):
         return np.concatenate([g.uniform(-self.bound, self.bound, M // B) for g in self.rngs])
 
 
-def _is_path_spec(spec: str) -> bool:
-    return parse_policy_spec(spec) is None and spec not in ("zero", "random")
+def _is_path_spec(spec: PolicyLike) -> bool:
+    return parse_policy_spec(spec) is None and spec not in ("zero", "random") and not is_own_spec(spec)
 
 
-def policy_fields(spec: str) -> tuple[str, ...]:
+def _unknown_policy(spec: str) -> ValueError:
+    if spec.endswith(".py") and Path(spec).is_file():
+        return ValueError(f"policy {spec!r}: name the factory in the file too, as {spec}:make_policy")
+    return ValueError(
+        f"policy {spec!r} is neither a registered policy {sorted(POLICIES)}, 'zero', 'random', an existing run "
+        "folder / model path, nor a factory of your own (module:factory or file.py:factory)"
+    )
+
+
+def policy_fields(spec: PolicyLike) -> tuple[str, ...]:
     """The observation fields the env must have for ``spec`` (a learned run's training layout)."""
+    if is_own_spec(spec):
+        return own_fields(spec)
     scripted = parse_policy_spec(spec)
     if scripted is not None:
         return fields_for([scripted[0]])
     if spec in ("zero", "random"):
         return fields_for([])
-    if not Path(spec).exists():
-        raise ValueError(
-            f"policy {spec!r} is neither a registered policy {sorted(POLICIES)}, 'zero', 'random', "
-            f"nor an existing run folder / model path"
-        )
+    if spec.endswith(".py") or not Path(spec).exists():
+        raise _unknown_policy(spec)
     from ..rl.runs import load_run_config
 
     return tuple(load_run_config(spec)["observation"]["fields"])
 
 
-def check_gains(spec: str, make_env: Callable[[tuple[str, ...]], Any]) -> None:
-    """Build a scripted spec with gains once on ``make_env(its observation fields)``, so that a wrong gain is
-    an error before any episode runs (other specs: nothing to do)."""
-    if (parse_policy_spec(spec) or ("", {}))[1]:
+def check_gains(spec: PolicyLike, make_env: Callable[[tuple[str, ...]], Any]) -> None:
+    """Build a scripted spec with gains, or a controller of your own, once on ``make_env(its observation
+    fields)``, so that a wrong gain or a factory that fails is an error before any episode runs (other
+    specs: nothing to do)."""
+    if is_own_spec(spec) or (parse_policy_spec(spec) or ("", {}))[1]:
         make_eval_policy(spec, make_env(policy_fields(spec)))
 
 
-def make_eval_policy(spec: str, env: Any, *, allow_pickle: bool = False) -> Policy:
-    """The policy named by ``spec`` (scripted name, ``zero``, ``random``, run folder / model path) for ``env``.
+def make_eval_policy(spec: PolicyLike, env: Any, *, allow_pickle: bool = False) -> Policy:
+    """The policy named by ``spec`` (scripted name, ``zero``, ``random``, run folder / model path, a factory of
+    your own: :func:`.own_policy.make_own_policy`) for ``env``.
 
     ``allow_pickle`` lets a learned run's old pickled normalization statistics load (trusted runs only)."""
+    if is_own_spec(spec):
+        return make_own_policy(spec, env)
     scripted = parse_policy_spec(spec)
     if scripted is not None:
         name, gains = scripted
@@ -157,17 +174,16 @@ def make_eval_policy(spec: str, env: Any, *, allow_pickle: bool = False) -> Poli
         return ZeroPolicy(env)
     if spec == "random":
         return RandomPolicy(env)
-    if not Path(spec).exists():
-        raise ValueError(
-            f"policy {spec!r} is neither a registered policy {sorted(POLICIES)}, 'zero', 'random', "
-            f"nor an existing run folder / model path"
-        )
+    if spec.endswith(".py") or not Path(spec).exists():
+        raise _unknown_policy(spec)
     from ..rl.learned import LearnedPolicy
 
     return LearnedPolicy(env, spec, allow_pickle=allow_pickle)
 
 
-def _label(spec: str) -> str:
+def _label(spec: PolicyLike) -> str:
+    if is_own_spec(spec):
+        return own_label(spec)
     if not _is_path_spec(spec):
         return spec
     p = Path(spec)
@@ -254,10 +270,7 @@ class EvalResult:
             "TV",
             "return mean ± std",
         ]
-        lines = [
-            "| " + " | ".join(h.replace("|", "\\|") for h in head) + " |",
-            "|" + "|".join(["---"] * 3 + ["---:"] * (len(head) - 3)) + "|",
-        ]
+        body = []
         for r in self.rows:
             cells = [
                 r["scenario"],
@@ -273,8 +286,8 @@ class EvalResult:
                 f"{r['total_variation_mean']:.3g}",
                 f"{r['return_mean']:.4g} ± {r['return_std']:.2g}",
             ]
-            lines.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
-        return "\n".join(lines)
+            body.append(cells)
+        return metrics.markdown_table(head, body, left=3)
 
     def csv(self) -> str:
         return csv_text(self.rows)
@@ -352,7 +365,7 @@ def _episodes(
 
 
 def evaluate(
-    policies: Sequence[str],
+    policies: Sequence[PolicyLike],
     scenario: str | Mapping[str, Any] | Sequence[str | Mapping[str, Any]] = "paper_g2",
     episodes: int = 20,
     seed: int = 0,
@@ -384,9 +397,10 @@ def evaluate(
     specs = [scenario] if isinstance(scenario, (str, Mapping)) else list(scenario)
     dists = list(disturbances) if disturbances else [config.pop("disturbance", "none")]
     config.pop("disturbance", None)
+    policies = [p if callable(p) else str(p) for p in policies]
     labels: list[str] = []
     for p in policies:
-        lab = _label(str(p))
+        lab = _label(p)
         while lab in labels:
             lab += "'"
         labels.append(lab)
@@ -395,8 +409,8 @@ def evaluate(
         parse_scenario(spec)
     first = {**config, **parse_scenario(specs[0])[1], "disturbance": dists[0]}
     for pspec in policies:  # every spec is checked before any episode runs
-        policy_fields(str(pspec))
-        check_gains(str(pspec), lambda fields: ptc_env.parallel_env(**first, observation_fields=fields))
+        policy_fields(pspec)
+        check_gains(pspec, lambda fields: ptc_env.parallel_env(**first, observation_fields=fields))
     total = len(specs) * len(dists) * len(policies) * episodes
     bar = tqdm(total=total, desc="evaluate", unit="ep", disable=not progress)
     for spec in specs:
@@ -404,12 +418,16 @@ def evaluate(
         for dist in dists:
             base = {**config, **s_cfg, "disturbance": dist}
             for pspec, plabel in zip(policies, labels, strict=True):
-                env = ptc_env.parallel_env(**{**base, "observation_fields": policy_fields(str(pspec))})
+                env = ptc_env.parallel_env(**{**base, "observation_fields": policy_fields(pspec)})
                 result.numerics.setdefault(s_label, describe_numerics(env.config))
                 result.disturbances.setdefault(dist, describe_disturbance(env.config.disturbance))
-                policy = make_eval_policy(str(pspec), env, allow_pickle=allow_pickle)
+                policy = make_eval_policy(pspec, env, allow_pickle=allow_pickle)
                 trained = _trained_dt(policy, env, plabel)
-                eps, x0s, first = _episodes(env, policy, seed, episodes, tol, bar)
+                try:
+                    eps, x0s, first = _episodes(env, policy, seed, episodes, tol, bar)
+                except BaseException:
+                    bar.close()  # so that the error is a line of its own, below the bar
+                    raise
                 for k, m in enumerate(eps):
                     result.episodes.append(
                         {
@@ -429,7 +447,7 @@ def evaluate(
                         "scenario": s_label,
                         "disturbance": dist,
                         "policy": plabel,
-                        "spec": str(pspec),
+                        "spec": own_spec_text(pspec) if is_own_spec(pspec) else pspec,
                         "episodes": episodes,
                         "seed": seed,
                         **_aggregate(eps),
@@ -457,10 +475,7 @@ def plot_overlays(result: EvalResult, folder: Path) -> list[Path]:
     folder.mkdir(parents=True, exist_ok=True)
     files = []
     for (s, d), fig in overlay_figures(result).items():
-        name = f"{s}__{d}".replace("/", "_").replace(":", "_").replace(",", "_").replace("=", "-")
-        if len(name) > 120:  # a long scenario spec: a short, unique file name (file systems cap at 255 bytes)
-            name = f"{name[:100]}__{hashlib.sha1(name.encode()).hexdigest()[:12]}"
-        files.append(save_figure(fig, folder / f"{name}.png"))
+        files.append(save_figure(fig, folder / f"{figure_stem(f'{s}__{d}')}.png"))
     return files
 
 

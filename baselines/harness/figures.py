@@ -10,10 +10,16 @@
   objective error on a log axis with the tolerance and the TBG reference, and max_i |v_i(t)|.
 * :func:`plot_surfaces` (s, |s| on a log axis to show the chattering band, and v), :func:`plot_sweep` and
   :func:`plot_overlay` use matplotlib's object-oriented API (Figure + FigureCanvasAgg), never pyplot.
+* :func:`series_styles` is the one rule for how the labels of a figure (policies, training runs) are told
+  apart, used by every figure of the harness: a legend of 13 rows or more otherwise repeats matplotlib's
+  ten colours. :func:`legend_below` puts a long legend under the axes, :func:`figure_stem` makes a label a
+  file name.
 """
 
 from __future__ import annotations
 
+import hashlib
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -39,6 +45,13 @@ __all__ = [
     "reference_norm",
     "plot_overlay",
     "format_number",
+    "PALETTE",
+    "MARKERS",
+    "LINESTYLES",
+    "SeriesStyle",
+    "series_styles",
+    "legend_below",
+    "figure_stem",
 ]
 
 
@@ -112,7 +125,8 @@ def plot_sweep(
     hline: float | None = None,
     hline_label: str | None = None,
 ) -> Figure:
-    """One line per protocol (markers at the runs); optionally a second panel below with another metric.
+    """One line per protocol (markers at the runs, :func:`series_styles`: the k-th series of both panels
+    alike); optionally a second panel below with another metric.
 
     ``hline``: a horizontal line on the second panel (a tolerance), in its legend as ``hline_label``
     (default ``"tolerance <hline>"``)."""
@@ -122,13 +136,15 @@ def plot_sweep(
     fig = Figure(figsize=(7.5, 6.5 if second else 4.0), constrained_layout=True)
     FigureCanvasAgg(fig)
     axes = fig.subplots(2 if second else 1, 1, sharex=True, squeeze=False)[:, 0]
-    markers = "osD^vP*X"
     for panel, data, lab, log in ((axes[0], series, ylabel, logy),) + (
         ((axes[1], second, second_ylabel, second_logy),) if second else ()
     ):
-        for k, (name, (xs, ys)) in enumerate(data.items()):
+        styles = series_styles(list(data))  # by place: the k-th series of both panels alike, named alike or not
+        for name, (xs, ys) in data.items():
             ys = np.asarray(ys, dtype=float)
-            panel.plot(xs, np.where(np.isfinite(ys), ys, np.nan), marker=markers[k % len(markers)], ms=4, label=name)
+            st = styles[name]
+            panel.plot(xs, np.where(np.isfinite(ys), ys, np.nan), color=st.color, ls=st.linestyle, marker=st.marker,
+                       ms=4, label=name)  # fmt: skip
         panel.set_ylabel(lab)
         if log:
             panel.set_yscale("log")
@@ -143,6 +159,92 @@ def plot_sweep(
     axes[-1].set_xlabel(xlabel)
     fig.suptitle(title, fontsize=10)
     return fig
+
+
+# ------------------------------------------------------------------------------------------ series styles
+
+#: Twenty colours: matplotlib's ten (``C0`` .. ``C9``, what a short legend has always shown), then ten
+#: darker or more saturated ones.
+PALETTE = (
+    "#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf",
+    "#000075", "#800000", "#469990", "#f032e6", "#ffc20a", "#4b0092", "#fa8072", "#3b5e2b", "#56b4e9", "#2f4f4f",
+)  # fmt: skip
+#: Nine markers: 9 and 20 share no factor, so colour and marker together repeat only after 180 labels.
+MARKERS = ("o", "s", "^", "D", "v", "P", "X", "<", ">")
+#: The dashes a figure tells kinds of series apart by (``series_styles(kinds=...)``).
+LINESTYLES = ("-", "--", "-.", ":")
+
+
+@dataclass(frozen=True)
+class SeriesStyle:
+    """How one label of a figure is drawn. ``index`` is its place among the figure's labels: it staggers the
+    markers along a curve, so that curves lying on top of each other still show every marker."""
+
+    color: str
+    marker: str
+    linestyle: str
+    index: int
+
+    def line(self, n: int) -> dict[str, Any]:
+        """``Axes.plot`` keywords for a curve of ``n`` samples: the colour and dash, and the marker on about
+        a dozen evenly spaced samples (on every sample a dense curve would be all marker; spaced along the
+        drawn length, a chattering one would be too). Markers are hollow throughout, so that series on the
+        same spot all show."""
+        step = max(1, int(n) // 12)
+        return {"color": self.color, "ls": self.linestyle, "marker": self.marker, "ms": 4.5, "mfc": "none",
+                "markevery": ((3 * self.index * step // 10) % step, step)}  # fmt: skip
+
+    def point(self) -> dict[str, Any]:
+        """``Axes.plot`` / ``Axes.errorbar`` keywords for isolated points: the colour and marker, no line."""
+        return {"color": self.color, "marker": self.marker, "ls": "none", "ms": 7, "mfc": "none", "mew": 1.4}
+
+    def handle(self) -> Any:
+        """A legend entry showing both the dash and the marker, for a legend of series drawn as curves in one
+        panel and as points in another."""
+        from matplotlib.lines import Line2D
+
+        return Line2D([], [], color=self.color, ls=self.linestyle, marker=self.marker, mfc="none", ms=6, lw=1.4)
+
+
+def series_styles(labels: Sequence[str], kinds: Sequence[int] | None = None) -> dict[str, SeriesStyle]:
+    """One :class:`SeriesStyle` per distinct label, in first-seen order.
+
+    Label k gets colour k mod 20 of :data:`PALETTE` and marker k mod 9 of :data:`MARKERS`: no two of the
+    first 20 labels share a colour, and no two of the first 180 share colour and marker. The dash is
+    ``LINESTYLES[kinds[j]]`` (``kinds`` parallel to ``labels``) where a figure tells kinds of series apart
+    by it (scripted and learned, leader and agreement objective), else the next dash at every turn of the
+    palette. A label given twice keeps its first style: a figure that draws a label in two panels draws it
+    alike."""
+    if kinds is not None and len(kinds) != len(labels):
+        raise ValueError(f"kinds: {len(kinds)} for {len(labels)} labels")
+    styles: dict[str, SeriesStyle] = {}
+    for j, label in enumerate(labels):
+        if label in styles:
+            continue
+        k = len(styles)
+        dash = kinds[j] if kinds is not None else k // len(PALETTE)
+        styles[label] = SeriesStyle(
+            PALETTE[k % len(PALETTE)], MARKERS[k % len(MARKERS)], LINESTYLES[dash % len(LINESTYLES)], k
+        )
+    return styles
+
+
+def legend_below(fig: Figure, handles: Sequence[Any], labels: Sequence[str], *, max_rows: int = 6) -> Any:
+    """The figure's legend under its axes (``fig`` in constrained layout, which makes room for it), in as
+    many columns (3 to 5) as keep it to ``max_rows`` rows: a legend of a dozen policies inside an axes
+    covers the curves it explains."""
+    ncol = max(1, min(len(labels), max(3, min(5, math.ceil(len(labels) / max_rows)))))
+    return fig.legend(list(handles), list(labels), loc="outside lower center", ncol=ncol, fontsize=8, frameon=False)
+
+
+def figure_stem(name: str) -> str:
+    """A file name (without suffix) for a figure of ``name`` (a label, a scenario spec): path separators and
+    spec punctuation replaced; a long one cut, with a hash of the whole, so that it stays unique and under
+    file systems' 255 bytes."""
+    stem = name.replace("/", "_").replace(":", "_").replace(",", "_").replace("=", "-")
+    if len(stem) > 120:
+        stem = f"{stem[:100]}__{hashlib.sha1(stem.encode()).hexdigest()[:12]}"
+    return stem
 
 
 # ----------------------------------------------------------------------------------------------- overlays
@@ -262,7 +364,9 @@ def plot_overlay(
       five decades between protocols (about 4 for the TBG ones, 1e5 for the specified-time comparator),
       which a linear axis would flatten to zero, and several protocols switch the input off exactly
       (v = 0 from t_f on), which a log axis would not draw at all;
-    * a dotted vertical line at t_f in both, labelled.
+    * a dotted vertical line at t_f in both, labelled;
+    * each run in its own :func:`series_styles` colour and marker, in both panels, the legend under them
+      (:func:`legend_below`).
 
     Lines carry a ``gid``: ``"error:<label>"``, ``"max_v:<label>"``, ``"tolerance"``, ``"tbg_reference"``,
     ``"t_f"``.
@@ -274,20 +378,21 @@ def plot_overlay(
     fig = Figure(figsize=(11.5, 8.0), layout="constrained")
     FigureCanvasAgg(fig)
     ax_e, ax_v = fig.subplots(2, 1, sharex=True, height_ratios=[1.35, 1.0])
-    colors = [f"C{k % 10}" for k in range(len(curves))]
+    styles = series_styles([c.label for c in curves], kinds=[2 if c.objective == "agreement" else 0 for c in curves])
     t_f = curves[0].t_f if curves else 1.0
     t_hi = max([c.t_end for c in curves] + [t_f])
     positive = []
-    for c, color in zip(curves, colors, strict=True):
+    for c in curves:
         leaderless = c.objective == "agreement"
         label = f"{c.label}: agreement error ‖d(t)‖" if leaderless else c.label
         if c.diverged:
             label += " (diverged)"
-        style = dict(color=color, lw=1.25, ls="-." if leaderless else "-", zorder=2)
-        ax_e.plot(c.t, c.err, label=label, gid=f"error:{c.label}", **style)
+        st = styles[c.label]
+        ax_e.plot(c.t, c.err, label=label, gid=f"error:{c.label}", lw=1.25, zorder=2, **st.line(c.t.size))
         if c.t_v.size:
             tv = np.append(c.t_v, c.t_end)  # v[k] acts on [t_k, t_k+1): close the last step at the end
-            ax_v.plot(tv, np.append(c.max_v, c.max_v[-1]), drawstyle="steps-post", gid=f"max_v:{c.label}", **style)
+            ax_v.plot(tv, np.append(c.max_v, c.max_v[-1]), drawstyle="steps-post", gid=f"max_v:{c.label}", lw=1.25,
+                      zorder=2, **st.line(tv.size))  # fmt: skip
         ok = c.err[np.isfinite(c.err) & (c.err > 0)]
         if ok.size:
             positive.append(ok)
@@ -347,7 +452,6 @@ def plot_overlay(
         fontsize=8,
         color="0.2",
     )
-    handles, labels = ax_e.get_legend_handles_labels()
-    fig.legend(handles, labels, loc="outside lower center", ncol=3, fontsize=8, frameon=False)
+    legend_below(fig, *ax_e.get_legend_handles_labels())
     fig.suptitle(title, fontsize=11)
     return fig

@@ -3,7 +3,8 @@ without pickle, reading config.yaml, and the env configuration's YAML round trip
 
 A run folder (``RUN_FILES`` and ``RUN_DIRS`` name what training writes there)::
 
-    config.yaml                 the resolved setup (rewritten on resume)
+    config.yaml                 the resolved setup (rewritten on resume), with the timesteps asked and
+                                where learning stops (``timesteps_planned``: whole rollouts)
     command.txt                 one line per training command (appended on resume)
     model.zip                   the final model: of the last run that finished, or of the newest
                                 interrupted one while none has finished

@@ -62,7 +62,7 @@ from .runs import (
     load_run_config,
 )
 
-__all__ = ["train", "make_train_env", "evaluate_model", "prepare_out"]
+__all__ = ["train", "make_train_env", "evaluate_model", "prepare_out", "planned_timesteps"]
 
 
 def prepare_out(out: Path, *, resuming_here: bool = False, overwrite: bool = False) -> None:
@@ -87,6 +87,34 @@ def prepare_out(out: Path, *, resuming_here: bool = False, overwrite: bool = Fal
             if (out / name).is_dir():
                 shutil.rmtree(out / name)
     out.mkdir(parents=True, exist_ok=True)
+
+
+def planned_timesteps(model: Any, target: int) -> tuple[int, str]:
+    """``(the num_timesteps model.learn(...) stops at for a total of target, a sentence saying so and why)``.
+
+    SB3 checks the budget only between whole collections, ``n_steps`` steps of every slot (PPO,
+    RecurrentPPO) or ``train_freq`` steps of every slot (SAC, TD3), and stops after the first one that
+    reaches ``target``: a run is longer than asked unless what is left is a whole number of collections. With
+    a ``train_freq`` counted in episodes the count is not known before: ``target``, "at least"."""
+    from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+
+    slots, start = int(model.n_envs), int(model.num_timesteps)
+    if isinstance(model, OnPolicyAlgorithm):
+        steps, what = int(model.n_steps), "rollouts of n_steps"
+    else:
+        freq = getattr(model, "train_freq", None)
+        if freq is None or getattr(freq.unit, "value", freq.unit) != "step":
+            return target, f"training for at least {target - start:,} timesteps"
+        steps, what = int(freq.frequency), "collections of train_freq"
+    chunk = steps * slots
+    planned = start + max(0, math.ceil((target - start) / chunk)) * chunk
+    note = f"training for {planned - start:,} timesteps" + (f" (from {start:,} to {planned:,})" if start else "")
+    if planned != target:
+        note += (
+            f", not the {target - start:,} asked: SB3 trains in whole {what} = {steps} steps x {slots} slots = "
+            f"{chunk:,} timesteps"
+        )
+    return planned, note
 
 
 def make_train_env(config, n_envs: int, seed: int | None, residual: Mapping[str, Any] | None = None):
@@ -136,6 +164,8 @@ def train(
         scenario: a ptc-env scenario (default: the hyperparameter file's ``default_scenario``).
         timesteps: total slot-steps (SB3 timesteps = control steps x B x N); when resuming, the total to
             reach (the run continues from the checkpoint's count; nothing is done if it is reached).
+            Learning ends at the first whole rollout at or past it (:func:`planned_timesteps`): printed at the
+            start, and recorded in config.yaml as ``timesteps_planned`` and ``timesteps_note``.
         n_envs: B (default from the file).
         seed: seeds torch / numpy / SB3 (``set_random_seed``) and the envs (env b gets seed + b).
         out: the run folder (default ``runs/<algo>_<scenario>``; the checkpoint's run when resuming). A
@@ -306,11 +336,16 @@ def train(
             print("(tensorboard is not installed: no TensorBoard logs; pip install tensorboard)")
     model.set_logger(Logger(str(out / "logs"), formats))
 
+    planned, timesteps_note = planned_timesteps(model, timesteps)
+    if verbose:
+        print(f"{algo}: {timesteps_note}", flush=True)
     layout = raw.observation_layout if hasattr(raw, "observation_layout") else raw.venv.observation_layout
     run_config = {
         "algo": algo,
         "seed": seed,
         "timesteps": timesteps,
+        "timesteps_planned": planned,
+        "timesteps_note": timesteps_note,
         "n_envs": n_envs,
         "num_slots": venv.num_envs,
         "residual": res_cfg,
@@ -360,7 +395,7 @@ def train(
     if ckpt_every > 0:
         callbacks.append(Checkpoint(ckpt_every, out))
     if progress:
-        callbacks.append(ProgressBar(timesteps))
+        callbacks.append(ProgressBar(planned))  # where learning stops, so that the bar ends full
     t0 = time.time()
     start_steps = model.num_timesteps
     remaining = timesteps - model.num_timesteps
