@@ -4,6 +4,7 @@
     python examples/train_and_compare.py --train         # retrain them first (3 seeds per method, ~30 min each)
     python examples/train_and_compare.py --train --methods ppo_gain_tbg_sampled --seeds 1 --no-eval   # one run
     python examples/train_and_compare.py --quick         # a reduced version in a few minutes (not benchmark numbers)
+    python examples/train_and_compare.py --replot --out benchmarks/results/headline   # figures and tables again
 
 Learned methods are trained on the headline tasks only (``TRAIN_PLAN``: task -> method -> how), with the
 versioned hyperparameters of ``baselines/rl/hyperparams/ppo.yaml`` (its ``tasks:`` section), seeds 0, 1, 2,
@@ -11,8 +12,9 @@ into ``<runs>/<task>/<method>/seed<k>``; the generalization tasks reuse the mode
 A scripted protocol whose gains were tuned on a training task (``TUNED``, on episodes that are not the
 task's) joins the protocols on that task and on the tasks that reuse its models.
 Every task is then evaluated with :func:`baselines.harness.benchmark.run_benchmark` on its own frozen
-episodes: ``<out>/<task>/summary.{md,csv,json}``, ``episodes.csv``, ``figures/``, and all tables in
-``<out>/headline.md``.
+episodes: ``<out>/<task>/summary.{md,csv,json}``, ``episodes.csv``, ``curves.csv``, ``figures/``, and all
+tables in ``<out>/headline.md``. ``--replot`` draws the figures and writes the tables again from those files
+(:func:`baselines.harness.benchmark.replot`), evaluating nothing.
 """
 
 from __future__ import annotations
@@ -22,7 +24,8 @@ import dataclasses
 import time
 from pathlib import Path
 
-from baselines.harness.benchmark import default_policies, run_benchmark
+from baselines.harness.benchmark import default_policies, replot, run_benchmark
+from baselines.harness.pages import write_pages
 from ptc_env.tasks import TASKS, get_task
 
 #: task -> method name -> train() keyword arguments (the rest comes from the hyperparameter file's task section)
@@ -106,6 +109,22 @@ def methods_for(task_name: str, runs: Path) -> list[str]:
     return [str(f) for f in folders if f.is_dir() and any((c / "model.zip").is_file() for c in f.iterdir())]
 
 
+def write_headline(out: Path, quick: bool = False) -> Path:
+    """``<out>/headline.md``: the summary.md of every task evaluated under ``out`` so far, in the registry's
+    order, each under its name."""
+    tables = [
+        f"## {name}\n\n" + (out / name / "summary.md").read_text()
+        for name in TASKS
+        if (out / name / "summary.md").is_file()
+    ]
+    path = out / "headline.md"
+    path.write_text(
+        ("(quick: reduced training and 20 episodes; not the benchmark's numbers)\n\n" if quick else "")
+        + "\n".join(tables)
+    )
+    return path
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--train", action="store_true", help="(re)train every method of TRAIN_PLAN first")
@@ -118,6 +137,7 @@ def main() -> None:
     ap.add_argument("--runs", default=str(RUNS), help=f"the run folders (default {RUNS})")
     ap.add_argument("--tasks", nargs="*", help="evaluate only these tasks (default: every task)")
     ap.add_argument("--out", default="results/train_and_compare", help="results folder")
+    ap.add_argument("--replot", action="store_true", help="only draw the figures and write the tables of --out again")
     args = ap.parse_args()
     out, runs = Path(args.out), Path(args.runs)
     if args.quick:
@@ -125,6 +145,12 @@ def main() -> None:
     tasks = args.tasks or (["consensus_disturbed_v0"] if args.quick else list(TASKS))
     for name in tasks:
         get_task(name)  # a clear error for a wrong name before anything runs
+    if args.replot:
+        for name in tasks:
+            if (out / name / "summary.json").is_file():
+                replot(out / name)
+        publish(out, quick=args.quick)
+        return
     known = {m for plan in TRAIN_PLAN.values() for m in plan}
     unknown = sorted(set(args.methods or ()) - known)
     if unknown:
@@ -160,7 +186,6 @@ def main() -> None:
     if args.no_eval:
         print(f"training {t1 - t0:.0f} s; runs under {runs}")
         return
-    tables = []
     for name in tasks:
         task = get_task(name)
         if args.quick:
@@ -168,17 +193,19 @@ def main() -> None:
         policies = default_policies() + list(TUNED.get(task.train_task, ())) + methods_for(name, runs)
         result = run_benchmark(task, policies, out=out / name)
         print(f"## {name}\n\n{result.caption()}\n\n{result.markdown()}\n")
-    # every task evaluated in this folder so far, in the registry's order
-    for name in TASKS:
-        if (out / name / "summary.md").is_file():
-            tables.append(f"## {name}\n\n" + (out / name / "summary.md").read_text())
-    (out / "headline.md").write_text(
-        ("(quick: reduced training and 20 episodes; not the benchmark's numbers)\n\n" if args.quick else "")
-        + "\n".join(tables)
-    )
     print(f"training {t1 - t0:.0f} s, evaluation {time.time() - t1:.0f} s")
-    print(f"tables:  {out / 'headline.md'} and {out}/<task>/summary.md (summary.csv, episodes.csv)")
+    publish(out, quick=args.quick)
+
+
+def publish(out: Path, quick: bool = False) -> None:
+    """headline.md, and where ``out`` is the shipped results folder the generated docs pages and the README's
+    results block, so that neither can disagree with the files they are read from."""
+    print(f"tables:  {write_headline(out, quick)} and {out}/<task>/summary.md (summary.csv, episodes.csv)")
     print(f"figures: {out}/<task>/figures/")
+    root = RUNS.parents[2]
+    if out.resolve() == (RUNS.parent / "headline").resolve():
+        written = write_pages(out, root / "docs", readme=root / "README.md")
+        print(f"docs:    {len(written)} generated pages, figures and the README's results block rewritten")
 
 
 if __name__ == "__main__":
