@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .animation import animate  # re-exported: figures and animations of a trajectory from one module
 from .tbg import TBG
 from .trajectory import Trajectory
 
@@ -333,21 +334,6 @@ def save_figure(fig: Figure, path: str | pathlib.Path) -> pathlib.Path:
         FigureCanvasAgg(fig)
     fig.savefig(path, format="png", dpi=120)
     return path
-
-
-def animate(
-    traj: Trajectory,
-    path: str | pathlib.Path,
-    *,
-    fps: int | None = None,
-    max_frames: int | None = None,
-    title: str | None = None,
-) -> pathlib.Path:
-    """Write an animation of ``traj`` to ``path`` (``.gif``, or ``.mp4`` where ffmpeg is installed) and return
-    the path: :func:`ptc_env.animation.animate`, whose docstring describes the frames."""
-    from .animation import animate as _animate
-
-    return _animate(traj, path, fps=fps, max_frames=max_frames, title=title)
 
 
 def close_window(fig: Figure) -> None:

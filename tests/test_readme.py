@@ -75,3 +75,14 @@ def test_the_own_controller_snippet_runs_on_a_task(tmp_path, monkeypatch) -> Non
     policy = make_own_policy("my_module:make_policy", env)
     rows = ptc_env.rollouts(env, policy, seeds=task.seeds()[:4], reduce=metrics.summarize)
     assert [r["success_1e-2"] for r in rows] == [1.0] * 4 and all(np.isfinite(r["int_v2"]) for r in rows)
+
+
+def test_the_step_and_scripted_snippets_run_as_printed() -> None:
+    """The first two Python blocks (step the env; run a scripted baseline on 100 episodes) as a reader runs them."""
+    pytest.importorskip("matplotlib")
+    first, second = re.findall(r"```python\n(.*?)```", README, re.S)[:2]
+    scope: dict = {}
+    exec(compile(first, "README: step the env", "exec"), scope)
+    assert scope["frame"].dtype.name == "uint8" and scope["frame"].ndim == 3 and not scope["env"].agents
+    exec(compile(second, "README: scripted baselines", "exec"), scope)
+    assert len(scope["rows"]) == 100 and all(r["e_tf"] < 1e-2 for r in scope["rows"])
