@@ -10,7 +10,8 @@ import pytest
 
 import ptc_env
 from baselines.cli import main
-from baselines.harness.benchmark import resolve_policy, run_benchmark
+from baselines.harness.benchmark import main as benchmark_main
+from baselines.harness.benchmark import reaggregate, resolve_policy, run_benchmark
 from baselines.harness.stats import iqm
 from baselines.policy import PolicySpec
 from baselines.registry import fields_for, make_policy
@@ -48,7 +49,8 @@ def method(tmp_path_factory):
 def test_scripted_rows_are_on_the_same_episodes_with_their_statistics(tmp_path):
     r = run_benchmark(NOMINAL, ["tbg_sampled", "zero"], out=tmp_path, progress=False, n_resamples=200)
     sampled, zero = r.rows
-    assert sampled["success_1e-2"] == (1.0, 1.0, 1.0) and sampled["success_1e-4"] == (1.0, 1.0, 1.0)
+    every = pytest.approx((1.0, 0.025 ** (1 / 100), 1.0))  # 100/100: Clopper-Pearson's [0.964, 1], not [1, 1]
+    assert sampled["success_1e-2"] == every and sampled["success_1e-4"] == every
     assert sampled["e_tf"][0] < 1e-13 and sampled["diverged"] == 0.0 and sampled["saturation"] == 0.0
     assert zero["success_1e-2"][0] == 0.0 and zero["int_v2"][0] == 0.0
     eps = [e for e in r.episodes if e["policy"] == "tbg_sampled"]
@@ -57,7 +59,7 @@ def test_scripted_rows_are_on_the_same_episodes_with_their_statistics(tmp_path):
     assert [e["e0"] for e in eps] == [e["e0"] for e in r.episodes if e["policy"] == "zero"]  # same x(0)
     assert sampled["e_tf"][1] <= sampled["e_tf"][0] <= sampled["e_tf"][2]
     text = (tmp_path / "summary.md").read_text()
-    assert "95 % percentile-bootstrap" in text and "consensus_nominal_v0" in text and "| tbg_sampled | 1 |" in text
+    assert "exact binomial (Clopper-Pearson)" in text and "| tbg_sampled | 1 |" in text and NOMINAL in text
     assert json.loads((tmp_path / "summary.json").read_text())["task"]["name"] == NOMINAL
     assert (tmp_path / "figures" / f"{NOMINAL}.png").stat().st_size > 10_000
 
@@ -99,6 +101,29 @@ def test_a_learned_method_is_its_training_runs(method, tmp_path):
     assert (tmp_path / "figures" / "learning_ppo_residual.png").is_file()
     header = (method / "seed0" / "evaluations.csv").read_text().splitlines()[0]
     assert "success_1e-2" in header and "median_T_s_1e-2" in header
+
+
+def test_reaggregating_a_folder_from_its_episodes_writes_the_same_summaries(method, tmp_path):
+    task = dataclasses.replace(get_task(NOMINAL), episodes=6)
+    r = run_benchmark(task, ["tbg_sampled", "zero", str(method)], out=tmp_path, figures=False, progress=False,
+                      n_resamples=50)  # fmt: skip
+    assert r.rows[2]["runs"] == 2 and r.rows[2]["e_tf"][1] < r.rows[2]["e_tf"][2]  # the two-level bootstrap
+    names = ("summary.md", "summary.csv", "summary.json")
+    written = {n: (tmp_path / n).read_bytes() for n in names}
+    data = json.loads(written["summary.json"])
+    data["rows"][2]["e_tf_low"] = data["rows"][0]["success_1e-2_low"] = -1.0  # statistics that are not the episodes'
+    (tmp_path / "summary.json").write_text(json.dumps(data, indent=2))
+    (tmp_path / "summary.md").write_text("")
+    (tmp_path / "summary.csv").write_text("")
+    again = reaggregate(tmp_path, n_resamples=50)
+    assert [(row["policy"], row["runs"]) for row in again.rows] == [
+        ("tbg_sampled", 1),
+        ("zero", 1),
+        ("ppo_residual", 2),
+    ]
+    assert {n: (tmp_path / n).read_bytes() for n in names} == written
+    assert benchmark_main(["--reaggregate", str(tmp_path)]) == 0  # the default 2,000 resamples: other bootstrap ends
+    assert json.loads((tmp_path / "summary.json").read_text())["rows"][2]["e_tf"] == data["rows"][2]["e_tf"]
 
 
 def test_two_runs_both_named_seed0_are_two_rows_with_their_own_figures(method, tmp_path):

@@ -14,8 +14,9 @@ learned method, evaluated each and aggregated across runs, or a controller of yo
 :mod:`.own_policy`), one run like a scripted row, judged on the leader. A leaderless
 protocol is judged on its own objective (agreement), as in ``compare``.
 
-Per policy the table holds, with :mod:`baselines.harness.stats`' 95 % bootstrap intervals (resampled by
-training run for a learned method, by episode for a scripted one): success(eps) for the task's eps
+Per policy the table holds, with :mod:`baselines.harness.stats`' 95 % intervals for the same runs on fresh
+episodes (exact binomial over every trial for a rate; a bootstrap of runs, then episodes within each run,
+for a learned method, of episodes for a scripted one): success(eps) for the task's eps
 (the rate), median T_s(eps_1), the IQM of ||e^f(t_f)||, the hold error, int v^2, max|v| and int u^2 (the
 physical input), and the mean total variation, the fraction of inputs at the actuator bound (clipping)
 and the divergence rate. Metric definitions: :mod:`ptc_env.metrics`. Files under ``out``: summary.md
@@ -25,7 +26,9 @@ figures/learning_<method>.png (a learned method's training-time evaluations). Po
 label (two run folders both named ``seed0``) are told apart by their paths (:func:`distinct_labels`).
 
 The figures and summary.md are drawn again from the files, without evaluating anything
-(:func:`replot`): ``python -m baselines.harness.benchmark --replot DIR [DIR ...]``.
+(:func:`replot`): ``python -m baselines.harness.benchmark --replot DIR [DIR ...]``; the rows' statistics
+are computed again from episodes.csv with :func:`reaggregate` (``--reaggregate DIR [DIR ...]``), by the
+same :func:`aggregate_row` that made them.
 """
 
 from __future__ import annotations
@@ -34,7 +37,7 @@ import dataclasses
 import json
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -71,6 +74,8 @@ __all__ = [
     "learning_figure",
     "load_result",
     "replot",
+    "aggregate_row",
+    "reaggregate",
 ]
 
 #: The TBG protocols (the paper's and the sampled-data ones) that exist in this installation, in order.
@@ -130,9 +135,11 @@ class BenchmarkResult:
             f"|v| <= {c['action_bound']:g}. success(eps): ||e^f|| <= eps ||e^f(0)|| from the first sample at or "
             f"after t_f to the horizon; T_s(eps): the first sample time after which that holds (inf: never). "
             f"Point estimates: rate for success, median for T_s({e1}), IQM (interquartile mean) otherwise; "
-            f"[low, high]: 95 % percentile-bootstrap interval over training runs (learned, `runs` > 1) or "
-            f"episodes (scripted). hold = max ||e^f|| on [t_f, horizon]; sat = fraction of inputs at the "
-            f"bound; times in s, efforts in (input units)^2 s."
+            f"[low, high]: 95 % interval for the same runs on fresh episodes: exact binomial (Clopper-Pearson) "
+            f"for success, the episodes its trials (a learned method's runs share them: their mean success per "
+            f"episode counts); otherwise a percentile bootstrap over training runs and the episodes they share "
+            f"(learned, `runs` > 1) or over episodes (one run). hold = max ||e^f|| on "
+            f"[t_f, horizon]; sat = fraction of inputs at the bound; times in s, efforts in (input units)^2 s."
         )
 
     def markdown(self) -> str:
@@ -182,9 +189,7 @@ class BenchmarkResult:
         files = [out / "summary.md", out / "summary.csv", out / "summary.json", out / "episodes.csv"]
         files[0].write_text(self.summary())
         files[1].write_text(csv_text(self.flat_rows()))
-        files[2].write_text(
-            json.dumps({"task": self.task.as_dict(), "rows": self.flat_rows()}, indent=2, default=json_default)
-        )
+        files[2].write_text(_summary_json(self))
         files[3].write_text(csv_text(self.episodes))
         files.append(self.write_curves(out))
         if figures:
@@ -212,6 +217,11 @@ class BenchmarkResult:
                 if fig is not None:
                     files.append(fig)
         return files
+
+
+def _summary_json(result: BenchmarkResult) -> str:
+    """summary.json's text: the task and the flat rows."""
+    return json.dumps({"task": result.task.as_dict(), "rows": result.flat_rows()}, indent=2, default=json_default)
 
 
 def _saturation(traj: Trajectory, bound: float) -> float:
@@ -264,6 +274,28 @@ def _kind(spec: PolicyLike) -> str:
     return "scripted" if parse_policy_spec(spec) is not None or spec == "zero" else "learned"
 
 
+def aggregate_row(
+    per_run: Sequence[Sequence[Mapping[str, Any]]], eps_names: Sequence[str], n_resamples: int = 2000
+) -> dict[str, Any]:
+    """A table row's statistics from its runs' per-episode metrics (``per_run[run][episode]``, a mapping
+    with every metric key): the one rule both :func:`run_benchmark` and :func:`reaggregate` apply, so that
+    a row computed again from episodes.csv is the row that was written."""
+
+    def scores(key: str) -> np.ndarray:
+        return np.array([[m[key] for m in rows] for rows in per_run], dtype=float)
+
+    def ci(key: str, stat: str) -> tuple[float, float, float]:
+        return tuple(aggregate(scores(key), stat, n_resamples=n_resamples))  # type: ignore[return-value]
+
+    row: dict[str, Any] = {f"success_{x}": ci(f"success_{x}", "mean") for x in eps_names}
+    row[f"T_s_{eps_names[0]}"] = ci(f"T_s_{eps_names[0]}", "median")
+    for key in ("e_tf", "hold_error", "int_v2", "max_abs_v", "int_u2"):
+        row[key] = ci(key, "iqm")
+    for key in ("total_variation", "saturation", "diverged"):
+        row[key] = float(np.mean(scores(key)))
+    return row
+
+
 def run_benchmark(
     task: str | Task,
     policies: Sequence[PolicyLike] | None = None,
@@ -305,12 +337,6 @@ def run_benchmark(
                 result.episodes.append({"policy": label, "run": run, "episode": j, "seed": task.seed + j, **m})
             bar.update()
 
-        def scores(key: str) -> np.ndarray:
-            return np.array([[m[key] for m in rows] for rows in per_run], dtype=float)
-
-        def ci(key: str, stat: str) -> tuple[float, float, float]:
-            return tuple(aggregate(scores(key), stat, n_resamples=n_resamples))  # type: ignore[return-value]
-
         row: dict[str, Any] = {
             "policy": label,
             "kind": _kind(runs[0]),
@@ -319,15 +345,8 @@ def run_benchmark(
             "runs_paths": [own_spec_text(r) if is_own_spec(r) else r for r in runs],
             "episodes": task.episodes,
             "trained_on": trained_on,
+            **aggregate_row(per_run, eps_names, n_resamples),
         }
-        for x in eps_names:
-            row[f"success_{x}"] = ci(f"success_{x}", "mean")
-        row[f"T_s_{eps_names[0]}"] = ci(f"T_s_{eps_names[0]}", "median")
-        for key in ("e_tf", "hold_error", "int_v2", "max_abs_v", "int_u2"):
-            row[key] = ci(key, "iqm")
-        row["total_variation"] = float(np.mean(scores("total_variation")))
-        row["saturation"] = float(np.mean(scores("saturation")))
-        row["diverged"] = float(np.mean(scores("diverged")))
         result.rows.append(row)
     bar.close()
     if out is not None:
@@ -675,15 +694,57 @@ def replot(out: str | Path, *, allow_pickle: bool = False, progress: bool = True
     return result
 
 
+def _runs_of(episodes: Sequence[Mapping[str, Any]], policy: str) -> list[list[Mapping[str, Any]]]:
+    """``policy``'s episodes.csv rows split into its runs, in the order they were written: a run ends where
+    the ``run`` name changes or the episode count starts again (two runs may share a name)."""
+    runs: list[list[Mapping[str, Any]]] = []
+    last = None
+    for e in episodes:
+        if e["policy"] != policy:
+            continue
+        if not runs or e["run"] != last or e["episode"] == 0:
+            runs.append([])
+        runs[-1].append(e)
+        last = e["run"]
+    return [sorted(run, key=lambda e: e["episode"]) for run in runs]
+
+
+def reaggregate(out: str | Path, *, n_resamples: int = 2000) -> BenchmarkResult:
+    """Compute every row's statistics of a benchmark folder again from its episodes.csv (:func:`aggregate_row`)
+    and write summary.md, summary.csv and summary.json; the rows' other fields (kind, runs, spec, runs_paths,
+    trained_on, ...) are summary.json's. Evaluates nothing: the way a change of the statistics reaches
+    shipped results. ``n_resamples`` must be the benchmark's for the bootstrap ends to be the same."""
+    out = Path(out)
+    result = load_result(out)
+    eps_names = [metrics.eps_name(x) for x in result.task.eps]
+    for k, row in enumerate(result.rows):
+        per_run = _runs_of(result.episodes, row["policy"])
+        if len(per_run) != row["runs"]:
+            raise ValueError(f"{out}: {row['policy']}: {len(per_run)} runs in episodes.csv, summary.json {row['runs']}")
+        result.rows[k] = {**row, **aggregate_row(per_run, eps_names, n_resamples)}
+    files = [out / "summary.md", out / "summary.csv", out / "summary.json"]
+    files[0].write_text(result.summary())
+    files[1].write_text(csv_text(result.flat_rows()))
+    files[2].write_text(_summary_json(result))
+    result.files = files
+    return result
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m baselines.harness.benchmark --replot DIR [DIR ...]``: :func:`replot` each folder."""
+    """``python -m baselines.harness.benchmark --replot DIR [DIR ...]``: :func:`replot` each folder;
+    ``--reaggregate DIR [DIR ...]``: :func:`reaggregate` each (then ``--replot`` for its figures)."""
     import argparse
 
     ap = argparse.ArgumentParser(prog="python -m baselines.harness.benchmark", description=main.__doc__)
-    ap.add_argument("--replot", nargs="+", required=True, metavar="DIR", help="benchmark folders (summary.json)")
+    what = ap.add_mutually_exclusive_group(required=True)
+    what.add_argument("--replot", nargs="+", metavar="DIR", help="benchmark folders (summary.json)")
+    what.add_argument("--reaggregate", nargs="+", metavar="DIR", help="benchmark folders (summary.json, episodes.csv)")
     ap.add_argument("--allow-pickle", action="store_true", help="let old runs' pickled statistics load (trusted)")
     args = ap.parse_args(argv)
-    for folder in args.replot:
+    for folder in args.reaggregate or ():
+        result = reaggregate(folder)
+        print(f"{folder}: wrote {', '.join(str(f) for f in result.files)}")
+    for folder in args.replot or ():
         result = replot(folder, allow_pickle=args.allow_pickle)
         print(f"{folder}: wrote {', '.join(str(f) for f in result.files)}")
     return 0
