@@ -18,7 +18,13 @@ def parse_overrides(spec: str, what: str, key: str = "key") -> tuple[str, dict[s
         k, eq, value = item.partition("=")
         if not eq or not k.strip():
             raise ValueError(f"{what} spec {spec!r}: expected {name}:{key}=value[,{key}=value...], got {item!r}")
-        out[k.strip()] = yaml.safe_load(value)
+        try:
+            out[k.strip()] = yaml.safe_load(value)
+        except yaml.YAMLError as exc:
+            problem = getattr(exc, "problem", None) or "not a value"
+            raise ValueError(
+                f"{what} spec {spec!r}: {key} {k.strip()}={value!r} is not a number, string or [list] ({problem})"
+            ) from None
     return name, out
 
 

@@ -124,14 +124,28 @@ class AgentModels:
         return u
 
     def check_order(self, order: int) -> None:
-        """Evaluate every model once on a zero state so a wrong-order model fails at construction."""
-        x = np.zeros((self.n_followers, order, 1))
+        """Evaluate every model on a few states (0, ±1 per component and two seeded draws in [-2, 2]) so that a
+        wrong-order model, a wrong-shaped output, a non-finite f or a g that vanishes fails at construction
+        rather than as NaN inputs mid-episode."""
+        rng = np.random.default_rng(0)
+        probes = np.stack([np.zeros(order), np.ones(order), -np.ones(order), *rng.uniform(-2, 2, (2, order))], -1)
+        x = np.broadcast_to(probes, (self.n_followers, order, probes.shape[1])).copy()
         try:
             f, g = self.f_g(x)
         except IndexError as exc:
             raise ValueError(f"agent model {self.name!r} does not fit order n = {order}: {exc}") from exc
-        if not np.all(np.isfinite(f)) or np.any(g == 0):
-            raise ValueError(f"agent model {self.name!r} needs finite f and nonzero g at x = 0")
+        except ValueError as exc:
+            raise ValueError(
+                f"agent model {self.name!r}: f and g must return one value per state column (shape (B,)) or a "
+                f"scalar; evaluating them on states of shape (n, B) = ({order}, {x.shape[2]}) failed: {exc}"
+            ) from exc
+        bad = ~np.isfinite(f) | ~np.isfinite(g) | (g == 0)
+        if np.any(bad):
+            i, k = np.argwhere(bad)[0]
+            raise ValueError(
+                f"agent model {self.name!r} needs finite f and finite nonzero g (relative degree n); follower {i} "
+                f"at x = {x[i, :, k].round(3).tolist()} has f = {float(f[i, k])}, g = {float(g[i, k])}"
+            )
 
 
 def integrator_chain(n_followers: int) -> AgentModels:

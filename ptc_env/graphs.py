@@ -141,7 +141,7 @@ class Graph:
 
     def __post_init__(self) -> None:
         adjacency = self._normalize_adjacency(self.adjacency)
-        leader_weights = np.array(self.leader_weights, dtype=np.float64, copy=True)
+        leader_weights = np.array(_real(self.leader_weights, "leader_weights"), dtype=np.float64, copy=True)
         n = adjacency.shape[0]
         if leader_weights.shape != (n,):
             raise ValueError(
@@ -162,6 +162,7 @@ class Graph:
     @staticmethod
     def _normalize_adjacency(adjacency: Any) -> Matrix:
         if sp.issparse(adjacency):
+            _real(adjacency.data, "adjacency")
             if adjacency.ndim != 2 or adjacency.shape[0] != adjacency.shape[1]:
                 raise ValueError(f"adjacency must be square (N, N); got shape {adjacency.shape}")
             matrix = sp.csr_array(adjacency, dtype=np.float64, copy=True)
@@ -169,7 +170,7 @@ class Graph:
             matrix.eliminate_zeros()  # a stored zero is not an edge; edges() must not report it
             matrix.sort_indices()
         else:
-            matrix = np.array(adjacency, dtype=np.float64, copy=True)
+            matrix = np.array(_real(adjacency, "adjacency"), dtype=np.float64, copy=True)
             if matrix.ndim != 2 or matrix.shape[0] != matrix.shape[1]:
                 raise ValueError(f"adjacency must be square (N, N); got shape {matrix.shape}")
         if matrix.shape[0] < 1:
@@ -448,8 +449,10 @@ class Graph:
         rows: list[int] = []
         cols: list[int] = []
         weights: list[float] = []
+        if isinstance(edges, (str, bytes)) or not isinstance(edges, Iterable):
+            raise ValueError(f"edges must be an iterable of (i, j) or (i, j, a_ij) pairs; got {edges!r}")
         for edge in edges:
-            if len(edge) not in (2, 3):
+            if isinstance(edge, (str, bytes)) or not hasattr(edge, "__len__") or len(edge) not in (2, 3):
                 raise ValueError(f"each edge must be (i, j) or (i, j, a_ij); got {edge!r}")
             try:
                 i, j = operator.index(edge[0]), operator.index(edge[1])
@@ -457,7 +460,7 @@ class Graph:
                 raise ValueError(f"edge indices must be integers in [0, {n - 1}]; got {edge!r}") from None
             if not (0 <= i < n and 0 <= j < n):
                 raise ValueError(f"edge indices must be in [0, {n - 1}] for n_followers={n}; got edge {edge!r}")
-            w = float(edge[2]) if len(edge) == 3 else 1.0
+            w = float(_real(edge[2], f"the weight of edge {edge!r}")) if len(edge) == 3 else 1.0
             if not (np.isfinite(w) and w > 0):
                 raise ValueError(f"edge weights a_ij must be finite and > 0; got {w} for edge ({i}, {j})")
             rows.append(i)
@@ -628,3 +631,16 @@ def disagreement(adjacency: np.ndarray | sp.csr_array, x: np.ndarray) -> np.ndar
     flat = x.reshape(N, -1)
     deg = np.asarray(adjacency.sum(axis=1), dtype=float).reshape(N, 1)
     return (adjacency @ flat - deg * flat).reshape(x.shape)
+
+
+def _real(value: Any, name: str) -> np.ndarray:
+    """``value`` as an array of real numbers, or a ``ValueError`` naming it: a complex, boolean or string entry
+    is a mistake that a cast to float would hide (``1+5j`` kept as 1, ``"7.5"`` or ``True`` read as numbers)."""
+    arr = np.asarray(value)
+    if arr.dtype.kind == "O":  # mixed entries: check each
+        bad = [x for x in arr.ravel() if isinstance(x, (str, bytes, bool, np.bool_, complex, np.complexfloating))]
+        if bad:
+            raise ValueError(f"{name} must hold real numbers; got {bad[0]!r}")
+    elif arr.dtype.kind not in "fiu":
+        raise ValueError(f"{name} must hold real numbers; got an array of {arr.dtype} ({arr.ravel()[:3].tolist()}...)")
+    return arr

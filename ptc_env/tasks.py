@@ -144,7 +144,7 @@ def register_task(task: Task) -> Task:
 
 
 def get_task(name: str) -> Task:
-    if name not in TASKS:
+    if not isinstance(name, str) or name not in TASKS:
         raise ValueError(f"task must be one of {list(TASKS)}; got {name!r}")
     return TASKS[name]
 

@@ -36,6 +36,14 @@ def _run(argv, capsys):
         (["evaluate", "--task", "consensus_delayed_v0", "--policy", "tbg_sampled_delay:min_horizon=0"], "min_horizon"),
         (["evaluate", "--task", "consensus_delayed_v0", "--policy", "tbg_sampled_delay:min_horizon"], "gain=value"),
         (["simulate", "--policy", "tbg_linear", "--scenario", "nope"], "--scenario"),
+        # a spec value that is no YAML value, or no real number where a gain must be one
+        (["evaluate", "--policy", "tbg_sampled:K_fr=[1,2", "--dt", "0.1"], "K_fr='[1,2'"),
+        (["simulate", "--scenario", "ring:initial_range=[1,2"], "initial_range='[1,2'"),
+        (["evaluate", "--policy", "tbg_sampled:K_fr=abc", "--dt", "0.1"], "K_fr must be real"),
+        (["evaluate", "--policy", "tbg_robust:k1=abc", "--dt", "0.1"], "k1 must be real"),
+        (["evaluate", "--policy", "tbg_robust:k1=true", "--dt", "0.1"], "k1 must be real"),
+        (["evaluate", "--policy", "fixed_time:l=[1,2,x]", "--dt", "0.1"], "l must be real"),
+        (["evaluate", "--policy", "linear_consensus:pole=1+5j", "--dt", "0.1"], "pole must be real"),
     ],
 )
 def test_bad_options_are_one_line_naming_the_option(argv, option, capsys, tmp_path):

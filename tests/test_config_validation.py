@@ -493,3 +493,22 @@ def test_any_value_gives_a_config_or_a_named_error(name, value):
     assert isinstance(cfg, EnvConfig)
     assert 1 <= cfg.max_steps <= MAX_STEPS
     assert np.isfinite(cfg.divergence_bound) and cfg.divergence_bound**2 < np.inf
+
+
+@pytest.mark.parametrize(
+    "model,named",
+    [
+        (dict(g=lambda x: 0.0 * x[0]), "at x = \\[0.0, 0.0, 0.0\\] has f = 0.0, g = 0.0"),
+        (dict(f=lambda x: np.nan * x[0]), "has f = nan"),
+        (dict(g=lambda x: x[0] - 1.0), "at x = \\[1.0, 1.0, 1.0\\] has f = 0.0, g = 0.0"),  # vanishes off 0 only
+        (dict(f=lambda x: np.ones(7)), "one value per state column"),
+    ],
+)
+def test_agent_models_are_probed_on_a_few_states_at_construction(model, named) -> None:
+    from ptc_env.dynamics import AgentModels, NormalForm
+
+    agents = AgentModels((NormalForm(**model),), np.zeros(4, dtype=int))
+    with pytest.raises(ValueError, match=named):
+        ptc_env.parallel_env(scenario="path", n_followers=4, agents=agents)
+    good = AgentModels((NormalForm(f=lambda x: x[0] * x[1], g=lambda x: 2.0 + 0 * x[0]),), np.zeros(4, dtype=int))
+    assert ptc_env.parallel_env(scenario="path", n_followers=4, agents=good).config.agents is good

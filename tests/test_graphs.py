@@ -441,3 +441,26 @@ def test_from_networkx_undirected_and_labels():
     # networkx u -> v means v receives from u, so 1 -> 0 with the leader at 0 leaves 1 unreached.
     with pytest.raises(ValueError, match=r"\[1\] \(follower_1\)"):
         Graph.from_networkx(nx.DiGraph([("leader", 0), (1, 0)]))
+
+
+@pytest.mark.parametrize(
+    "build,named",
+    [
+        (lambda: Graph(np.array([[0, 0], [1 + 5j, 0]]), [1, 0]), "adjacency"),
+        (lambda: Graph(np.array([["0", "0"], ["1", "0"]]), [1, 0]), "adjacency"),
+        (lambda: Graph(np.array([[0, 0], [1, 0]]), [True, False]), "leader_weights"),
+        (lambda: Graph.from_edges(2, [(1, 0, "2")], leader=[0]), "weight of edge"),
+        (lambda: Graph.from_edges(3, None, leader=[0]), "edges must be an iterable"),
+        (lambda: Graph.from_edges(3, ["ab"], leader=[0]), "each edge must be"),
+    ],
+)
+def test_complex_string_and_boolean_entries_are_refused_not_cast(build, named) -> None:
+    with pytest.raises(ValueError, match=named):
+        build()
+
+
+def test_a_task_name_that_is_not_a_string_is_a_named_error() -> None:
+    from ptc_env import get_task
+
+    with pytest.raises(ValueError, match="task must be one of"):
+        get_task(["x"])

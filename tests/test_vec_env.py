@@ -131,6 +131,9 @@ def test_spaces_match_parallel_env_and_slot_layout():
     assert vec.env_method("seed", 7, indices=[0, 1]) == [[7] * 5 + [8] * 5] * 2  # called once, repeated
     with pytest.raises(ValueError, match="one value per slot"):
         vec.step(np.zeros((9, 1)))
+    for bad in (np.array([["7.5"]] * 10), np.ones((10, 1), dtype=bool), np.ones((10, 1)) * (1 + 5j)):
+        with pytest.raises(ValueError, match="real numbers"):  # refused as the ParallelEnv refuses them
+            vec.step(bad)
 
 
 def test_keyword_vec_env_is_float32_and_a_config_keeps_its_dtype():

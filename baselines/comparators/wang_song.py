@@ -37,6 +37,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from ..gains import real_gains
 from ..policy import Policy
 from ..registry import register
 
@@ -98,7 +99,7 @@ class _TVGBase(Policy):
         n, dt = self.n, self.spec.dt
         if a is not None and roots is not None:
             raise ValueError("give either the gains a or the roots, not both")
-        self.a = tvg_gains(n, roots) if a is None else np.asarray(a, dtype=float)
+        self.a = tvg_gains(n, roots) if a is None else real_gains("a", a)
         if self.a.shape != (n,):
             raise ValueError(f"a must have {n} entries (one per chain state); got shape {self.a.shape}")
         # Default cap: s_min_default control periods (10 here, 20 for the buffered distributed variant).

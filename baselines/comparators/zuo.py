@@ -27,7 +27,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from ..gains import binomial_chain_gains, sig
+from ..gains import binomial_chain_gains, positive_gain, real_gains, sig
 from ..policy import Policy
 from ..registry import register
 
@@ -79,12 +79,10 @@ class FixedTime(Policy):
     ) -> None:
         super().__init__(env_or_spec)
         n = self.n
-        if not lam > 0:
-            raise ValueError(f"lam must be > 0; got {lam!r}")
-        self.lam = float(lam)
-        self.l = binomial_chain_gains(n, self.lam) if l is None else np.asarray(l, dtype=float)
-        self.alpha = homogeneous_exponents(n, Fraction(7, 10)) if alpha is None else np.asarray(alpha, float)
-        self.beta = homogeneous_exponents(n, Fraction(21, 20)) if beta is None else np.asarray(beta, float)
+        self.lam = positive_gain("lam", lam, "the pole of the default gains l")
+        self.l = binomial_chain_gains(n, self.lam) if l is None else real_gains("l", l)
+        self.alpha = homogeneous_exponents(n, Fraction(7, 10)) if alpha is None else real_gains("alpha", alpha)
+        self.beta = homogeneous_exponents(n, Fraction(21, 20)) if beta is None else real_gains("beta", beta)
         for name, arr in (("l", self.l), ("alpha", self.alpha), ("beta", self.beta)):
             if arr.shape != (n,):
                 raise ValueError(f"{name} must have {n} entries (one per chain state); got shape {arr.shape}")

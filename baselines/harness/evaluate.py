@@ -168,7 +168,7 @@ def make_eval_policy(spec: PolicyLike, env: Any, *, allow_pickle: bool = False) 
         name, gains = scripted
         try:
             return make_policy(name, env, **gains)
-        except TypeError as exc:  # an unknown gain keyword
+        except (TypeError, ValueError) as exc:  # an unknown gain keyword, or a gain out of its range
             raise ValueError(f"policy {spec!r}: {exc}") from None
     if spec == "zero":
         return ZeroPolicy(env)

@@ -13,7 +13,7 @@ import numpy as np
 
 from ptc_env.tbg import TBG, tracking_terms
 
-from ..gains import binomial_chain_gains
+from ..gains import binomial_chain_gains, real_gains
 from ..policy import Policy
 
 __all__ = [
@@ -29,7 +29,7 @@ def check_chain_gains(name: str, K: Any, length: int, *, what: str) -> np.ndarra
     The closed loop z' = (companion matrix) z has the characteristic polynomial
     s^m + K[m-1] s^{m-1} + ... + K[0] (m = length); it must be Hurwitz, else the chain diverges.
     """
-    arr = np.asarray(K, dtype=float).reshape(-1)
+    arr = real_gains(name, K)
     if arr.shape != (length,):
         raise ValueError(f"{name} must have length {length} ({what}); got {np.size(K)} value(s): {K!r}")
     if not np.all(np.isfinite(arr)):

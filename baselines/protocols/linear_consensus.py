@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from ..gains import positive_gain
 from ..policy import Policy
 from ..registry import register
 from ._common import binomial_chain_gains, check_chain_gains
@@ -35,8 +36,7 @@ class LinearConsensus(Policy):
 
     def __init__(self, spec: Any, K: Sequence[float] | np.ndarray | None = None, pole: float = 2.0) -> None:
         super().__init__(spec)
-        if not (np.isfinite(pole) and pole > 0):
-            raise ValueError(f"pole must be a finite number > 0 (closed-loop poles at -pole); got {pole!r}")
+        pole = positive_gain("pole", pole, "closed-loop poles at -pole")
         if K is None:
             K = binomial_chain_gains(self.n, pole)
         self.K = check_chain_gains("K", K, self.n, what=f"one gain per error component e_1..e_{self.n}")

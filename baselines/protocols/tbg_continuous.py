@@ -44,6 +44,7 @@ from typing import Any
 
 import numpy as np
 
+from ..gains import positive_gain, real_gains
 from ..registry import register
 from ._common import TBGProtocol
 
@@ -57,7 +58,7 @@ DEFAULT_GAINS: dict[int, tuple[tuple[float, ...], ...]] = {
 
 
 def _positive(name: str, value: Any, n: int) -> np.ndarray:
-    arr = np.asarray(value, dtype=float).reshape(-1)
+    arr = real_gains(name, value)
     if arr.shape != (n,):
         raise ValueError(f"{name} must have length n = {n} (one entry per xi_1..xi_n); got {np.size(value)}: {value!r}")
     if not np.all(np.isfinite(arr) & (arr > 0)):
@@ -96,9 +97,7 @@ class TBGContinuous(TBGProtocol):
             alpha, beta_exp = (da if alpha is None else alpha), (dbeta if beta_exp is None else beta_exp)
         self.c, self.b = _positive("c", c, n), _positive("b", b, n)
         self.alpha, self.beta_exp = _positive("alpha", alpha, n), _positive("beta_exp", beta_exp, n)
-        if not (np.isfinite(K) and K > 0):
-            raise ValueError(f"K must be a finite number > 0 (du_n/dt = K sign(s)); got {K!r}")
-        self.K = float(K)
+        self.K = positive_gain("K", K, "du_n/dt = K sign(s)")
         self.keep_linear_feedback = bool(keep_linear_feedback)
         self.dt = float(self.spec.dt)
         self._u_n = np.zeros(0)

@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from ..gains import positive_gain
 from ..registry import register
 from ._common import TBGProtocol
 
@@ -37,9 +38,7 @@ class TBGRobust(TBGProtocol):
 
     def __init__(self, spec: Any, k1: float = 2.5, K_fr: Sequence[float] | np.ndarray | None = None) -> None:
         super().__init__(spec, K_fr)
-        if not (np.isfinite(k1) and k1 > 0):
-            raise ValueError(f"k1 must be a finite number > 0 (eq. gainCondition); got {k1!r}")
-        self.k1 = float(k1)
+        self.k1 = positive_gain("k1", k1, "eq. gainCondition")
 
     def surface(self, xi: np.ndarray) -> np.ndarray:
         """s_i = K_fr xi_{i,1:n-1} + xi_{in} (eq. sliding_surface), ``xi`` ``(..., n)`` -> ``(...)``."""

@@ -133,7 +133,10 @@ class PTCVecEnv(VecEnv):
 
     def step_async(self, actions: np.ndarray) -> None:
         B, N = self.n_envs, self.n_followers
-        a = np.asarray(actions, dtype=float)
+        raw = np.asarray(actions)
+        if raw.dtype.kind not in "fiu":  # as the ParallelEnv: strings, booleans and complex are no input
+            raise ValueError(f"actions must be real numbers (float or int); got an array of {raw.dtype}")
+        a = raw.astype(float, copy=False)
         if a.size != B * N:
             raise ValueError(
                 f"actions must hold one value per slot (num_envs = {B * N}, shape ({B * N}, 1)); got shape {a.shape}"
