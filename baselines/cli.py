@@ -9,6 +9,7 @@ functions, so ``ptc-env --help`` starts fast. Nothing in ``baselines`` imports t
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import shlex
 import sys
@@ -62,11 +63,15 @@ _SEED = _number(int, 0, what="an integer")
 
 
 def _check_out(args: argparse.Namespace) -> None:
-    """A results folder: refused if it is a file, not writable, or not empty (unless --overwrite)."""
+    """A results folder: refused if it is a file, not writable, or not empty (unless --overwrite); then
+    locked for this command (:mod:`baselines.outlock`) until :func:`main` returns, so that a second command
+    writing there is refused instead of mixing its files with these."""
+    from .outlock import is_lock_file, out_lock
+
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise _OptionError(f"--out {out} is a file; name a folder")
-    if out.is_dir() and any(out.iterdir()) and not args.overwrite:
+    if out.is_dir() and any(not is_lock_file(p) for p in out.iterdir()) and not args.overwrite:
         raise _OptionError(f"--out {out} is not empty; pass --overwrite to replace its results, or another --out")
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -75,6 +80,9 @@ def _check_out(args: argparse.Namespace) -> None:
         probe.unlink()
     except OSError as exc:
         raise _OptionError(f"--out {out} is not writable ({exc.strerror or exc})") from None
+    locks = getattr(args, "out_locks", None)
+    if locks is not None:
+        locks.enter_context(out_lock(out, f"ptc-env {args.command}"))
 
 
 class _OptionError(Exception):
@@ -308,7 +316,7 @@ def cmd_train(args: argparse.Namespace) -> int:
                 stop_requested=lambda: bool(received),
                 tensorboard=args.tensorboard,
                 progress=not args.no_progress,
-                command=shlex.join(["ptc-env"] + sys.argv[1:]),
+                command=shlex.join(["ptc-env", *getattr(args, "argv", sys.argv[1:])]),
                 task=args.task,
                 features=args.features,
                 **env,
@@ -364,8 +372,8 @@ def cmd_tasks(args: argparse.Namespace) -> int:
         c = t.config
         rows[name] = {
             "trained on": t.train_task if not t.headline else "(itself)",
-            "episodes": str(t.episodes),
-            "seeds from": str(t.seed),
+            "test seeds": f"{t.seed}..{t.seed + t.episodes - 1}",
+            "validation seeds": f"{t.validation_seed}..{t.validation_seed + t.validation_episodes - 1}",
             "graph": c["scenario"] + (f" N={c['n_followers']}" if "n_followers" in c else ""),
             "t_f": f"{c['t_f']:g}",
             "dt": f"{c['dt']:g}",
@@ -404,8 +412,9 @@ def cmd_evaluate_task(args: argparse.Namespace) -> int:
     for name in args.task:
         where = out / name if len(args.task) > 1 else out
         result = run_benchmark(
-            name, args.policy, out=where, figures=not args.no_figures, allow_pickle=args.trust_pickle
-        )
+            name, args.policy, out=where, figures=not args.no_figures, allow_pickle=args.trust_pickle,
+            split=args.split,
+        )  # fmt: skip
         print(result.caption() + "\n\n" + result.markdown() + "\n")
         print(
             f"wrote {len(result.files)} files under {where} "
@@ -431,6 +440,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             print(f"(evaluating on the runs' training task {args.task[0]})")
     if args.task is not None:
         return cmd_evaluate_task(args)
+    if args.split != "test":
+        raise _OptionError("--split chooses a task's seed set: it needs --task")
     if not args.policy:
         raise _OptionError("--policy is required without --task")
     args.episodes = 20 if args.episodes is None else args.episodes
@@ -553,10 +564,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="with --residual: a feature of the agent's own history for the network (repeatable; default from the "
         "hyperparameter file)",
     )
-    p.add_argument("--algo", default="ppo", choices=ALGOS, help="SB3 algorithm (default ppo)")
+    p.add_argument("--algo", choices=ALGOS, help="SB3 algorithm (default ppo; with --resume, the run's)")
     p.add_argument(
-        "--timesteps", type=_COUNT, help="total slot-steps, >= 1 (default from the hyperparameter file); accepts 6e6"
+        "--timesteps",
+        type=_COUNT,
+        help="total slot-steps, >= 1 (default from the hyperparameter file; with --resume, the run's own target); "
+        "accepts 6e6",
     )
+    p.set_defaults(seed=None)  # 0 for a new run; with --resume, the run's own (a different one is refused)
     p.add_argument("--n-envs", type=_COUNT, help="B simultaneous environments, >= 1 (num_envs = B * N slots)")
     p.add_argument("--out", help="run folder (default runs/<algo>_<scenario>)")
     p.add_argument("--residual", help="learn a correction to this scripted policy (e.g. tbg_robust, tbg_linear)")
@@ -576,7 +591,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tensorboard", action="store_true", help="TensorBoard logs under OUT/logs (needs tensorboard)")
     p.add_argument(
         "--resume",
-        help="continue a run: its folder (the newest checkpoint) or a checkpoint .zip; appends to its logs",
+        help="continue a run in its folder, to its own target (or a new --timesteps): its folder (the newest "
+        "checkpoint) or a checkpoint .zip; appends to its logs; its setup is fixed, so --task, --scenario, physics "
+        "options, --algo, --residual, --features, --hp, --n-envs, --seed or another --out that differ are refused",
     )
     p.add_argument(
         "--overwrite", action="store_true", help="replace the run in a non-empty --out (else refused, exit 2)"
@@ -602,6 +619,13 @@ def build_parser() -> argparse.ArgumentParser:
         choices=list_tasks(),
         help="a frozen benchmark task (ptc-env tasks): its env and episodes, IQM and bootstrap CIs (repeatable; "
         "default: the learned runs' training task, if they have one)",
+    )
+    p.add_argument(
+        "--split",
+        choices=ptc_env.tasks.SPLITS,
+        default="test",
+        help="with --task: the task's seed set: test (what is reported; default) or validation (for tuning and "
+        "choosing, never reported)",
     )
     p.add_argument(
         "--policy",
@@ -693,9 +717,11 @@ def main(argv: list[str] | None = None) -> int:
     """Run a subcommand. An error is one line on stderr naming the option (exit code 2); ``--debug``
     shows the traceback instead."""
     args = build_parser().parse_args(argv)
+    args.argv = sys.argv[1:] if argv is None else list(argv)  # what command.txt records
     new_out = _new_folders(getattr(args, "out", None))
     try:
-        return args.func(args)
+        with contextlib.ExitStack() as args.out_locks:  # the --out locks that _check_out takes, released here
+            return args.func(args)
     except KeyboardInterrupt:
         print(f"ptc-env {args.command}: interrupted", file=sys.stderr)
         return 130

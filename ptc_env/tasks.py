@@ -9,6 +9,15 @@ the render mode, the action convention (``normalize_actions``) and the reward a 
 none of which changes an episode's dynamics or its metrics); changing a task means a new name with the
 next version number.
 
+Two seed sets, two uses. The ``test`` split (``seed``, ``episodes``) is what a task's numbers report; the
+``validation`` split (``validation_seed``, ``validation_episodes``) is for every choice made before
+reporting: tuning a gain, selecting a model, picking the strongest scripted row a learned one is compared
+with. A choice made on the test episodes would fit them and make the reported number optimistic. The
+validation seeds start at 500,000, clear of the small seeds training environments draw from, of the seeds
+0-99 the delay-horizon tuning used and of the fresh checks from 2,000,000 and 3,000,000. Adding a
+validation set to the ``_v0`` tasks does not change what they report: it was never used for a reported
+number, and their test episodes are the ones they always had.
+
 The headline tasks (trained on) share one base: the paper's graph G2 and its eight third-order agents
 (nonlinear f_i, g_i), x(0) ~ U(-2, 2) per episode, t_f = 5 s, horizon 1.2 t_f, control period 0.05 s with
 zero-order hold, instantaneous communication (``comm_delay=0``: the loop of Remark 3 solved exactly) and
@@ -42,7 +51,10 @@ from .dynamics import AgentModels, paper_agents, with_mismatch
 from .metrics import BENCHMARK_EPS
 from .scenarios import EnvConfig, make_config
 
-__all__ = ["Task", "TASKS", "FREE_KEYS", "get_task", "list_tasks", "register_task"]
+__all__ = ["Task", "TASKS", "FREE_KEYS", "SPLITS", "get_task", "list_tasks", "register_task"]
+
+#: The seed sets of a task: ``test`` (reported) and ``validation`` (tuning and selection).
+SPLITS: tuple[str, ...] = ("test", "validation")
 
 #: What a policy or a learner may choose on a task: its own view and its training signal, not the physics.
 FREE_KEYS: tuple[str, ...] = ("observation_fields", "obs_dtype", "render_mode", "reward", "normalize_actions")
@@ -58,8 +70,10 @@ class Task:
         name: ``<family>_v<version>``; a changed task gets the next version.
         description: one line for ``ptc-env tasks``.
         config: the :func:`ptc_env.make_config` keyword arguments of the env (``scenario`` included).
-        episodes: evaluation episodes.
-        seed: the first evaluation seed; episode k is ``reset(seed=seed + k)``.
+        episodes: evaluation episodes of the reported (``test``) split.
+        seed: the first test seed; episode k is ``reset(seed=seed + k)``.
+        validation_episodes: episodes of the ``validation`` split (tuning and selection, never reported).
+        validation_seed: its first seed (the module docstring says why there).
         eps: the relative tolerances of T_s(eps) and success(eps); the first is the headline one.
         train_task: the task whose trained models are evaluated here (itself for a headline task).
     """
@@ -71,6 +85,8 @@ class Task:
     seed: int = 1_000_000
     eps: tuple[float, ...] = BENCHMARK_EPS
     train_task: str | None = None
+    validation_episodes: int = 100
+    validation_seed: int = 500_000
 
     def __post_init__(self) -> None:
         if not _NAME.match(self.name):
@@ -80,6 +96,8 @@ class Task:
             raise ValueError(f"task {self.name!r}: {free} are chosen by the policy, not fixed by the task")
         object.__setattr__(self, "config", MappingProxyType(dict(self.config)))
         object.__setattr__(self, "train_task", self.train_task or self.name)
+        if set(self.seeds("test")) & set(self.seeds("validation")):
+            raise ValueError(f"task {self.name!r}: the validation seeds overlap the test seeds")
         make_config(**self.config)  # a task that cannot be built fails when it is defined
 
     @property
@@ -91,9 +109,19 @@ class Task:
         """Whether learned methods are trained on this task (else they are evaluated with ``train_task``'s)."""
         return self.train_task == self.name
 
-    def seeds(self) -> list[int]:
-        """The evaluation seeds, one per episode."""
-        return list(range(self.seed, self.seed + self.episodes))
+    def seeds(self, split: str = "test") -> list[int]:
+        """The seeds of ``split`` (:data:`SPLITS`), one per episode: ``test`` for reported numbers,
+        ``validation`` for choices made before reporting."""
+        first, n = self.split_range(split)
+        return list(range(first, first + n))
+
+    def split_range(self, split: str = "test") -> tuple[int, int]:
+        """``(first seed, episodes)`` of ``split``."""
+        if split == "test":
+            return self.seed, self.episodes
+        if split == "validation":
+            return self.validation_seed, self.validation_episodes
+        raise ValueError(f"split must be one of {list(SPLITS)}; got {split!r}")
 
     def make_config(self, **choices: Any) -> EnvConfig:
         """The task's :class:`EnvConfig`, with a policy's own choices among :data:`FREE_KEYS`."""
@@ -120,6 +148,8 @@ class Task:
             "config": {k: _plain(v) for k, v in self.config.items()},
             "episodes": self.episodes,
             "seed": self.seed,
+            "validation_episodes": self.validation_episodes,
+            "validation_seed": self.validation_seed,
             "eps": list(self.eps),
             "train_task": self.train_task,
         }

@@ -147,6 +147,34 @@ def test_evaluate_a_run_without_task_uses_its_training_task(method, tmp_path, ca
     assert json.loads((tmp_path / "e" / "summary.json").read_text())["task"]["name"] == NOMINAL
 
 
+def test_evaluate_on_the_validation_split_writes_its_seeds_and_says_so(tmp_path, capsys):
+    assert main(["evaluate", "--task", NOMINAL, "--policy", "tbg_sampled", "--split", "validation",
+                 "--out", str(tmp_path), "--no-figures"]) == 0  # fmt: skip
+    data = json.loads((tmp_path / "summary.json").read_text())
+    assert data["split"] == "validation" and data["task"]["validation_seed"] == 500_000
+    seeds = [int(line.split(",")[3]) for line in (tmp_path / "episodes.csv").read_text().splitlines()[1:]]
+    assert seeds == get_task(NOMINAL).seeds("validation") == list(range(500_000, 500_100))
+    assert "validation split: 100 episodes, seeds 500000..500099" in (tmp_path / "summary.md").read_text()
+    assert main(["evaluate", "--policy", "tbg_sampled", "--split", "validation", "--out", str(tmp_path / "x")]) == 2
+    assert "--split chooses a task's seed set: it needs --task" in capsys.readouterr().err
+
+
+def test_a_learned_row_gets_its_verdict_against_the_strongest_scripted_row(method, tmp_path):
+    r = run_benchmark(NOMINAL, ["zero", "tbg_sampled", str(method)], out=tmp_path, progress=False, n_resamples=200,
+                      figures=False)  # fmt: skip
+    learned = r.rows[-1]
+    assert [v["policy"] for v in r.validation] == ["zero", "tbg_sampled"]  # the scripted rows, on validation
+    assert {v["first_seed"] for v in r.validation} == {500_000}
+    assert learned["vs"] == "tbg_sampled" and learned["verdict"] in ("wins", "ties", "loses")
+    eps = {e["policy"]: [] for e in r.episodes}
+    for e in r.episodes:
+        eps[e["policy"]].append(e["e_tf"])
+    per_episode = np.mean(np.reshape(eps[learned["policy"]], (2, -1)), axis=0)  # two runs, averaged per episode
+    assert learned["d_e_tf"][0] == pytest.approx(np.mean(per_episode - np.array(eps["tbg_sampled"])))
+    assert (tmp_path / "validation.csv").is_file()
+    assert "verdict" in (tmp_path / "summary.md").read_text()
+
+
 def test_a_task_is_frozen_on_the_command_line_and_in_train(tmp_path, capsys):
     from baselines.rl.train import train
 

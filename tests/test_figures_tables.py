@@ -262,6 +262,27 @@ def test_the_shipped_headline_is_what_the_code_writes_from_its_files(tmp_path):
     assert _example().write_headline(tmp_path).read_text() == (HEADLINE / "headline.md").read_text()
 
 
+def test_every_shipped_learned_row_has_its_verdict_against_a_scripted_row_chosen_on_validation():
+    import json
+
+    from baselines.harness.verdicts import strongest_scripted
+
+    folders = sorted(p for p in HEADLINE.iterdir() if (p / "summary.json").is_file())
+    learned = 0
+    for folder in folders:
+        data = json.loads((folder / "summary.json").read_text())
+        validation = load_result(folder).validation
+        assert {v["first_seed"] for v in validation} == {500_000} and {v["episodes"] for v in validation} == {100}
+        scripted = [r["policy"] for r in data["rows"] if r["kind"] == "scripted"]
+        assert [v["policy"] for v in validation] == scripted, folder.name
+        chosen = strongest_scripted(validation, "1e-2")["policy"]
+        for r in (r for r in data["rows"] if r["kind"] == "learned"):
+            learned += 1
+            assert r["verdict"] in ("wins", "ties", "loses") and r["vs"] == chosen, (folder.name, r["policy"])
+            assert r["d_e_tf_low"] <= r["d_e_tf"] <= r["d_e_tf_high"] and 0.0 <= r["p_improve"] <= 1.0
+    assert learned >= 40  # four learned methods on each of the eleven tasks
+
+
 def test_a_benchmark_is_rebuilt_from_its_files_and_replotted_without_evaluating(tmp_path, monkeypatch):
     task = dataclasses.replace(get_task(NOMINAL), episodes=4)
     first = run_benchmark(task, ["tbg_sampled", "zero", "specified_time_mp"], out=tmp_path / "a", progress=False,

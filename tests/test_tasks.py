@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -105,6 +106,23 @@ def test_evaluation_seeds_and_json():
     import json
 
     assert json.loads(json.dumps(d)) == d
+
+
+def test_every_task_has_a_validation_split_disjoint_from_its_test_split():
+    for name in list_tasks():
+        t = get_task(name)
+        test, validation = t.seeds(), t.seeds(split="validation")
+        assert test == t.seeds("test") == list(range(1_000_000, 1_000_100))  # the _v0 episodes, unchanged
+        assert validation == list(range(500_000, 500_100))
+        assert not set(test) & set(validation)
+        assert max(validation) < 1_000_000 and min(validation) >= 100  # clear of the tuning seeds 0-99
+        d = t.as_dict()
+        assert (d["seed"], d["episodes"], d["validation_seed"], d["validation_episodes"]) == (
+            1_000_000, 100, 500_000, 100)  # fmt: skip
+    with pytest.raises(ValueError, match="split must be one of"):
+        get_task("consensus_nominal_v0").seeds("train")
+    with pytest.raises(ValueError, match="overlap"):
+        dataclasses.replace(get_task("consensus_nominal_v0"), validation_seed=1_000_050)
 
 
 class _Zero:

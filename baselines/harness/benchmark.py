@@ -22,13 +22,19 @@ physical input), and the mean total variation, the fraction of inputs at the act
 and the divergence rate. Metric definitions: :mod:`ptc_env.metrics`. Files under ``out``: summary.md
 (with a caption), summary.csv, summary.json, episodes.csv, curves.csv (the figure's curves),
 figures/<task>.png (the median relative error over time, and accuracy against effort) and
-figures/learning_<method>.png (a learned method's training-time evaluations). Policies that would share a
+figures/learning_<method>.png (a learned method's training-time evaluations) and, with learned rows,
+validation.csv: the scripted rows on the task's validation episodes, from which the scripted row each
+learned one is compared with is chosen; that paired comparison, its verdict and the learned method's time
+to solve are the learned rows' last columns (:mod:`.verdicts`). Policies that would share a
 label (two run folders both named ``seed0``) are told apart by their paths (:func:`distinct_labels`).
 
 The figures and summary.md are drawn again from the files, without evaluating anything
 (:func:`replot`): ``python -m baselines.harness.benchmark --replot DIR [DIR ...]``; the rows' statistics
 are computed again from episodes.csv with :func:`reaggregate` (``--reaggregate DIR [DIR ...]``), by the
-same :func:`aggregate_row` that made them.
+same :func:`aggregate_row` that made them, the comparisons from episodes.csv, validation.csv and the runs'
+evaluations.csv. ``--validation DIR [DIR ...]`` writes validation.csv of a folder (simulating its scripted
+rows on the validation episodes). ``run_benchmark(..., split="validation")`` evaluates on the validation
+split instead of the reported test split.
 """
 
 from __future__ import annotations
@@ -57,6 +63,7 @@ from .figures import SeriesStyle, figure_stem, legend_below, series_styles
 from .io import csv_text
 from .own_policy import is_own_spec, own_label, own_spec_text
 from .stats import ScoreCI, aggregate
+from .verdicts import SOLVED, VERDICT_RULE, compare_learned, runs_of, strongest_scripted
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.axes import Axes
@@ -76,6 +83,9 @@ __all__ = [
     "replot",
     "aggregate_row",
     "reaggregate",
+    "add_comparisons",
+    "validation_rows",
+    "write_validation",
 ]
 
 #: The TBG protocols (the paper's and the sampled-data ones) that exist in this installation, in order.
@@ -124,13 +134,19 @@ class BenchmarkResult:
     curves: dict[str, np.ndarray] = field(default_factory=dict)
     t: np.ndarray | None = None
     files: list[Path] = field(default_factory=list)
+    split: str = "test"
+    validation: list[dict[str, Any]] = field(default_factory=list)
+
+    def has_learned(self) -> bool:
+        return any(r["kind"] == "learned" for r in self.rows)
 
     def caption(self) -> str:
         t = self.task
         c = t.config
         e1 = metrics.eps_name(t.eps[0])
+        first, n = t.split_range(self.split)
         return (
-            f"Task `{t.name}` ({t.description}): {t.episodes} episodes, seeds {t.seed}..{t.seed + t.episodes - 1}, "
+            f"Task `{t.name}` ({t.description}), {self.split} split: {n} episodes, seeds {first}..{first + n - 1}, "
             f"t_f = {c['t_f']:g} s, horizon {c['horizon']:g} s, control period {c['dt']:g} s, "
             f"|v| <= {c['action_bound']:g}. success(eps): ||e^f|| <= eps ||e^f(0)|| from the first sample at or "
             f"after t_f to the horizon; T_s(eps): the first sample time after which that holds (inf: never). "
@@ -140,6 +156,19 @@ class BenchmarkResult:
             f"episode counts); otherwise a percentile bootstrap over training runs and the episodes they share "
             f"(learned, `runs` > 1) or over episodes (one run). hold = max ||e^f|| on "
             f"[t_f, horizon]; sat = fraction of inputs at the bound; times in s, efforts in (input units)^2 s."
+            + (self._comparison_caption() if self.has_learned() else "")
+        )
+
+    def _comparison_caption(self) -> str:
+        """The caption's sentences on the columns of learned rows (:mod:`.verdicts`)."""
+        e1 = metrics.eps_name(self.task.eps[0])
+        return (
+            f" Learned rows: Δ = learned (runs averaged per episode) − `vs`, paired over the test episodes, mean "
+            f"and 95 % percentile bootstrap interval over episodes; Δe_tf/tol = median over episodes of Δ‖e^f(t_f)‖ "
+            f"/ (eps_1 ‖e^f(0)‖); P(improve) = P(learned ‖e^f(t_f)‖ < `vs`'s on the same episode), ties half, over "
+            f"runs and episodes. {VERDICT_RULE} steps / wall s to {SOLVED:g}: environment steps and wall seconds "
+            f"until a run's training-time evaluations first reach success({e1}) >= {SOLVED:g}, median over its "
+            f"runs (not reached: fewer than half reach it)."
         )
 
     def markdown(self) -> str:
@@ -148,6 +177,10 @@ class BenchmarkResult:
             f"median T_s({e[0]})", "IQM ‖e^f(t_f)‖", "IQM hold", "IQM ∫v²", "IQM max|v|", "IQM ∫u²", "TV", "sat",
             "diverged",
         ]  # fmt: skip
+        compared = self.has_learned()
+        if compared:
+            head += ["vs", "Δe_tf [lo, hi]", "Δe_tf/tol", "P(improve)", "Δ∫v² [lo, hi]", "verdict",
+                     f"steps to {SOLVED:g}", f"wall s to {SOLVED:g}"]  # fmt: skip
         body = []
         for r in self.rows:
             cells = [r["policy"], str(r["runs"]), r["trained_on"] or "—"]
@@ -156,22 +189,13 @@ class BenchmarkResult:
             cells += [ScoreCI(*r[k]).format(".2e") for k in ("e_tf", "hold_error")]
             cells += [ScoreCI(*r[k]).format(".3g") for k in ("int_v2", "max_abs_v", "int_u2")]
             cells += [f"{r['total_variation']:.3g}", f"{r['saturation']:.3f}", f"{r['diverged']:.2f}"]
+            if compared:
+                cells += _comparison_cells(r)
             body.append(cells)
         return metrics.markdown_table(head, body, left=3)
 
     def flat_rows(self) -> list[dict[str, Any]]:
-        out = []
-        for r in self.rows:
-            flat: dict[str, Any] = {}
-            for k, v in r.items():
-                if k == "runs_paths":
-                    flat[k] = ";".join(v)
-                elif isinstance(v, tuple) and len(v) == 3:
-                    flat[k], flat[f"{k}_low"], flat[f"{k}_high"] = v
-                else:
-                    flat[k] = v
-            out.append(flat)
-        return out
+        return [_flat_row(r) for r in self.rows]
 
     def summary(self) -> str:
         """summary.md: the caption, then the table."""
@@ -191,6 +215,9 @@ class BenchmarkResult:
         files[1].write_text(csv_text(self.flat_rows()))
         files[2].write_text(_summary_json(self))
         files[3].write_text(csv_text(self.episodes))
+        if self.validation:
+            files.append(out / VALIDATION_FILE)
+            files[-1].write_text(csv_text(self.validation))
         files.append(self.write_curves(out))
         if figures:
             files += self.write_figures(out)
@@ -219,9 +246,61 @@ class BenchmarkResult:
         return files
 
 
+def _reached(x: Any, fmt: str) -> str:
+    """A time-to-solve cell: the number, "not reached" (inf) or "—" (no evaluations.csv)."""
+    if x in ("", None) or (isinstance(x, float) and math.isnan(x)):
+        return "—"
+    return "not reached" if math.isinf(float(x)) else format(float(x), fmt)
+
+
+def _comparison_cells(r: Mapping[str, Any]) -> list[str]:
+    """A row's cells of the comparison columns (:mod:`.verdicts`); "—" for a row without them."""
+    if "verdict" not in r or r["verdict"] in ("", None):
+        return ["—"] * 8
+    return [
+        r["vs"],
+        ScoreCI(*r["d_e_tf"]).format(".2e"),
+        f"{r['d_e_tf_rel_tol']:+.3g}",
+        f"{r['p_improve']:.2f}",
+        ScoreCI(*r["d_int_v2"]).format(".3g"),
+        r["verdict"],
+        _reached(r[f"steps_to_{SOLVED:g}"], ".3g"),
+        _reached(r[f"wall_s_to_{SOLVED:g}"], ".3g"),
+    ]
+
+
+def add_comparisons(result: BenchmarkResult, n_resamples: int = 2000) -> None:
+    """Give every learned row of a test-split ``result`` its comparison with the strongest scripted row,
+    chosen on ``result.validation`` (:mod:`.verdicts`); without validation rows the rows stay as they are."""
+    scripted = {r["policy"] for r in result.rows if r["kind"] == "scripted"}
+    candidates = [v for v in result.validation if v["policy"] in scripted]
+    if result.split != "test" or not candidates:
+        return
+    eps_name = metrics.eps_name(result.task.eps[0])
+    vs = strongest_scripted(candidates, eps_name)["policy"]
+    for k, row in enumerate(result.rows):
+        if row["kind"] == "learned":
+            extra = compare_learned(row, vs, result.episodes, result.task.eps[0], eps_name, n_resamples)
+            result.rows[k] = {**row, **extra}
+
+
+def _flat_row(r: Mapping[str, Any]) -> dict[str, Any]:
+    """A row as a CSV line holds it: an interval as three columns, the run paths joined by ``;``."""
+    flat: dict[str, Any] = {}
+    for k, v in r.items():
+        if k == "runs_paths":
+            flat[k] = ";".join(v)
+        elif isinstance(v, tuple) and len(v) == 3:
+            flat[k], flat[f"{k}_low"], flat[f"{k}_high"] = v
+        else:
+            flat[k] = v
+    return flat
+
+
 def _summary_json(result: BenchmarkResult) -> str:
     """summary.json's text: the task and the flat rows."""
-    return json.dumps({"task": result.task.as_dict(), "rows": result.flat_rows()}, indent=2, default=json_default)
+    data = {"task": result.task.as_dict(), "split": result.split, "rows": result.flat_rows()}
+    return json.dumps(data, indent=2, default=json_default)
 
 
 def _saturation(traj: Trajectory, bound: float) -> float:
@@ -232,10 +311,10 @@ def _saturation(traj: Trajectory, bound: float) -> float:
 
 
 def _run_episodes(
-    task: Task, spec: PolicyLike, label: str, allow_pickle: bool
+    task: Task, spec: PolicyLike, label: str, allow_pickle: bool, split: str = "test"
 ) -> tuple[list[dict], np.ndarray, np.ndarray, Any]:
-    """One policy run on every episode of the task: per-episode metrics, the median relative-error curve,
-    its times, and the policy's training task (None for a scripted policy)."""
+    """One policy run on every episode of the task's ``split``: per-episode metrics, the median
+    relative-error curve, its times, and the policy's training task (None for a scripted policy)."""
     env = task.parallel_env(observation_fields=policy_fields(spec))
     policy = make_eval_policy(spec, env, allow_pickle=allow_pickle)
     scripted = None if is_own_spec(spec) else parse_policy_spec(spec)
@@ -257,7 +336,7 @@ def _run_episodes(
         if not t_ref:
             t_ref.append(np.arange(env.config.max_steps + 1) * env.config.dt)
 
-    ptc_env.rollouts(env, policy, task.seeds(), reduce=reduce, max_batch=25)
+    ptc_env.rollouts(env, policy, task.seeds(split), reduce=reduce, max_batch=25)
     trained = None
     run_cfg = getattr(policy, "run_config", None)
     if run_cfg is not None:
@@ -305,9 +384,14 @@ def run_benchmark(
     progress: bool = True,
     allow_pickle: bool = False,
     n_resamples: int = 2000,
+    split: str = "test",
+    compare: bool = True,
 ) -> BenchmarkResult:
     """Evaluate ``policies`` (default: :func:`default_policies`; specs as in the module docstring, a factory of
-    your own included) on ``task``; write the files to ``out`` if given."""
+    your own included) on ``task``'s ``split`` (``test``: what is reported; ``validation``: for choices);
+    write the files to ``out`` if given. With learned rows on the test split and ``compare``, the scripted
+    rows also run the validation episodes (validation.csv), to choose the row each learned one is compared
+    with (:func:`add_comparisons`)."""
     from tqdm.auto import tqdm
 
     task = get_task(task) if isinstance(task, str) else task
@@ -317,7 +401,8 @@ def run_benchmark(
     for p in specs:  # ... a wrong gain too
         check_gains(p, lambda fields: task.parallel_env(observation_fields=fields))
     spec_of = {label: own_spec_text(p) if is_own_spec(p) else p for (label, _), p in zip(resolved, specs, strict=True)}
-    result = BenchmarkResult(task=task)
+    seeds = task.seeds(split)  # an unknown split fails before any episode
+    result = BenchmarkResult(task=task, split=split)
     eps_names = [metrics.eps_name(x) for x in task.eps]
     bar = tqdm(total=sum(len(r) for _, r in resolved), desc=task.name, unit="run", disable=not progress)
     for label, runs in resolved:
@@ -325,7 +410,7 @@ def run_benchmark(
         trained_on = None
         for k, spec in enumerate(runs):
             try:
-                rows, curve, t, trained_on = _run_episodes(task, spec, label, allow_pickle)
+                rows, curve, t, trained_on = _run_episodes(task, spec, label, allow_pickle, split)
             except BaseException:
                 bar.close()  # so that the error is a line of its own, below the bar
                 raise
@@ -334,7 +419,7 @@ def run_benchmark(
                 result.curves[label], result.t = curve, t
             run = label if is_own_spec(spec) else Path(spec).name
             for j, m in enumerate(rows):
-                result.episodes.append({"policy": label, "run": run, "episode": j, "seed": task.seed + j, **m})
+                result.episodes.append({"policy": label, "run": run, "episode": j, "seed": seeds[j], **m})
             bar.update()
 
         row: dict[str, Any] = {
@@ -343,12 +428,15 @@ def run_benchmark(
             "runs": len(runs),
             "spec": spec_of[label],
             "runs_paths": [own_spec_text(r) if is_own_spec(r) else r for r in runs],
-            "episodes": task.episodes,
+            "episodes": len(seeds),
             "trained_on": trained_on,
             **aggregate_row(per_run, eps_names, n_resamples),
         }
         result.rows.append(row)
     bar.close()
+    if compare and split == "test" and result.has_learned():
+        result.validation = validation_rows(task, result.rows, n_resamples, progress)
+        add_comparisons(result, n_resamples)
     if out is not None:
         result.write(out, figures=figures)
     return result
@@ -564,7 +652,8 @@ def _task_from_dict(d: dict[str, Any]) -> Task:
     """The task a result file records (:meth:`Task.as_dict`). Where the registered task of that name has the
     recorded configuration, it is that task's (agent models as objects, tuples as tuples) with the record's
     episodes, seed and eps (a quick run's fewer episodes); else it is rebuilt from the record."""
-    fields = {k: d[k] for k in ("description", "episodes", "seed", "train_task")} | {"eps": tuple(d["eps"])}
+    keys = ("description", "episodes", "seed", "train_task", "validation_episodes", "validation_seed")
+    fields = {k: d[k] for k in keys if k in d} | {"eps": tuple(d["eps"])}
     try:
         registered = get_task(d["name"])
     except (KeyError, ValueError):
@@ -618,8 +707,12 @@ def load_result(out: str | Path) -> BenchmarkResult:
     again gives the same summary.md, summary.csv, summary.json and episodes.csv."""
     out = Path(out)
     data = json.loads((out / "summary.json").read_text())
-    result = BenchmarkResult(task=_task_from_dict(data["task"]), rows=[_unflatten(r) for r in data["rows"]])
+    result = BenchmarkResult(
+        task=_task_from_dict(data["task"]), rows=[_unflatten(r) for r in data["rows"]], split=data.get("split", "test")
+    )
     result.episodes = _csv_rows(out / "episodes.csv", text_columns=("policy", "run"))
+    if (out / VALIDATION_FILE).is_file():
+        result.validation = _csv_rows(out / VALIDATION_FILE, text_columns=("policy", "spec", "split"))
     if (out / "curves.csv").is_file():
         columns = _csv_rows(out / "curves.csv")
         if columns:
@@ -694,21 +787,6 @@ def replot(out: str | Path, *, allow_pickle: bool = False, progress: bool = True
     return result
 
 
-def _runs_of(episodes: Sequence[Mapping[str, Any]], policy: str) -> list[list[Mapping[str, Any]]]:
-    """``policy``'s episodes.csv rows split into its runs, in the order they were written: a run ends where
-    the ``run`` name changes or the episode count starts again (two runs may share a name)."""
-    runs: list[list[Mapping[str, Any]]] = []
-    last = None
-    for e in episodes:
-        if e["policy"] != policy:
-            continue
-        if not runs or e["run"] != last or e["episode"] == 0:
-            runs.append([])
-        runs[-1].append(e)
-        last = e["run"]
-    return [sorted(run, key=lambda e: e["episode"]) for run in runs]
-
-
 def reaggregate(out: str | Path, *, n_resamples: int = 2000) -> BenchmarkResult:
     """Compute every row's statistics of a benchmark folder again from its episodes.csv (:func:`aggregate_row`)
     and write summary.md, summary.csv and summary.json; the rows' other fields (kind, runs, spec, runs_paths,
@@ -718,16 +796,53 @@ def reaggregate(out: str | Path, *, n_resamples: int = 2000) -> BenchmarkResult:
     result = load_result(out)
     eps_names = [metrics.eps_name(x) for x in result.task.eps]
     for k, row in enumerate(result.rows):
-        per_run = _runs_of(result.episodes, row["policy"])
+        per_run = runs_of(result.episodes, row["policy"])
         if len(per_run) != row["runs"]:
             raise ValueError(f"{out}: {row['policy']}: {len(per_run)} runs in episodes.csv, summary.json {row['runs']}")
         result.rows[k] = {**row, **aggregate_row(per_run, eps_names, n_resamples)}
+    add_comparisons(result, n_resamples)
     files = [out / "summary.md", out / "summary.csv", out / "summary.json"]
     files[0].write_text(result.summary())
     files[1].write_text(csv_text(result.flat_rows()))
     files[2].write_text(_summary_json(result))
     result.files = files
     return result
+
+
+#: The file of a benchmark folder that holds its scripted rows' statistics on the validation split.
+VALIDATION_FILE = "validation.csv"
+
+
+def write_validation(out: str | Path, *, n_resamples: int = 2000, progress: bool = True) -> Path:
+    """validation.csv of a benchmark folder: each scripted row of its summary.json run on the task's
+    validation episodes, one line of :func:`aggregate_row`'s statistics per row. The strongest scripted
+    row a learned one is compared with is chosen from this file (:func:`.verdicts.strongest_scripted`),
+    so that the choice is not fitted to the test episodes the comparison then reports."""
+    out = Path(out)
+    result = load_result(out)
+    path = out / VALIDATION_FILE
+    path.write_text(csv_text(validation_rows(result.task, result.rows, n_resamples, progress)))
+    return path
+
+
+def validation_rows(
+    task: Task, rows: Sequence[Mapping[str, Any]], n_resamples: int = 2000, progress: bool = True
+) -> list[dict[str, Any]]:
+    """validation.csv's lines: each scripted one of ``rows`` on ``task``'s validation episodes, with
+    :func:`aggregate_row`'s statistics (flat: an interval as three columns)."""
+    first, n = task.split_range("validation")
+    eps_names = [metrics.eps_name(x) for x in task.eps]
+    lines = []
+    for r in rows:
+        if r["kind"] != "scripted":
+            continue
+        if progress:
+            print(f"{task.name}: {r['policy']} on the validation split", flush=True)
+        found, _, _, _ = _run_episodes(task, r["runs_paths"][0], r["policy"], False, "validation")
+        stats = aggregate_row([found], eps_names, n_resamples)
+        lines.append(_flat_row({"policy": r["policy"], "spec": r["spec"], "split": "validation",
+                                "first_seed": first, "episodes": n, **stats}))  # fmt: skip
+    return lines
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -739,8 +854,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     what = ap.add_mutually_exclusive_group(required=True)
     what.add_argument("--replot", nargs="+", metavar="DIR", help="benchmark folders (summary.json)")
     what.add_argument("--reaggregate", nargs="+", metavar="DIR", help="benchmark folders (summary.json, episodes.csv)")
+    what.add_argument("--validation", nargs="+", metavar="DIR", help="write validation.csv (scripted rows, simulated)")
     ap.add_argument("--allow-pickle", action="store_true", help="let old runs' pickled statistics load (trusted)")
     args = ap.parse_args(argv)
+    for folder in args.validation or ():
+        print(f"{folder}: wrote {write_validation(folder)}", flush=True)
     for folder in args.reaggregate or ():
         result = reaggregate(folder)
         print(f"{folder}: wrote {', '.join(str(f) for f in result.files)}")

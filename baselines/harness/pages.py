@@ -227,9 +227,11 @@ def _recorded(task: Task) -> dict[str, Any]:
 
 
 def _best_scripted(summary: dict[str, Any]) -> dict[str, Any]:
-    """The scripted row with the highest success(1e-2), ties broken by the smaller IQM ||e^f(t_f)||."""
-    scripted = [r for r in summary["json"] if r["kind"] == "scripted"]
-    return min(scripted, key=lambda r: (-r["success_1e-2"], r["e_tf"], scripted.index(r)))
+    """The strongest scripted row of the shipped test table by the primary metric (:mod:`.verdicts`' order:
+    success(1e-2), then IQM ||e^f(t_f)||): the one a task's animation shows at its best."""
+    from .verdicts import strongest_scripted
+
+    return dict(strongest_scripted([r for r in summary["json"] if r["kind"] == "scripted"], "1e-2"))
 
 
 def animation_policy(name: str, headline_dir: str | Path = HEADLINE_DIR) -> str:
@@ -436,6 +438,9 @@ def _seeds_text(task: Task, summary: dict[str, Any]) -> str:
             f"episode k is `reset(seed={task.seed:,} + k)` (the same x(0), disturbance draws and dropouts for every "
             "policy). Training runs seed their environments from their own training seed, so they never see "
             "these episodes.",
+            f"- **Validation episodes**: {task.validation_episodes}, seeds {task.validation_seed:,} … "
+            f'{task.validation_seed + task.validation_episodes - 1:,} (`task.seeds(split="validation")`): for '
+            "tuning and choosing (the scripted row a learned one is compared with), never for a reported number.",
             f"- **Tolerances**: ε ∈ {{{', '.join(_sci(e) for e in task.eps)}}} for success(ε) and "
             f"T_s(ε), relative to ‖e^f(0)‖; the headline one is {_sci(task.eps[0])}.",
             f"- **Learned rows**: models trained on {trained}.",
@@ -475,6 +480,8 @@ COMPACT_COLUMNS: tuple[tuple[str, bool], ...] = (
     ("IQM hold", False),
     ("IQM max|v|", False),
     ("trained on", False),
+    ("vs", False),
+    ("verdict", False),
 )
 
 
