@@ -178,7 +178,11 @@ def test_resume_from_a_checkpoint_continues_num_timesteps(tmp_path):
     stopped = out / "checkpoints" / "rl_model_1320_steps.zip"  # 576 + 31 steps of 24 slots
     assert algo_class("ppo").load(stopped, device="cpu").num_timesteps == 1320
     progress2 = _csv_rows(out / "logs" / "progress.csv")
-    assert progress2[: len(progress)] == progress  # appended, not truncated
+    width = len(progress[0])
+    assert [r[:width] for r in progress2[: len(progress)]] == progress  # appended, not truncated
+    mark = dict(zip(progress2[0], progress2[len(progress)]))  # the resume is marked where the log goes back
+    assert (mark["resume/from_timesteps"], mark["resume/last_logged_timesteps"]) == ("576", "1152")
+    assert "older checkpoint" in mark["resume/note"]
 
     train(resume=ckpts[0], timesteps=2304, progress=False, verbose=0)
     model = algo_class("ppo").load(out / "model.zip", device="cpu")
@@ -190,7 +194,7 @@ def test_resume_from_a_checkpoint_continues_num_timesteps(tmp_path):
     progress3 = _csv_rows(out / "logs" / "progress.csv")
     assert [r[: len(progress2[0])] for r in progress3[: len(progress2)]] == progress2 and len(progress3) == len(
         progress2
-    ) + 3
+    ) + 4  # a marked row, then 3 rollouts
     vn = load_normalization(out / "vecnormalize.json")
     vn0 = load_normalization(out / "checkpoints" / "rl_model_vecnormalize_576_steps.json")
     assert vn.obs_count > vn0.obs_count  # the normalization continued too
@@ -476,7 +480,7 @@ def test_keyboard_interrupt_in_train_saves_a_checkpoint_and_reraises(tmp_path, c
             stop_requested=ctrl_c,
             **TINY,
         )
-    assert "continue with --resume" in capsys.readouterr().err
+    assert f"continue to {10**6} with: ptc-env train --resume {out}" in capsys.readouterr().err
     ((steps, ckpt),) = [(int(p.stem.split("_")[2]), p) for p in (out / "checkpoints").glob("rl_model_*_steps.zip")]
     assert steps == 20 * 24 and algo_class("ppo").load(ckpt, device="cpu").num_timesteps == steps
     assert algo_class("ppo").load(out / "model.zip", device="cpu").num_timesteps == steps

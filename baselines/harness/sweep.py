@@ -72,6 +72,7 @@ from ptc_env import metrics
 from ptc_env.reward import RewardConfig
 from ptc_env.scenarios import SCENARIOS, EnvConfig
 
+from ..outlock import out_lock
 from ..registry import POLICIES, fields_for, list_policies, make_policy
 from .compare import objective, objective_error
 from .io import write_csv
@@ -405,17 +406,19 @@ def to_frame(rows: Sequence[Mapping[str, Any]]) -> Any:
 
 
 def write_rows(rows: Sequence[Mapping[str, Any]], path: str | Path) -> Path:
-    """Write the rows to ``path``: Parquet if it ends in ``.parquet`` (pandas + pyarrow), else CSV."""
+    """Write the rows to ``path``: Parquet if it ends in ``.parquet`` (pandas + pyarrow), else CSV. The folder
+    is locked while writing (:mod:`baselines.outlock`), so a sweep does not write into a folder that another
+    command is filling."""
     path = Path(path)
-    if path.suffix == ".parquet":
-        frame = to_frame(rows)
-        for col in frame.columns:  # a column mixing types (episode: k and "all") is stored as text
-            if frame[col].dtype == object and len({type(v) for v in frame[col] if v is not None}) > 1:
-                frame[col] = frame[col].map(lambda v: v if v is None else str(v))
-        path.parent.mkdir(parents=True, exist_ok=True)
-        frame.to_parquet(path, index=False)
-        return path
-    return write_csv(path, rows)
+    with out_lock(path.parent, "sweep write_rows"):
+        if path.suffix == ".parquet":
+            frame = to_frame(rows)
+            for col in frame.columns:  # a column mixing types (episode: k and "all") is stored as text
+                if frame[col].dtype == object and len({type(v) for v in frame[col] if v is not None}) > 1:
+                    frame[col] = frame[col].map(lambda v: v if v is None else str(v))
+            frame.to_parquet(path, index=False)
+            return path
+        return write_csv(path, rows)
 
 
 # --------------------------------------------------------------------------- Ray

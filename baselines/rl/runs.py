@@ -3,8 +3,10 @@ without pickle, reading config.yaml, and the env configuration's YAML round trip
 
 A run folder (``RUN_FILES`` and ``RUN_DIRS`` name what training writes there)::
 
-    config.yaml                 the resolved setup (rewritten on resume), with the timesteps asked and
-                                where learning stops (``timesteps_planned``: whole rollouts)
+    config.yaml                 the resolved setup, fixed at creation (rewritten on resume with the same
+                                setup), with the timesteps target and where learning stops
+                                (``timesteps_planned``: whole rollouts); ``timesteps_history`` lists
+                                the target set at creation and every one a resume gave explicitly
     command.txt                 one line per training command (appended on resume)
     model.zip                   the final model: of the last run that finished, or of the newest
                                 interrupted one while none has finished
@@ -15,7 +17,9 @@ A run folder (``RUN_FILES`` and ``RUN_DIRS`` name what training writes there)::
     best_model.zip, best_vecnormalize.json
                                 the best periodic evaluation of this run folder's runs
     evaluations.csv             the periodic evaluations (appended on resume)
-    logs/progress.csv           SB3's log (appended on resume); TensorBoard event files if requested
+    logs/progress.csv           SB3's log (appended on resume, each resume marked by a ``resume/*`` row);
+                                TensorBoard event files if requested
+    .ptc-env.lock               present only while a command writes the folder (baselines.outlock)
     checkpoints/rl_model_<N>_steps.zip, checkpoints/rl_model_vecnormalize_<N>_steps.json
                                 periodic checkpoints, one on interruption and one at the end (a run
                                 resumed from an older checkpoint replaces those of the same step count)

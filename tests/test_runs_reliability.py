@@ -1,0 +1,197 @@
+"""A run folder is one run, and one writer at a time writes an output folder.
+
+``--resume`` continues exactly the run its folder describes (to its own target, or to a new ``--timesteps``
+recorded in config.yaml); an option that would change the run is a one-line error naming it. The lock of
+:mod:`baselines.outlock` refuses a second writer (another process) naming the holder, and takes over the
+lock of a process that is gone. Runs are the tiny ring of ``tests/test_rl.py``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shlex
+import shutil
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.xdist_group("rl")
+pytest.importorskip("stable_baselines3")
+yaml = pytest.importorskip("yaml")
+
+from baselines.cli import main  # noqa: E402
+from baselines.outlock import LOCK_NAME, OutFolderLocked, out_lock, read_lock  # noqa: E402
+from baselines.rl.runs import load_run_config  # noqa: E402
+from baselines.rl.train import train  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = dict(n_followers=3, order=1, dt=0.1, t_f=1.0, horizon=1.2, integrator="exact", initial_range=(-2.0, 2.0))
+SMALL = {
+    "n_envs": 8,
+    "n_steps": 12,
+    "batch_size": 144,
+    "n_epochs": 1,
+    "eval.every": 144,
+    "eval.episodes": 4,
+    "checkpoint_every": 0,
+    "policy_kwargs": {"net_arch": {"pi": [16], "vf": [16]}},
+}  # 12 steps x 8 envs x 3 followers = 288 timesteps per rollout
+
+
+@pytest.fixture(scope="module")
+def done(tmp_path_factory):
+    """A finished run at its target (288)."""
+    out = tmp_path_factory.mktemp("runs") / "ring"
+    return train("ppo", scenario="ring", timesteps=288, out=out, hyperparams=SMALL, progress=False, verbose=0, **TINY)
+
+
+def _error(capsys) -> str:
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    return err
+
+
+@pytest.mark.parametrize(
+    "extra, named",
+    [
+        (["--task", "consensus_delayed_v0"], "--task consensus_delayed_v0"),
+        (["--scenario", "paper_g2"], "--scenario paper_g2"),
+        (["--algo", "sac"], "--algo sac"),
+        (["--n-envs", "3"], "--n-envs 3"),
+        (["--seed", "5"], "--seed 5"),
+        (["--hp", "n_steps=24"], "--hp n_steps=24"),
+        (["--dt", "0.2"], "--dt 0.2"),
+        (["--residual", "tbg_linear"], "--residual tbg_linear"),
+    ],
+)
+def test_an_option_that_would_change_the_run_is_refused_on_resume(done, capsys, extra, named):
+    before = {f: (done / f).read_text() for f in ("config.yaml", "command.txt")}
+    assert main(["train", "--resume", str(done), *extra, "--no-progress"]) == 2
+    err = _error(capsys)
+    assert named in err and f"--resume {done}" in err and "fixed when it was created" in err
+    assert {f: (done / f).read_text() for f in before} == before
+
+
+def test_another_out_is_refused_on_resume_and_nothing_is_written_there(done, tmp_path, capsys):
+    other = tmp_path / "elsewhere"
+    assert main(["train", "--resume", str(done), "--out", str(other), "--no-progress"]) == 2
+    assert f"--out {other}" in _error(capsys) and not other.exists()
+
+
+def test_a_task_run_refuses_another_task_and_a_scenario(done, tmp_path, capsys):
+    run = tmp_path / "nominal"
+    shutil.copytree(done, run)
+    cfg = load_run_config(run)
+    cfg["task"] = {"name": "consensus_nominal_v0"}
+    (run / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+    assert main(["train", "--task", "consensus_delayed_v0", "--resume", str(run), "--no-progress"]) == 2
+    assert "--task consensus_delayed_v0" in (err := _error(capsys)) and "task consensus_nominal_v0" in err
+    assert main(["train", "--scenario", "ring", "--resume", str(run), "--no-progress"]) == 2
+    assert "--scenario ring" in _error(capsys)
+    # the run's own task is no conflict: at its target, nothing to train
+    assert main(["train", "--task", "consensus_nominal_v0", "--resume", str(run), "--no-progress"]) == 0
+
+
+def test_options_equal_to_the_runs_own_are_accepted(done, capsys):
+    argv = ["train", "--resume", str(done), "--scenario", "ring", "--algo", "ppo", "--seed", "0", "--out", str(done)]
+    assert main([*argv, "--n-envs", "8", "--dt", "0.1", "--hp", "n_steps=12", "--no-progress"]) == 0
+    assert "nothing to train" in capsys.readouterr().out
+
+
+def test_resume_goes_to_the_runs_own_target_with_the_command_the_interrupt_names(tmp_path, capsys):
+    calls = []
+    stop = lambda: len(calls) > 13 or calls.append(1)  # noqa: E731  (stops after 14 steps of 24 slots)
+    out = train("ppo", scenario="ring", timesteps=576, out=tmp_path / "r", hyperparams=SMALL, progress=False,
+                verbose=0, stop_requested=stop, **TINY)  # fmt: skip
+    err = capsys.readouterr().err
+    assert "at 336 of 576 timesteps" in err
+    command = err.split("with: ", 1)[1].strip()
+    assert command == f"ptc-env train --resume {shlex.quote(str(out))}"
+    assert main(shlex.split(command)[1:]) == 0  # exactly what the message says
+    cfg = load_run_config(out)
+    assert cfg["timesteps"] == 576 and cfg["timesteps_planned"] == 624  # 336 + one rollout of 288
+    assert json.loads((out / "eval.json").read_text())["num_timesteps"] == 624  # not the file's 6,000,000
+    assert cfg["timesteps_history"] == [{"timesteps": 576, "set_by": "created"}]
+    assert command in (out / "command.txt").read_text()
+
+    # a new target only when given, and recorded as such
+    assert main(["train", "--resume", str(out), "--timesteps", "800", "--no-progress"]) == 0
+    cfg = load_run_config(out)
+    assert cfg["timesteps"] == 800 and json.loads((out / "eval.json").read_text())["num_timesteps"] == 912
+    assert [h["timesteps"] for h in cfg["timesteps_history"]] == [576, 800]
+    assert cfg["timesteps_history"][1]["set_by"] == "resume"
+
+    # each resume is marked in progress.csv where the log continues from the checkpoint
+    import csv
+
+    rows = list(csv.DictReader(open(out / "logs" / "progress.csv")))
+    marks = [r for r in rows if r.get("resume/from_timesteps")]
+    assert [int(r["resume/from_timesteps"]) for r in marks] == [336, 624]
+    assert "not logged" in marks[0]["resume/note"]  # 288 was the last row before the stop at 336
+    assert not (out / LOCK_NAME).exists()
+
+
+# ------------------------------------------------------------------ the output-folder lock
+_HOLDER = """
+import sys, time
+from baselines.outlock import out_lock
+with out_lock(sys.argv[1], "test holder"):
+    print("held", flush=True)
+    sys.stdin.read()
+"""
+
+
+@pytest.fixture
+def holder(tmp_path):
+    """Another process holding the lock of ``tmp_path / "out"`` until the test ends."""
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _HOLDER, str(out)], cwd=ROOT, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
+    )
+    try:
+        assert proc.stdout.readline().strip() == "held"
+        yield out, proc.pid
+    finally:
+        proc.stdin.close()
+        proc.wait(10)
+    assert not (out / LOCK_NAME).exists()  # released when the holder's block ends
+
+
+def test_a_second_writer_is_refused_naming_the_holder(holder, capsys):
+    out, pid = holder
+    with pytest.raises(OutFolderLocked, match=f"pid {pid} on {socket.gethostname()}"):
+        with out_lock(out):
+            pass
+    # the commands: a one-line error naming --out and the holder; the lock is not "a non-empty folder"
+    assert main(["simulate", "--out", str(out), "--scenario", "ring"]) == 2
+    assert f"--out {out} is being written" in (err := _error(capsys)) and f"pid {pid}" in err and "test holder" in err
+    assert main(["train", "--scenario", "ring", "--out", str(out), "--no-progress"]) == 2
+    assert f"pid {pid}" in _error(capsys)
+    proc = subprocess.run(
+        [sys.executable, "-m", "baselines.cli", "compare", "--out", str(out)], cwd=ROOT, capture_output=True, text=True
+    )
+    assert proc.returncode == 2 and f"pid {pid}" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+    assert sorted(p.name for p in out.iterdir()) == [LOCK_NAME]  # nothing written by the refused ones
+
+
+def test_a_stale_lock_is_taken_over_with_a_warning_and_released_on_errors(tmp_path):
+    gone = subprocess.Popen([sys.executable, "-c", "pass"])
+    gone.wait()
+    out = tmp_path / "out"
+    out.mkdir()
+    stale = {"pid": gone.pid, "host": socket.gethostname(), "command": "ptc-env train", "started": time.time() - 60}
+    (out / LOCK_NAME).write_text(json.dumps(stale))
+    with pytest.warns(UserWarning, match=f"took over .* pid {gone.pid}"):
+        with pytest.raises(RuntimeError):
+            with out_lock(out, "mine"):
+                assert read_lock(out)["pid"] == os.getpid()
+                with out_lock(out):  # re-entrant in the holding thread
+                    pass
+                assert read_lock(out)["pid"] == os.getpid()
+                raise RuntimeError
+    assert read_lock(out) is None
