@@ -107,6 +107,7 @@ nav:
   - Reproduction of the paper: reproduction.md
   - Measurements: measurements.md
   - Performance: performance.md
+  - Reliability: reliability.md
   - Ecosystem: ecosystem.md
   - API reference:
       - api/index.md

@@ -106,7 +106,11 @@ _FLAGS = {
 
 
 def _one_line(exc: BaseException) -> str:
+    from .rl.runs import RunFileError
+
     text = " ".join(str(exc).split()) or type(exc).__name__
+    if isinstance(exc, RunFileError):  # already names its file and what it should be
+        return text
     first = text.split(" ", 1)[0]
     if first in _FLAGS:
         text = f"{_FLAGS[first]}: {text}"

@@ -85,7 +85,8 @@ def test_a_malformed_model_zip_is_one_line(tmp_path, capsys):
     argv = ["evaluate", "--policy", str(run), "--scenario", "ring", "--dt", "0.1", "--out", str(tmp_path / "o")]
     code, err = _run(argv, capsys)
     err = [line for line in err if "error" in line]
-    assert code == 2 and len(err) == 1 and "--policy" in err[0] and "Traceback" not in err[0], err
+    assert code == 2 and len(err) == 1 and "Traceback" not in err[0], err
+    assert f"{run / 'model.zip'}: not an SB3 model archive" in err[0]  # the file, not only the option
 
 
 def test_a_long_scenario_spec_gets_a_short_file_name(tmp_path, capsys):

@@ -117,7 +117,7 @@ def test_resume_goes_to_the_runs_own_target_with_the_command_the_interrupt_names
     assert cfg["timesteps"] == 576 and cfg["timesteps_planned"] == 624  # 336 + one rollout of 288
     assert json.loads((out / "eval.json").read_text())["num_timesteps"] == 624  # not the file's 6,000,000
     assert cfg["timesteps_history"] == [{"timesteps": 576, "set_by": "created"}]
-    assert command in (out / "command.txt").read_text()
+    assert "ptc-env train --resume .\n" in (out / "command.txt").read_text()  # relative to the run folder
 
     # a new target only when given, and recorded as such
     assert main(["train", "--resume", str(out), "--timesteps", "800", "--no-progress"]) == 0
@@ -125,6 +125,9 @@ def test_resume_goes_to_the_runs_own_target_with_the_command_the_interrupt_names
     assert cfg["timesteps"] == 800 and json.loads((out / "eval.json").read_text())["num_timesteps"] == 912
     assert [h["timesteps"] for h in cfg["timesteps_history"]] == [576, 800]
     assert cfg["timesteps_history"][1]["set_by"] == "resume"
+    assert cfg["timesteps_history"][1]["from"] == cfg["resumed_from"] == "checkpoints/rl_model_624_steps.zip"
+    for name in ("command.txt", "config.yaml"):  # no location the folder was written at
+        assert str(tmp_path) not in (out / name).read_text(), name
 
     # each resume is marked in progress.csv where the log continues from the checkpoint
     import csv
@@ -195,3 +198,78 @@ def test_a_stale_lock_is_taken_over_with_a_warning_and_released_on_errors(tmp_pa
                 assert read_lock(out)["pid"] == os.getpid()
                 raise RuntimeError
     assert read_lock(out) is None
+
+
+# ------------------------------------------------------------------ paths recorded relative to the run folder
+def test_a_run_folder_records_no_absolute_path_of_itself(done, tmp_path):
+    for name in ("command.txt", "config.yaml"):
+        text = (done / name).read_text()
+        assert str(done.parent) not in text, name
+    assert "out='.'" in (done / "command.txt").read_text()
+    from baselines.rl.runs import relative_command
+
+    run = tmp_path / "run"
+    other = tmp_path / "hp.yaml"  # outside the run folder: kept as given
+    line = f"ptc-env train --out {run} --resume={run / 'checkpoints' / 'x.zip'} --hp-file {other}"
+    assert relative_command(line, run) == f"ptc-env train --out . --resume=checkpoints/x.zip --hp-file {other}"
+
+
+# ------------------------------------------------------------------ damaged files of a run folder
+SHIPPED = ROOT / "benchmarks/results/runs/consensus_disturbed_v0/ppo_gain_tbg_sampled/seed0"
+
+
+def _foreign_zip(path: Path) -> None:
+    import zipfile
+
+    with zipfile.ZipFile(path, "w") as zf:
+        zf.writestr("readme.txt", "not a model")
+
+
+def _without_observation(path: Path) -> None:
+    cfg = yaml.safe_load(path.read_text())
+    del cfg["observation"]
+    path.write_text(yaml.safe_dump(cfg))
+
+
+@pytest.mark.parametrize(
+    "name, damage, expected",
+    [
+        ("model.zip", lambda p: p.write_bytes(p.read_bytes()[: p.stat().st_size // 2]), "not an SB3 model archive"),
+        ("model.zip", lambda p: p.write_bytes(p.read_bytes()[:100]), "not an SB3 model archive"),
+        ("model.zip", _foreign_zip, "not an SB3 model archive of ptc-env train (a zip with data and policy.pth)"),
+        ("config.yaml", lambda p: p.write_text("env: [unclosed\n  a: b: c\n"), "not valid YAML; expected a run"),
+        ("config.yaml", _without_observation, "the run configuration has no 'observation.fields' section"),
+        ("vecnormalize.json", lambda p: p.write_text(p.read_text()[:300]), "not valid JSON; expected normalization"),
+        ("vecnormalize.json", lambda p: p.write_text('{"format": "ptc-env/vecnormalize"}'), "not normalization stat"),
+    ],
+)  # fmt: skip
+def test_a_damaged_run_file_is_a_one_line_error_naming_it(tmp_path, capsys, name, damage, expected):
+    run = tmp_path / "seed0"
+    shutil.copytree(SHIPPED, run)
+    damage(run / name)
+    out = tmp_path / "out"
+    assert main(["evaluate", "--task", "consensus_disturbed_v0", "--policy", str(run), "--out", str(out)]) == 2
+    lines = [line for line in capsys.readouterr().err.splitlines() if "error:" in line]  # after tqdm's bar
+    assert len(lines) == 1 and lines[0].startswith(f"ptc-env evaluate: error: {run / name}: {expected}"), lines
+    assert not out.exists()  # nothing left behind
+
+
+def test_the_readers_raise_a_value_error_naming_the_file(tmp_path):
+    import ptc_env
+    from baselines.rl.learned import LearnedPolicy
+    from baselines.rl.runs import RunFileError, check_model_archive, load_normalization, read_json
+
+    (tmp_path / "eval.json").write_text('{"final_eval": {"mean_return": 1.0,')
+    with pytest.raises(RunFileError, match=r"eval\.json: not valid JSON; expected a final evaluation") as info:
+        read_json(tmp_path / "eval.json", "a final evaluation of ptc-env train")
+    assert isinstance(info.value, ValueError)
+    assert check_model_archive(SHIPPED / "model.zip") == SHIPPED / "model.zip"
+    assert load_normalization(SHIPPED / "vecnormalize.json").norm_obs in (True, False)
+    run = tmp_path / "seed0"
+    shutil.copytree(SHIPPED, run)
+    cfg = yaml.safe_load((run / "config.yaml").read_text())
+    del cfg["env"]["resolved"]["order"]
+    (run / "config.yaml").write_text(yaml.safe_dump(cfg))
+    env = ptc_env.parallel_env(config=ptc_env.make_config("paper_g2"))
+    with pytest.raises(RunFileError, match=r"config\.yaml: the run configuration has no 'env\.resolved\.order'"):
+        LearnedPolicy(env, run)

@@ -221,3 +221,39 @@ def test_dask_executor_matches_serial():
     serial = sw.sweep(cfgs, progress=False)
     with distributed.Client(processes=True, n_workers=2, threads_per_worker=1, dashboard_address=None) as client:
         _same(serial, sw.sweep(cfgs, client.get_executor(), progress=False))
+
+
+# ------------------------------------------------------------------ limits
+@pytest.mark.parametrize(
+    "seeds, named",
+    [
+        ({"count": 10**12}, "seeds.count: at most 100000 episodes per configuration"),
+        ({"count": 10**9}, "seeds.count: at most 100000 episodes per configuration"),
+        ({"count": 1e9}, "seeds.count: must be an integer >= 1"),
+        ({"start": 5, "count": sw.MAX_SEEDS + 1}, "seeds.count: at most 100000"),
+        (list(range(sw.MAX_SEEDS + 1)), "seeds: at most 100000 seeds per configuration; got a list of 100001"),
+    ],
+)
+def test_a_seed_count_past_the_cap_is_refused_before_anything_runs(seeds, named):
+    import time
+
+    t0 = time.perf_counter()
+    with pytest.raises(ValueError, match=named.replace(".", r"\.").replace(";", r".*")):
+        sw.run_config({"policy": "tbg_linear", "seeds": seeds})
+    assert time.perf_counter() - t0 < 1.0
+
+
+def test_a_count_at_the_cap_is_accepted_and_estimated_without_running():
+    cfg = {"policy": "tbg_linear", "seeds": {"count": sw.MAX_SEEDS}, "max_steps": 50}
+    assert sw.validate(cfg)["seeds"] == {"count": sw.MAX_SEEDS}
+    size = sw.estimate(cfg)
+    assert size["episodes"] == sw.MAX_SEEDS and size["control_steps"] == 50 * sw.MAX_SEEDS
+    assert size["approx_bytes"] == sw.MAX_SEEDS * sw._ROW_BYTES
+
+
+def test_a_large_configuration_prints_its_estimate_first(monkeypatch, capsys):
+    monkeypatch.setattr(sw, "LARGE_EPISODES", 2)
+    rows = sw.run_config({"policy": "tbg_linear", "seeds": [0, 1, 2], "max_steps": 3})
+    assert len(rows) == 4
+    err = capsys.readouterr().err
+    assert "sweep: a large configuration: 3 episodes, 9 control steps" in err

@@ -145,7 +145,7 @@ def policy_fields(spec: PolicyLike) -> tuple[str, ...]:
         raise _unknown_policy(spec)
     from ..rl.runs import load_run_config
 
-    return tuple(load_run_config(spec)["observation"]["fields"])
+    return tuple(load_run_config(spec, require=("observation.fields",))["observation"]["fields"])
 
 
 def check_gains(spec: PolicyLike, make_env: Callable[[tuple[str, ...]], Any]) -> None:

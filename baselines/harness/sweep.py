@@ -25,7 +25,9 @@ it pickles to a worker and round-trips through JSON or YAML. Its keys (anything 
     keyword arguments of the policy (``make_policy(policy, env, **gains)``).
 ``seeds`` (default ``[0]``)
     a list of ints, or ``{"start": s, "count": c}`` for ``s, s+1, ..., s+c-1``. Episode k replays
-    ``env.reset(seed=seeds[k])``; all of them run as one batch (``ptc_env.rollouts``).
+    ``env.reset(seed=seeds[k])``; all of them run as one batch (``ptc_env.rollouts``). At most
+    :data:`MAX_SEEDS` seeds per configuration (each episode keeps a metrics row in memory); split more
+    over several configurations. :func:`estimate` gives a configuration's size before it runs.
 ``tol`` (default ``1e-4``, the paper's)
     the tolerance of the settling time and of the success verdict (``metrics.summarize``).
 ``max_steps`` (default None: the whole horizon)
@@ -58,6 +60,7 @@ import hashlib
 import itertools
 import json
 import math
+import sys
 import threading
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
@@ -83,6 +86,8 @@ __all__ = [
     "run_config",
     "validate",
     "seed_list",
+    "estimate",
+    "MAX_SEEDS",
     "config_id",
     "grid",
     "expand",
@@ -108,6 +113,13 @@ _ROW_COLUMNS = ("config_id", "scenario", "policy", "objective", "tol", "episode"
 # The real-valued metrics of metrics.summarize (the two verdicts are aggregated as rates).
 AGGREGATE_METRICS: tuple[str, ...] = tuple(k for k in metrics.SUMMARY_KEYS if k not in ("consensus_at_tf", "diverged"))
 _SCALARS = (str, int, float, bool, type(None))
+# One configuration keeps a metrics row per episode (a dict of about 25 numbers and strings, about 2 kB
+# as Python objects) plus its summary until it returns: 100,000 seeds hold about 200 MB, what a laptop
+# affords next to the simulation batch; 10**9 would need terabytes. Checked before any list is built.
+MAX_SEEDS = 100_000
+_ROW_BYTES = 2_000
+# Above this many episodes run_config prints its estimate first (minutes of simulation, not seconds).
+LARGE_EPISODES = 10_000
 
 
 # --------------------------------------------------------------------------- the schema
@@ -151,10 +163,20 @@ def seed_list(seeds: Any) -> list[int]:
             raise ValueError(f"seeds.start: must be an integer >= 0; got {start!r}")
         if not _is_int(count) or count < 1:
             raise ValueError(f"seeds.count: must be an integer >= 1; got {count!r}")
+        if count > MAX_SEEDS:
+            raise ValueError(
+                f"seeds.count: at most {MAX_SEEDS} episodes per configuration (each keeps a metrics row in "
+                f"memory); got {count}; split the seeds over several configurations"
+            )
         return list(range(start, start + count))
     if isinstance(seeds, (list, tuple)):
         if not seeds:
             raise ValueError("seeds: must not be empty")
+        if len(seeds) > MAX_SEEDS:
+            raise ValueError(
+                f"seeds: at most {MAX_SEEDS} seeds per configuration (each keeps a metrics row in memory); "
+                f"got a list of {len(seeds)}; split them over several configurations"
+            )
         bad = [s for s in seeds if not _is_int(s) or s < 0]
         if bad:
             raise ValueError(f"seeds: must be integers >= 0; got {bad[0]!r}")
@@ -258,13 +280,43 @@ def _aggregate(summaries: Sequence[Mapping[str, float]]) -> dict[str, Any]:
     return row
 
 
+def _steps_per_episode(full: Mapping[str, Any], config: EnvConfig) -> int:
+    return config.max_steps if full["max_steps"] is None else min(int(full["max_steps"]), config.max_steps)
+
+
+def estimate(cfg: Mapping[str, Any]) -> dict[str, int]:
+    """What running ``cfg`` costs, before running it: ``episodes``, ``control_steps`` (all episodes
+    together) and ``approx_bytes`` (the episode rows it keeps), so that a large configuration can be
+    split or shortened up front instead of after minutes of simulation."""
+    full = validate(cfg)
+    episodes = len(seed_list(full["seeds"]))
+    steps = _steps_per_episode(full, _env_config(full))
+    return {"episodes": episodes, "control_steps": episodes * steps, "approx_bytes": episodes * _ROW_BYTES}
+
+
+def _announce(size: Mapping[str, int]) -> None:
+    print(
+        f"sweep: a large configuration: {size['episodes']} episodes, {size['control_steps']} control steps, "
+        f"about {size['approx_bytes'] / 1e6:.0f} MB of rows",
+        file=sys.stderr,
+    )
+
+
 def run_config(cfg: Mapping[str, Any]) -> list[dict[str, Any]]:
     """One row per episode of ``cfg`` plus one aggregate row (``episode = "all"``); module docstring.
 
-    All seeds run through one :func:`ptc_env.rollouts` call, reduced to their metrics on the fly.
+    All seeds run through one :func:`ptc_env.rollouts` call, reduced to their metrics on the fly. Above
+    ``LARGE_EPISODES`` episodes, :func:`estimate`'s numbers are printed on stderr first.
     """
     full = validate(cfg)
     config = _env_config(full)
+    n_episodes = len(seed_list(full["seeds"]))
+    if n_episodes > LARGE_EPISODES:
+        _announce({
+            "episodes": n_episodes,
+            "control_steps": n_episodes * _steps_per_episode(full, config),
+            "approx_bytes": n_episodes * _ROW_BYTES,
+        })  # fmt: skip
     name = full["policy"]
     env = ptc_env.parallel_env(config=config)
     try:

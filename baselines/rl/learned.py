@@ -43,7 +43,7 @@ from ptc_env.chain import zoh, zoh_residual
 from ..policy import Policy, PolicySpec
 from ..registry import make_policy
 from .hyperparams import algo_class
-from .runs import find_run_files, load_normalization, load_run_config
+from .runs import check_model_archive, find_run_files, load_normalization, load_run_config
 
 __all__ = ["LearnedPolicy", "ResidualAction", "ResidualVecEnv"]  # noqa: F822
 
@@ -357,7 +357,7 @@ class LearnedPolicy(Policy):
         super().__init__(env_or_spec)
         self.path = Path(path)
         model_path, vecnorm_path, config_path = find_run_files(path, allow_pickle)
-        self.run_config = load_run_config(config_path)
+        self.run_config = load_run_config(config_path, require=_READ_SECTIONS)
         trained = _layout(self.run_config["observation"]["slices"])
         here = _layout(dict(self.spec.slices))
         if (
@@ -419,5 +419,9 @@ class LearnedPolicy(Policy):
         return a * self.train_bound
 
 
+# the sections of config.yaml that LearnedPolicy reads
+_READ_SECTIONS = ("observation.slices", "env.resolved.order", "env.resolved.action_bound", "env.resolved.dt", "algo")
+
+
 def _load_model(algo: str, path: Path) -> Any:
-    return algo_class(algo).load(str(path), device="cpu")
+    return algo_class(algo).load(str(check_model_archive(path)), device="cpu")

@@ -24,6 +24,10 @@ A run folder (``RUN_FILES`` and ``RUN_DIRS`` name what training writes there)::
                                 periodic checkpoints, one on interruption and one at the end (a run
                                 resumed from an older checkpoint replaces those of the same step count)
 
+Paths that point inside the run folder are recorded relative to it (:func:`relative_to_run`; ``.`` is the
+folder itself): command.txt's ``--out`` / ``--resume`` values, config.yaml's ``resumed_from`` and
+``timesteps_history[].from``, so a moved or copied run folder still reads true.
+
 Every file is written atomically (:func:`atomic_open`: a temporary file in the same folder, then
 ``os.replace``), the statistics before their model, so a model file that exists is complete and its
 statistics exist. The statistics are JSON (:class:`Normalization`), read without pickle; an SB3
@@ -42,6 +46,7 @@ import contextlib
 import json
 import os
 import re
+import shlex
 import shutil
 import sys
 import tempfile
@@ -56,6 +61,12 @@ import numpy as np
 from .._jsonable import plain
 
 __all__ = [
+    "RunFileError",
+    "read_yaml",
+    "read_json",
+    "check_model_archive",
+    "relative_to_run",
+    "relative_command",
     "find_run_files",
     "find_resume_point",
     "load_run_config",
@@ -89,6 +100,113 @@ PICKLE_WARNING = (
     "{path} is a pickle: loading it can run arbitrary code; load it only if it comes from a trusted source "
     "(convert_pickled_normalization writes the JSON statistics next to it)"
 )
+
+
+# ------------------------------------------------------------------ reading a run's files
+class RunFileError(ValueError):
+    """A file of a run folder that cannot be read as what it should be. The message starts with the file's
+    path and says what was expected, so a damaged or foreign file is named instead of failing deep inside
+    a parser (YAML, JSON, SB3's loader) with a message that names neither."""
+
+
+def read_yaml(path: str | Path, what: str) -> Any:
+    """The YAML document in ``path``; ``what`` (e.g. "the run configuration") names it in the error."""
+    import yaml
+
+    path = Path(path)
+    try:
+        with open(path) as fh:
+            return yaml.safe_load(fh)
+    except (yaml.YAMLError, UnicodeDecodeError) as exc:
+        raise RunFileError(f"{path}: not valid YAML; expected {what} ({_first_line(exc)})") from exc
+
+
+def read_json(path: str | Path, what: str) -> Any:
+    """The JSON document in ``path``; ``what`` names it in the error (a truncated file is reported with
+    its name, not as a bare decoder position)."""
+    path = Path(path)
+    try:
+        with open(path) as fh:
+            return json.load(fh)
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise RunFileError(f"{path}: not valid JSON; expected {what} ({_first_line(exc)})") from exc
+
+
+def require_sections(doc: Any, path: str | Path, what: str, keys: tuple[str, ...]) -> None:
+    """Raise :class:`RunFileError` unless ``doc`` is a mapping holding every dotted key in ``keys``
+    (``"observation.slices"``): the readers index these sections, and a missing one would surface as a
+    bare ``KeyError``."""
+    if not isinstance(doc, Mapping):
+        raise RunFileError(f"{path}: not {what} (expected a mapping, got {type(doc).__name__})")
+    for key in keys:
+        node: Any = doc
+        for part in key.split("."):
+            if not isinstance(node, Mapping) or part not in node:
+                raise RunFileError(f"{path}: {what} has no {key!r} section (expected one written by ptc-env train)")
+            node = node[part]
+
+
+_MODEL_ENTRIES = ("data", "policy.pth")  # what stable_baselines3 save_to_zip_file writes and load reads
+
+
+def check_model_archive(path: str | Path) -> Path:
+    """``path`` if it is a complete SB3 model archive: a zip whose entries pass their CRC check and include
+    ``data`` and ``policy.pth``. Checked before SB3 loads it, since SB3 reports a foreign zip as
+    ``AssertionError: No data found`` and a truncated one as a bare ``BadZipFile``."""
+    import zipfile
+
+    path = Path(path)
+    expected = f"an SB3 model archive of ptc-env train (a zip with {' and '.join(_MODEL_ENTRIES)})"
+    try:
+        with zipfile.ZipFile(path) as zf:
+            names = set(zf.namelist())
+            bad = zf.testzip()
+    except (zipfile.BadZipFile, EOFError) as exc:
+        raise RunFileError(f"{path}: not {expected}; it is not a readable zip ({_first_line(exc)})") from exc
+    if bad is not None:
+        raise RunFileError(f"{path}: not {expected}; its entry {bad!r} is damaged")
+    missing = [n for n in _MODEL_ENTRIES if n not in names]
+    if missing:
+        raise RunFileError(f"{path}: not {expected}; it has no {' or '.join(map(repr, missing))}")
+    return path
+
+
+def _first_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split()) or type(exc).__name__
+
+
+# ------------------------------------------------------------------ paths recorded in a run folder
+PATH_OPTIONS = ("--out", "--resume")  # the options of ptc-env train whose value is a path
+
+
+def relative_to_run(path: str | Path, run: str | Path) -> str:
+    """``path`` relative to the run folder ``run`` where it points inside it (``.`` for the folder itself),
+    else as given: the folder's records then hold no location it was written at."""
+    try:
+        rel = Path(path).absolute().resolve().relative_to(Path(run).absolute().resolve())
+    except (ValueError, OSError):
+        return str(path)
+    return rel.as_posix()
+
+
+def relative_command(command: str, run: str | Path) -> str:
+    """A ``ptc-env train`` command line with its path options' values (``--out X``, ``--resume=X``) made
+    :func:`relative_to_run`; other arguments, and a line that is not shell syntax, are kept as given."""
+    try:
+        tokens = shlex.split(command)
+    except ValueError:
+        return command
+    out: list[str] = []
+    path_next = False
+    for tok in tokens:
+        flag, eq, value = tok.partition("=")
+        if path_next:
+            tok = relative_to_run(tok, run)
+        elif eq and flag in PATH_OPTIONS:
+            tok = f"{flag}={relative_to_run(value, run)}"
+        path_next = tok in PATH_OPTIONS
+        out.append(tok)
+    return shlex.join(out)
 
 
 # ------------------------------------------------------------------ atomic writes
@@ -253,8 +371,14 @@ def load_normalization(path: str | Path, allow_pickle: bool = False) -> Normaliz
         warnings.warn(PICKLE_WARNING.format(path=path), UserWarning, stacklevel=2)
         with open(path, "rb") as fh:
             return Normalization.from_vec_normalize(pickle.load(fh))
-    with open(path) as fh:
-        return Normalization.from_json(json.load(fh))
+    doc = read_json(path, "normalization statistics")
+    try:
+        return Normalization.from_json(doc)
+    except (KeyError, TypeError, AttributeError, ValueError) as exc:
+        detail = f"no {exc}" if isinstance(exc, KeyError) else _first_line(exc)
+        raise RunFileError(
+            f"{path}: not normalization statistics of ptc-env train ({Normalization.FORMAT}: {detail})"
+        ) from exc
 
 
 def convert_pickled_normalization(path: str | Path) -> list[Path]:
@@ -341,10 +465,9 @@ def find_resume_point(path: str | Path, allow_pickle: bool = False) -> tuple[Pat
     return find_run_files(p, allow_pickle)
 
 
-def load_run_config(path: str | Path) -> dict[str, Any]:
-    """The resolved config.yaml of a run (folder, model or checkpoint path)."""
-    import yaml
-
+def load_run_config(path: str | Path, require: tuple[str, ...] = ()) -> dict[str, Any]:
+    """The resolved config.yaml of a run (folder, model or checkpoint path). ``require``: dotted keys the
+    caller reads (``"observation.slices"``), checked here so that a missing one names the file."""
     p = Path(path)
     if p.suffix in (".yaml", ".yml"):
         cfg = p
@@ -353,8 +476,9 @@ def load_run_config(path: str | Path) -> dict[str, Any]:
         cfg = run / "config.yaml"
         if not cfg.exists():
             raise FileNotFoundError(f"learned policy {str(path)!r}: missing {cfg}")
-    with open(cfg) as fh:
-        return yaml.safe_load(fh)
+    doc = read_yaml(cfg, "a run configuration")
+    require_sections(doc, cfg, "the run configuration", require)
+    return doc
 
 
 def _kwargs_for_yaml(kwargs: Mapping[str, Any]) -> dict[str, Any]:

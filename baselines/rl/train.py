@@ -68,10 +68,13 @@ from .runs import (
     _versions,
     atomic_copy,
     atomic_open,
+    check_model_archive,
     env_config_from_kwargs,
     find_resume_point,
     load_normalization,
     load_run_config,
+    relative_command,
+    relative_to_run,
 )
 
 __all__ = ["train", "make_train_env", "evaluate_model", "prepare_out", "planned_timesteps", "resume_conflicts"]
@@ -356,7 +359,11 @@ def train(
             timesteps = saved["timesteps"]  # the run's own target, not the hyperparameter file's
         else:
             timesteps_history.append(
-                {"timesteps": int(float(timesteps)), "set_by": "resume", "from": str(resume_files[0])}
+                {
+                    "timesteps": int(float(timesteps)),
+                    "set_by": "resume",
+                    "from": relative_to_run(resume_files[0], run_dir),
+                }
             )
     elif task is not None:
         from ptc_env.tasks import FREE_KEYS, get_task
@@ -448,7 +455,7 @@ def train(
         algo_hp = dict(hp["algo"])
         if resume_files is not None:
             venv = stats.to_vec_normalize(venv, training=True)
-            model = cls.load(str(resume_files[0]), env=venv, device="cpu")
+            model = cls.load(str(check_model_archive(resume_files[0])), env=venv, device="cpu")
             if model.num_timesteps >= timesteps:
                 if verbose:
                     print(
@@ -511,28 +518,28 @@ def train(
             "hyperparams_file": hp.get("file"),
             "hyperparams_version": hp.get("version"),
             "versions": _versions(),
-            "resumed_from": str(resume_files[0]) if resume_files is not None else None,
+            "resumed_from": relative_to_run(resume_files[0], out) if resume_files is not None else None,
             "timesteps_history": timesteps_history,
         }
         with atomic_open(out / "config.yaml") as fh:
             fh.write(yaml.safe_dump(plain(run_config), sort_keys=False))
-        if command is None:
+        if command is None and Path(sys.argv[0]).name in ("ptc-env", "cli.py"):
+            command = shlex.join(sys.argv)
+        if command is not None:
+            command = relative_command(command, out)
+        else:
             command = (
-                shlex.join(sys.argv)
-                if Path(sys.argv[0]).name in ("ptc-env", "cli.py")
-                else (
-                    f"# python API ({shlex.join(sys.argv)})\n"
-                    f"train({algo!r}, "
-                    + (f"task={task_info['name']!r}, " if task_info else f"scenario={cfg.scenario!r}, ")
-                    + f"timesteps={timesteps}, "
-                    f"n_envs={n_envs}, seed={seed}, out={str(out)!r}, residual={residual!r}, "
-                    f"hyperparams={dict(hyperparams or {})!r}"
-                    + (f", residual_gains={dict(residual_gains)!r}" if residual_gains else "")
-                    + (f", features={list(features)!r}" if features is not None else "")
-                    + (f", resume={str(resume)!r}" if resume is not None else "")
-                    + "".join(f", {k}={v!r}" for k, v in env_config.items())
-                    + ")"
-                )
+                f"# python API ({shlex.join(sys.argv)})\n"
+                f"train({algo!r}, "
+                + (f"task={task_info['name']!r}, " if task_info else f"scenario={cfg.scenario!r}, ")
+                + f"timesteps={timesteps}, "
+                f"n_envs={n_envs}, seed={seed}, out='.', residual={residual!r}, "
+                f"hyperparams={dict(hyperparams or {})!r}"
+                + (f", residual_gains={dict(residual_gains)!r}" if residual_gains else "")
+                + (f", features={list(features)!r}" if features is not None else "")
+                + (f", resume={relative_to_run(resume, out)!r}" if resume is not None else "")
+                + "".join(f", {k}={v!r}" for k, v in env_config.items())
+                + ")"
             )
         with open(out / "command.txt", "a") as fh:
             fh.write(command + "\n")

@@ -119,11 +119,12 @@ def run_trial(config: dict[str, Any]) -> None:
     directory (``<trial dir>/run``, which Tune then keeps under ``out``); reports the final evaluation."""
     from ray import tune
 
+    from .runs import read_json
     from .train import train
 
     out = Path(tune.get_context().get_trial_dir()) / "run"
     run = train(out=out, progress=False, verbose=0, overwrite=True, **_train_kwargs(config))
-    summary = json.loads((run / "eval.json").read_text())
+    summary = read_json(run / "eval.json", "a final evaluation of ptc-env train")
     final = summary["final_eval"]
     tune.report(
         {
