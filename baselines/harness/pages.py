@@ -587,6 +587,15 @@ def task_page(name: str, headline_dir: str | Path = HEADLINE_DIR, docs_dir: str 
         f"The best scripted row here (highest success(1e-2), then the smallest IQM ‖e^f(t_f)‖) is `{best['spec']}`.",
         "",
     ]
+    parts += (
+        _figures_text(name, figures) + _animation_text(task, best["spec"], dd) + _reproduce_text(task, best["spec"])
+    )
+    return "\n".join(parts)
+
+
+def _figures_text(name: str, figures: list[tuple[str, Path]]) -> list[str]:
+    """A task page's figure and the learning curves of the methods trained on it."""
+    parts: list[str] = []
     for dest, _src in figures:
         if dest.endswith(f"/{name}.png"):
             parts += [
@@ -596,28 +605,42 @@ def task_page(name: str, headline_dir: str | Path = HEADLINE_DIR, docs_dir: str 
     learning = [dest for dest, _ in figures if "/learning_" in dest]
     if learning:
         parts += [
-            "Learning curves of the methods trained on this task (success and T_s against environment "
+            "Learning curves of the methods trained on this task (return, success and T_s against environment "
             "steps, one line per training seed):",
             "",
         ]
         for dest in learning:
             method = dest.rsplit("/learning_", 1)[1][: -len(".png")]
             parts += [f"![learning curves of {method}](figures/{dest})", ""]
+    return parts
+
+
+def _animation_text(task: Task, spec: str, dd: Path) -> list[str]:
+    """A task page's animation, or the command that makes it."""
+    name = task.name
+    parts: list[str] = []
     parts += ["## Animation", ""]
     gif = dd / "tasks" / "animations" / f"{name}.gif"
     if gif.is_file():
         parts += [
-            f"One episode (seed {task.seed:,}, the first evaluation episode) under `{best['spec']}`:",
+            f"One episode (seed {task.seed:,}, the first evaluation episode) under `{spec}`:",
             "",
-            f"![{name}: one episode under {best['spec']}](animations/{name}.gif)",
+            f"![{name}: one episode under {spec}](animations/{name}.gif)",
             "",
         ]
     else:
         parts += [
             f"Not generated yet: `python -m baselines.harness.pages --animations` simulates the first evaluation "
-            f"episode (seed {task.seed:,}) under `{best['spec']}` into `docs/tasks/animations/{name}.gif`.",
+            f"episode (seed {task.seed:,}) under `{spec}` into `docs/tasks/animations/{name}.gif`.",
             "",
         ]
+    return parts
+
+
+def _reproduce_text(task: Task, spec: str) -> list[str]:
+    """A task page's commands and its recorded definition."""
+    name = task.name
+    parts: list[str] = []
     parts += [
         "## Reproduce",
         "",
@@ -625,7 +648,7 @@ def task_page(name: str, headline_dir: str | Path = HEADLINE_DIR, docs_dir: str 
         "# every TBG protocol and local comparator on the task's episodes",
         f"ptc-env evaluate --task {name} --out results/{name}",
         "# one policy (a spec with gains works too)",
-        f"ptc-env evaluate --task {name} --policy {best['spec']} --out results/{name}_best",
+        f"ptc-env evaluate --task {name} --policy {spec} --out results/{name}_best",
         "# this table, with the shipped learned models (and this page)",
         f"python examples/train_and_compare.py --tasks {name} --out {HEADLINE_DIR}",
         "```",
@@ -639,7 +662,7 @@ def task_page(name: str, headline_dir: str | Path = HEADLINE_DIR, docs_dir: str 
         "```",
         "",
     ]
-    return "\n".join(parts)
+    return parts
 
 
 def _best_strings(summary: dict[str, Any], row: dict[str, Any]) -> tuple[str, str]:

@@ -113,23 +113,22 @@ def read_yaml(path: str | Path, what: str) -> Any:
     """The YAML document in ``path``; ``what`` (e.g. "the run configuration") names it in the error."""
     import yaml
 
-    path = Path(path)
-    try:
-        with open(path) as fh:
-            return yaml.safe_load(fh)
-    except (yaml.YAMLError, UnicodeDecodeError) as exc:
-        raise RunFileError(f"{path}: not valid YAML; expected {what} ({_first_line(exc)})") from exc
+    return _read(path, what, "YAML", yaml.safe_load, yaml.YAMLError)
 
 
 def read_json(path: str | Path, what: str) -> Any:
     """The JSON document in ``path``; ``what`` names it in the error (a truncated file is reported with
     its name, not as a bare decoder position)."""
+    return _read(path, what, "JSON", json.load, json.JSONDecodeError)
+
+
+def _read(path: str | Path, what: str, kind: str, load: Any, error: type[Exception]) -> Any:
     path = Path(path)
     try:
         with open(path) as fh:
-            return json.load(fh)
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise RunFileError(f"{path}: not valid JSON; expected {what} ({_first_line(exc)})") from exc
+            return load(fh)
+    except (error, UnicodeDecodeError) as exc:
+        raise RunFileError(f"{path}: not valid {kind}; expected {what} ({_first_line(exc)})") from exc
 
 
 def require_sections(doc: Any, path: str | Path, what: str, keys: tuple[str, ...]) -> None:
