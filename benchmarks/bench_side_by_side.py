@@ -9,7 +9,14 @@ that a busy machine slows both alike; the table gives the medians and the ratio 
 * ParallelEnv: paper_g2 (N = 8, n = 3), one physics step per control step, prebuilt action dict;
 * PTCVecEnv: paper_g2 at dt = 1e-3, B = 128 (1,024 slots), zero actions;
 * rollout: tbg_linear episode prefixes of 10,000 steps on paper_g2 (dt = 1e-4) through ``ptc_env.rollout``
-  with the policy itself, per control step (the array path where the tree has it), the best of 5.
+  with the policy itself, per control step (the array path where the tree has it), the best of 5;
+* the disturbed task (``consensus_disturbed_v0``: RK4, 50 substeps per control step): the PTCVecEnv step at
+  16 x 8 (the training batch), ``ptc_env.rollouts`` of 100 ``tbg_sampled`` episodes, and PPO training with
+  the shipped disturbance-gain residual's settings (153,600 slot-steps with its evaluations; torch and SB3
+  imported before the clock starts), end to end;
+* the nominal core: ``bench_env.bench_core`` at N = 8 x B = 12,500 (agent-steps/s);
+* first step: a fresh process's first disturbed control step (imports done; the compiled loop loaded from
+  its on-disk cache where the tree has one), in ms.
 """
 
 from __future__ import annotations
@@ -52,13 +59,68 @@ def rollout(steps=10000, repeats=5):
         best = min(best, (time.perf_counter() - t0) / steps * 1e6)
     return best
 
-print(json.dumps({"parallel_env": parallel_env(), "vec_env": vec_env(), "rollout_us": rollout()}))
+def first_step():
+    from ptc_env.tasks import get_task
+    env = PTCVecEnv(get_task("consensus_disturbed_v0").make_config(), n_envs=16, seed=0)
+    env.reset()
+    a = np.zeros((env.num_envs, 1))
+    t0 = time.perf_counter()
+    env.step(a)
+    return (time.perf_counter() - t0) * 1e3
+
+def disturbed_vec_env(steps=200):
+    from ptc_env.tasks import get_task
+    env = PTCVecEnv(get_task("consensus_disturbed_v0").make_config(), n_envs=16, seed=0)
+    env.reset()
+    a = np.zeros((env.num_envs, 1))
+    env.step(a)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        env.step(a)
+    return (time.perf_counter() - t0) / steps * 1e6
+
+def disturbed_rollouts(episodes=100):
+    from ptc_env.tasks import get_task
+    config = get_task("consensus_disturbed_v0").make_config()
+    policy = make_policy("tbg_sampled", ptc_env.parallel_env(config=config))
+    t0 = time.perf_counter()
+    ptc_env.rollouts(config, policy, list(range(episodes)))
+    return time.perf_counter() - t0
+
+def ppo_fps(timesteps=153_600):
+    import tempfile
+    import stable_baselines3, torch._dynamo  # noqa: F401 - imported before the clock starts: a per-process cost
+    from baselines.rl.train import train
+    gain = {"residual_form": "disturbance_gain", "residual_history": 3, "residual_scale": 4.0,
+            "residual_features": [], "residual_network_fields": ["tau"], "residual_show_estimates": False,
+            "env": {"reward": {"w_pre": 0.0, "w_post": 30.0, "w_effort": 0.01}}, "eval": {"every": 250_000},
+            "algo": {"policy_kwargs": {"log_std_init": -2.0}}}
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        train("ppo", task="consensus_disturbed_v0", residual="tbg_sampled", timesteps=timesteps, seed=0,
+              out=f"{tmp}/run", hyperparams=gain, progress=False, verbose=0)
+        return timesteps / (time.perf_counter() - t0)
+
+def nominal_core():
+    from bench_env import bench_core
+    from ptc_env import graphs
+    return bench_core(graphs.paper_g2(), 12_500)
+
+first = first_step()
+print(json.dumps({"parallel_env": parallel_env(), "vec_env": vec_env(), "rollout_us": rollout(),
+                  "disturbed_vec_env_us": disturbed_vec_env(), "disturbed_rollouts_s": disturbed_rollouts(),
+                  "ppo_fps": ppo_fps(), "nominal_core": nominal_core(), "first_step_ms": first}))
 """
 
 METRICS = {
     "parallel_env": "ParallelEnv env.step/s",
     "vec_env": "PTCVecEnv agent-steps/s (1,024 slots)",
     "rollout_us": "rollout tbg_linear, us per control step",
+    "disturbed_vec_env_us": "disturbed PTCVecEnv step 16 x 8, us",
+    "disturbed_rollouts_s": "disturbed rollouts, 100 tbg_sampled episodes, s",
+    "ppo_fps": "PPO on the disturbed task, slot-steps/s",
+    "nominal_core": "nominal core N = 8 x B = 12,500, agent-steps/s",
+    "first_step_ms": "first disturbed control step of a process, ms",
 }
 
 

@@ -67,6 +67,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from . import kernel
 from .chain import zoh
 from .disturbances import Disturbance, NoDisturbance
 from .dynamics import (
@@ -150,6 +151,8 @@ class BatchSim:
         action_mode: ``"v"`` (auxiliary input, default) or ``"u"`` (raw plant input u_i).
         action_bound: actions are clipped to [-action_bound, action_bound]; ``inf`` disables.
         n_envs: B.
+        backend: ``"auto"`` runs the substeps compiled where :func:`ptc_env.kernel.plan` supports the
+            configuration and numba is installed, else in numpy; ``"numpy"`` always numpy (the reference).
     """
 
     def __init__(
@@ -170,6 +173,7 @@ class BatchSim:
         action_bound: float = np.inf,
         n_envs: int = 1,
         comm_dropout: float = 0.0,
+        backend: Literal["auto", "numpy", "numba"] = "auto",
     ) -> None:
         N = graph.n_followers
         order, substeps = check_order(order), check_substeps(substeps)
@@ -205,6 +209,11 @@ class BatchSim:
         # The transformation cancels f, g exactly when plant == nominal: skip them on the hot path.
         self._linear = self.action_mode == "v" and self.plant is self.agents
         self._Phi, self._Gamma = zoh(n, self.h)
+        self._plan, self.backend_reason = kernel.plan(
+            integrator=integrator, action_mode=action_mode, agents=self.agents, plant=self.plant,
+            disturbance=self.disturbance, order=n, backend=backend,
+        )  # fmt: skip
+        self._P: np.ndarray | None = None  # the disturbance's parameters stacked for the kernel
 
         # Two sparse-or-dense products give the coupling of every environment at once. S stacks the
         # follower states and the leader's (row N), so e^f = -((L + M_b) (x) I_n) x + (b (x) I_n) x_l
@@ -245,10 +254,12 @@ class BatchSim:
             # The right-hand side is padded to >= 2 columns, as the products are: a one-column solve takes
             # another LAPACK path and would break bit-for-bit independence of the batch size.
             self._rhs_buf = np.zeros((N, max(B, 2)))
+            self._solve_out = np.zeros((N, max(B, 2)))
             if graph.is_sparse:
                 self._lu = spla.splu(sp.csc_matrix(graph.pinned_laplacian))
             else:
-                self._lu = sla.lu_factor(np.asarray(graph.pinned_laplacian, dtype=float))
+                lu, piv = sla.lu_factor(np.asarray(graph.pinned_laplacian, dtype=float))
+                self._lu = (np.ascontiguousarray(lu), piv.astype(np.int32))  # the compiled solve reads it too
         self._vpos = 0
         self._k = np.zeros(B, dtype=np.int64)
         self._k_max = 0  # the largest entry of _k: whether any environment can be at its time limit
@@ -301,7 +312,10 @@ class BatchSim:
         """(L + M)^{-1} rhs for ``rhs`` ``(N, B)``, through the padded buffer (never a one-column solve)."""
         B = self.n_envs
         self._rhs_buf[:, :B] = rhs
-        if isinstance(self._lu, tuple):
+        if isinstance(self._lu, tuple) and self._plan is not None:
+            out = self._solve_out  # the same factors, without LAPACK's thread pool (kernel.lu_solve)
+            kernel.lu_solve(self._lu[0], self._lu[1], self._rhs_buf, out, B)
+        elif isinstance(self._lu, tuple):
             out = sla.lu_solve(self._lu, self._rhs_buf, check_finite=False)  # inf must diverge, not raise
         else:
             out = self._lu.solve(self._rhs_buf)
@@ -520,6 +534,7 @@ class BatchSim:
         self._update_coupling()
         self._E0[:, :, ids] = self._E[:, :, ids]
         self._rho[:, ids] = self._disturbance_at(self._t)[:, ids]
+        self._P = None
 
     # --------------------------------------------------------------- physics
     def _update_coupling(self) -> None:
@@ -584,6 +599,60 @@ class BatchSim:
         k4 = deriv(Y + h * k3, t + h)
         X += (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
+    @property
+    def backend(self) -> str:
+        """Which path runs the substeps: ``"numba"`` (compiled) or ``"numpy"``; ``backend_reason`` says why."""
+        return "numpy" if self._plan is None else "numba"
+
+    def _substeps_numpy(self) -> None:
+        """The control step's physics in numpy (the reference the compiled loop reproduces)."""
+        X = self._X
+        leader_moves = self._leader_moves
+        XL = self._XL[None] if leader_moves else None
+        for s in range(self.substeps):
+            t = self._t if s == 0 else (self._k + s / self.substeps) * self.dt
+            if self.integrator == "rk4":
+                self._rk4(X, t, self._w)
+                if leader_moves:
+                    self._rk4(XL, t, lambda Y, tt: self.leader.input(tt)[None])
+                continue
+            if not self._linear:
+                w = self._w(X, t)
+            elif self.disturbance.is_zero:
+                w = self._V
+            else:
+                w = self._V + (self._rho if s == 0 else self._disturbance_at(t))
+            self._advance_chain(X, w, self._tmp)
+            if leader_moves:
+                self._advance_chain(XL, self.leader.input(t)[None])
+
+    def _substeps_compiled(self) -> None:
+        """The control step's physics in one compiled call (:mod:`ptc_env.kernel`); a leader input stays numpy."""
+        N, n, B = self.n_followers, self.order, self.n_envs
+        plan = self._plan
+        if self._P is None:
+            keys = plan.keys
+            self._P = np.stack([self._params[key] for key in keys]) if keys else np.zeros((1, 1, 1))
+        # The kernel indexes [i, b] of whole buffers: the slot's padded buffer rather than its view.
+        V = self._slot_buf if self._V is self._slot else self._V
+        U = self._slot_buf if self._U is self._slot else self._U
+        kernel.advance(plan, self._S_buf, N, B, n, V, U, self._P, self._t, self._k, self.dt, self.substeps,
+                       self._Phi, self._Gamma)  # fmt: skip
+        if not self._leader_moves:
+            return
+        if self.leader.u_l is None:  # a free chain: the same loop with w = 0
+            zero = np.zeros((1, max(B, 2)))
+            kernel.advance(kernel.free_chain(plan), self._S_buf[N:], 1, B, n, zero, zero, self._P, self._t,
+                           self._k, self.dt, self.substeps, self._Phi, self._Gamma)  # fmt: skip
+            return
+        XL = self._XL[None]
+        for s in range(self.substeps):
+            t = self._t if s == 0 else (self._k + s / self.substeps) * self.dt
+            if self.integrator == "rk4":
+                self._rk4(XL, t, lambda Y, tt: self.leader.input(tt)[None])
+            else:
+                self._advance_chain(XL, self.leader.input(t)[None])
+
     def step(self, action: np.ndarray) -> None:
         """Advance every environment by one control period under ``action`` ``(B, N)``."""
         U = np.asarray(action, dtype=float)
@@ -629,25 +698,10 @@ class BatchSim:
         if not self.disturbance.is_zero:
             self._rho[...] = self._disturbance_at(self._t)
 
-        X = self._X
-        leader_moves = self._leader_moves
-        XL = self._XL[None] if leader_moves else None
-        for s in range(self.substeps):
-            t = self._t if s == 0 else (self._k + s / self.substeps) * self.dt
-            if self.integrator == "rk4":
-                self._rk4(X, t, self._w)
-                if leader_moves:
-                    self._rk4(XL, t, lambda Y, tt: self.leader.input(tt)[None])
-                continue
-            if not self._linear:
-                w = self._w(X, t)
-            elif self.disturbance.is_zero:
-                w = self._V
-            else:
-                w = self._V + (self._rho if s == 0 else self._disturbance_at(t))
-            self._advance_chain(X, w, self._tmp)
-            if leader_moves:
-                self._advance_chain(XL, self.leader.input(t)[None])
+        if self._plan is not None:
+            self._substeps_compiled()
+        else:
+            self._substeps_numpy()
         if self.n_envs == 1:  # t = k dt as the array product below computes it (k < 2^53 converts exactly)
             k = int(self._k[0]) + 1
             self._k[0], self._t[0] = k, k * self.dt
