@@ -214,6 +214,7 @@ class BatchSim:
             disturbance=self.disturbance, order=n, backend=backend,
         )  # fmt: skip
         self._P: np.ndarray | None = None  # the disturbance's parameters stacked for the kernel
+        self._work = np.empty(kernel.work_size(n, B) if self._plan is not None else 0)
 
         # Two sparse-or-dense products give the coupling of every environment at once. S stacks the
         # follower states and the leader's (row N), so e^f = -((L + M_b) (x) I_n) x + (b (x) I_n) x_l
@@ -637,13 +638,13 @@ class BatchSim:
         V = self._slot_buf if self._V is self._slot else self._V
         U = self._slot_buf if self._U is self._slot else self._U
         kernel.advance(plan, self._S_buf, N, B, n, V, U, self._P, self._t, self._k, self.dt, self.substeps,
-                       self._Phi, self._Gamma)  # fmt: skip
+                       self._Phi, self._Gamma, self._work)  # fmt: skip
         if not self._leader_moves:
             return
         if self.leader.u_l is None:  # a free chain: the same loop with w = 0
             zero = np.zeros((1, max(B, 2)))
             kernel.advance(kernel.free_chain(plan), self._S_buf[N:], 1, B, n, zero, zero, self._P, self._t,
-                           self._k, self.dt, self.substeps, self._Phi, self._Gamma)  # fmt: skip
+                           self._k, self.dt, self.substeps, self._Phi, self._Gamma, self._work)  # fmt: skip
             return
         XL = self._XL[None]
         for s in range(self.substeps):

@@ -30,7 +30,7 @@ import numpy as np
 from .disturbances import BoundedRandom, Constant, Disturbance, NoDisturbance, PaperDisturbance, Sinusoid
 from .dynamics import AgentModels, MismatchedF, MismatchedG, NormalForm, _paper_f
 
-__all__ = ["BACKENDS", "KernelPlan", "available", "plan", "advance", "free_chain", "lu_solve", "warm_up"]
+__all__ = ["BACKENDS", "KernelPlan", "available", "plan", "advance", "free_chain", "lu_solve", "warm_up", "work_size"]
 
 BACKENDS = ("auto", "numpy", "numba")
 _ENV_VAR = "PTC_ENV_BACKEND"
@@ -141,15 +141,22 @@ def plan(
 
 def advance(
     p: KernelPlan, S: np.ndarray, rows: int, B: int, n: int, V: np.ndarray, U: np.ndarray, P: np.ndarray,
-    t0: np.ndarray, k: np.ndarray, dt: float, substeps: int, Phi: np.ndarray, Gamma: np.ndarray,
+    t0: np.ndarray, k: np.ndarray, dt: float, substeps: int, Phi: np.ndarray, Gamma: np.ndarray, work: np.ndarray,
 ) -> None:  # fmt: skip
     """All ``substeps`` physics steps of one control step for ``rows`` chains of ``B`` environments, in place.
 
     ``S`` is the ``(rows, n * B)`` state buffer (x_{i,j} of environment b at ``S[i, j * B + b]``), ``V`` and
-    ``U`` ``(rows, >= B)`` the held inputs, ``P`` ``(len(keys), rows, >= B)`` the disturbance's parameters.
+    ``U`` ``(rows, >= B)`` the held inputs, ``P`` ``(len(keys), rows, >= B)`` the disturbance's parameters,
+    ``work`` scratch of :func:`work_size` floats, kept by the caller: a fresh megabyte per step would cost
+    more page faults than the step's arithmetic.
     """
     _compiled("loop")(S, rows, B, n, V, U, P, t0, k, float(dt), int(substeps), p.integrator, p.mode, p.models,
-            p.disturbance, p.d_const, Phi, Gamma)  # fmt: skip
+                      p.disturbance, p.d_const, Phi, Gamma, work)  # fmt: skip
+
+
+def work_size(n: int, B: int) -> int:
+    """Floats of scratch :func:`advance` needs for chains of order n in B environments."""
+    return (14 + 4 * n) * B
 
 
 def free_chain(p: KernelPlan) -> KernelPlan:
@@ -182,7 +189,7 @@ def _compiled(name: str) -> Callable[..., None]:
         loop, solve = jit(_loop), jit(_lu_solve)
         z, i64 = np.zeros((1, 2)), np.zeros(2, dtype=np.int64)
         loop(z, 1, 2, 1, z, z, np.zeros((1, 1, 2)), np.zeros(2), i64, 1.0, 1, 1, 0, np.zeros((1, 8)), 0,
-             np.zeros(1), np.ones((1, 1)), np.ones(1))  # fmt: skip
+             np.zeros(1), np.ones((1, 1)), np.ones(1), np.zeros(work_size(1, 2)))  # fmt: skip
         solve(np.ones((1, 1)), np.zeros(1, dtype=np.int32), z, z.copy(), 2)  # the types BatchSim passes
         _COMPILED.update(loop=loop, solve=solve)
     return _COMPILED[name]
@@ -211,14 +218,12 @@ def _lu_solve(lu, piv, rhs, out, B):  # noqa: ANN001, ANN202 - compiled
                 out[i, c], out[p, c] = out[p, c], out[i, c]
     for i in range(N):
         for j in range(i):
-            if lu[i, j] != 0.0:
-                for c in range(B):
-                    out[i, c] = out[i, c] - lu[i, j] * out[j, c]
+            for c in range(B):
+                out[i, c] = out[i, c] - lu[i, j] * out[j, c]
     for i in range(N - 1, -1, -1):
         for j in range(i + 1, N):
-            if lu[i, j] != 0.0:
-                for c in range(B):
-                    out[i, c] = out[i, c] - lu[i, j] * out[j, c]
+            for c in range(B):
+                out[i, c] = out[i, c] - lu[i, j] * out[j, c]
         for c in range(B):
             out[i, c] = out[i, c] / lu[i, i]
 
@@ -288,51 +293,53 @@ def _input(out, Y, i, V, U, P, mode, m, code, c, tq, times, trig, R, reuse):  # 
         out[b] = w
 
 
-def _loop(S, rows, B, n, V, U, P, t0, k, dt, substeps, integ, mode, models, code, c, Phi, Gamma):  # noqa: ANN001, ANN202
+def _loop(S, rows, B, n, V, U, P, t0, k, dt, substeps, integ, mode, models, code, c, Phi, Gamma, work):  # noqa: ANN001, ANN202
     """The substep loop of BatchSim.step, substep by substep and agent by agent, each over all environments
     at once (the contiguous axis of ``S``, so the arithmetic vectorizes); agents are uncoupled within a step.
 
-    RK4 keeps each stage's state ``Y[q]`` and last derivative ``W[q]``: the other derivatives are the stage
-    state shifted (x_j' = x_{j+1}), so the update below is BatchSim._rk4's, value for value.
+    RK4 keeps each stage's state (stage 0: the state itself) and last derivative ``W[q]``: the other derivatives
+    are the stage state shifted (x_j' = x_{j+1}), so the update below is BatchSim._rk4's, value for value. Every
+    in-place update runs over ascending j, so it reads the not-yet-updated x_m, m > j, as numpy's do.
     """
     h = dt / substeps
     half, sixth = 0.5 * h, h / 6.0
-    times, trig, R = np.empty((3, B)), np.empty((3, 2, B)), np.empty(B)
-    Y, W = np.empty((4, n, B)), np.empty((4, B))
-    last = (n - 1) * B
+    times, trig = work[: 3 * B].reshape((3, B)), work[3 * B : 9 * B].reshape((3, 2, B))
+    R, W = work[9 * B : 10 * B], work[10 * B : 14 * B].reshape((4, B))
+    Y = work[14 * B : (14 + 4 * n) * B].reshape((4, n, B))
     for s in range(substeps):
         if code != _D_NONE:  # the times only feed rho
             _times(code, c, t0, k, dt, s, substeps, times, trig)
         for i in range(rows):
-            x, m = S[i], models[i]
-            for j in range(n):
-                for b in range(B):
-                    Y[0, j, b] = x[j * B + b]
-            if integ != 1:  # forward Euler (every x_j from the old x_{j+1}) or exact ZOH (ascending j reads
-                _input(W[0], Y[0], i, V, U, P, mode, m, code, c, 0, times, trig, R, False)  # old x_m, m > j)
+            x, m = S[i, : n * B].reshape((n, B)), models[i]
+            _input(W[0], x, i, V, U, P, mode, m, code, c, 0, times, trig, R, False)
+            if integ == 0:  # forward Euler
                 for j in range(n):
-                    if integ == 0:
-                        for b in range(B):
-                            x[j * B + b] = x[j * B + b] + (Y[0, j + 1, b] if j < n - 1 else W[0, b]) * h
-                        continue
+                    for b in range(B):
+                        x[j, b] = x[j, b] + (x[j + 1, b] if j < n - 1 else W[0, b]) * h
+                continue
+            if integ == 2:  # the exact ZOH transition
+                for j in range(n):
                     for q in range(j + 1, n):
                         for b in range(B):
-                            x[j * B + b] = x[j * B + b] + Phi[j, q] * x[q * B + b]
+                            x[j, b] = x[j, b] + Phi[j, q] * x[q, b]
                     for b in range(B):
-                        x[j * B + b] = x[j * B + b] + Gamma[j] * W[0, b]
+                        x[j, b] = x[j, b] + Gamma[j] * W[0, b]
                 continue
-            for q in range(4):  # classical RK4, as BatchSim._rk4
-                if q > 0:
-                    cq = h if q == 3 else half
-                    for j in range(n):
-                        for b in range(B):
-                            Y[q, j, b] = x[j * B + b] + cq * (Y[q - 1, j + 1, b] if j < n - 1 else W[q - 1, b])
-                tq = 0 if q == 0 else (2 if q == 3 else 1)  # t, t + h/2 (twice: the same rho), t + h
+            for q in range(1, 4):  # classical RK4, as BatchSim._rk4
+                cq = h if q == 3 else half
+                for j in range(n):
+                    for b in range(B):
+                        if j == n - 1:
+                            d = W[q - 1, b]
+                        else:
+                            d = x[j + 1, b] if q == 1 else Y[q - 1, j + 1, b]
+                        Y[q, j, b] = x[j, b] + cq * d
+                tq = 2 if q == 3 else 1  # t + h/2 (twice: the same rho), t + h
                 _input(W[q], Y[q], i, V, U, P, mode, m, code, c, tq, times, trig, R, q == 2)
-            for j in range(n - 1):
+            for j in range(n):
                 for b in range(B):
-                    x[j * B + b] = x[j * B + b] + sixth * (
-                        ((Y[0, j + 1, b] + 2.0 * Y[1, j + 1, b]) + 2.0 * Y[2, j + 1, b]) + Y[3, j + 1, b]
-                    )
-            for b in range(B):
-                x[last + b] = x[last + b] + sixth * (((W[0, b] + 2.0 * W[1, b]) + 2.0 * W[2, b]) + W[3, b])
+                    if j < n - 1:
+                        d0, d1, d2, d3 = x[j + 1, b], Y[1, j + 1, b], Y[2, j + 1, b], Y[3, j + 1, b]
+                    else:
+                        d0, d1, d2, d3 = W[0, b], W[1, b], W[2, b], W[3, b]
+                    x[j, b] = x[j, b] + sixth * (((d0 + 2.0 * d1) + 2.0 * d2) + d3)

@@ -160,3 +160,20 @@ def test_without_numba_everything_runs_on_numpy(monkeypatch):
     sim.step(np.zeros((1, N)))  # the numpy path steps it
     with pytest.raises(ValueError, match="backend='numba' needs numba, which is not installed"):
         BatchSim(graph=graphs.paper_g2(), order=3, dt=0.1, backend="numba")
+
+
+@compiled
+def test_the_compiled_loop_solve_is_lapacks_and_lets_inf_through():
+    import scipy.linalg as sla
+
+    rng = np.random.default_rng(4)
+    A = rng.uniform(-1, 1, (9, 9)) + 10.0 * np.eye(9)
+    lu, piv = sla.lu_factor(A)
+    rhs = rng.normal(size=(9, 5))
+    out = np.empty_like(rhs)
+    kernel.lu_solve(np.ascontiguousarray(lu), piv.astype(np.int32), rhs, out, 5)
+    np.testing.assert_allclose(out, np.linalg.solve(A, rhs), rtol=1e-13, atol=1e-15)
+    np.testing.assert_allclose(out, sla.lu_solve((lu, piv), rhs), rtol=1e-14, atol=1e-16)
+    rhs[3, 2] = np.inf
+    kernel.lu_solve(np.ascontiguousarray(lu), piv.astype(np.int32), rhs, out, 5)
+    assert not np.all(np.isfinite(out[:, 2])) and np.all(np.isfinite(out[:, [0, 1, 3, 4]]))
