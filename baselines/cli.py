@@ -102,6 +102,9 @@ _FLAGS = {
     "action_bound": "--action-bound",
     "scenario": "--scenario",
     "policy": "--policy",
+    "episodes": "--episodes",
+    "timesteps": "--timesteps",
+    "n_envs": "--n-envs",
 }
 
 
@@ -112,7 +115,9 @@ def _one_line(exc: BaseException) -> str:
     if isinstance(exc, RunFileError):  # already names its file and what it should be
         return text
     first = text.split(" ", 1)[0]
-    if first in _FLAGS:
+    if first.endswith(":") and first[:-1] in _FLAGS:  # "episodes: at most ..." -> "--episodes: at most ..."
+        text = _FLAGS[first[:-1]] + text[len(first) - 1 :]
+    elif first in _FLAGS:
         text = f"{_FLAGS[first]}: {text}"
     elif "unexpected keyword argument" in text:
         text = f"--hp: {text}"
@@ -169,9 +174,10 @@ def add_scenario_args(p: argparse.ArgumentParser) -> None:
 
 
 def _parse_hp(items: list[str] | None) -> dict[str, Any]:
-    """``--hp key=value`` overrides (values parsed as YAML, except that a plain number is a number: YAML 1.1
-    reads ``1e-3`` as a string)."""
+    """``--hp key=value`` overrides (values as in a spec: :func:`baselines._overrides.parse_value`)."""
     import yaml
+
+    from ._overrides import parse_value
 
     out: dict[str, Any] = {}
     for item in items or []:
@@ -179,9 +185,11 @@ def _parse_hp(items: list[str] | None) -> dict[str, Any]:
             raise _OptionError(f"--hp expects KEY=VALUE; got {item!r}")
         k, v = item.split("=", 1)
         try:
-            out[k.strip()] = int(v) if v.strip().lstrip("+-").isdigit() else float(v)
-        except ValueError:
-            out[k.strip()] = yaml.safe_load(v)
+            out[k.strip()] = parse_value(v)
+        except yaml.YAMLError as exc:
+            raise _OptionError(
+                f"--hp {item}: {v!r} is not a number, string or [list] ({exc.__class__.__name__})"
+            ) from None
     return out
 
 
@@ -401,7 +409,14 @@ def _run_task(spec: str) -> str | None:
     if parse_policy_spec(spec) is not None or spec in ("zero", "random") or is_own_spec(spec):
         return None
     _, runs = resolve_policy(spec)
-    return (load_run_config(Path(runs[0]) / "config.yaml").get("task") or {}).get("name")
+    path = Path(runs[0]) / "config.yaml"
+    task = load_run_config(path).get("task") or {}
+    if not isinstance(task, dict) or not isinstance(task.get("name", ""), str):
+        from .rl.runs import RunFileError
+
+        raise RunFileError(f"{path}: its 'task' is not a task record (a mapping with a name); expected a run "
+                           "configuration of ptc-env train")  # fmt: skip
+    return task.get("name")
 
 
 def cmd_evaluate_task(args: argparse.Namespace) -> int:

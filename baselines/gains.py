@@ -7,12 +7,17 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["binomial_chain_gains", "sig", "real_gains", "positive_gain"]
+__all__ = ["binomial_chain_gains", "sig", "real_gains", "positive_gain", "feedforward", "flag"]
 
 
 def binomial_chain_gains(m: int, pole: float = 1.0) -> np.ndarray:
-    """Gains ``K`` (length m) with s^m + K[m-1] s^{m-1} + ... + K[0] = (s + pole)^m: all roots at -pole."""
-    return np.array([comb(m, k) * pole ** (m - k) for k in range(m)], dtype=float)
+    """Gains ``K`` (length m) with s^m + K[m-1] s^{m-1} + ... + K[0] = (s + pole)^m: all roots at -pole; a
+    ``ValueError`` where they exceed the float range."""
+    with np.errstate(over="ignore"):
+        gains = np.array([comb(m, k) * np.float64(pole) ** (m - k) for k in range(m)], dtype=float)
+    if not np.all(np.isfinite(gains)):
+        raise ValueError(f"a pole of {pole!r} makes the gains of (s + pole)^{m} exceed the float range")
+    return gains
 
 
 def sig(x: np.ndarray, p: np.ndarray | float) -> np.ndarray:
@@ -40,3 +45,30 @@ def positive_gain(name: str, value: Any, why: str) -> float:
     if arr.shape != (1,) or not (np.isfinite(arr[0]) and arr[0] > 0):
         raise ValueError(f"{name} must be a finite number > 0 ({why}); got {value!r}")
     return float(arr[0])
+
+
+def feedforward(name: str, u_l: Any) -> Any:
+    """``u_l``, a leader's input known to the followers: None, or a callable of times ``(M,)`` returning
+    finite inputs of that shape (or a scalar), probed on two times; else a ``ValueError`` naming it, here
+    rather than mid-episode."""
+    if u_l is None:
+        return None
+    what = f"{name} must be None or a callable u_l(t): times (M,) -> finite inputs (M,)"
+    if not callable(u_l):
+        raise ValueError(f"{what}; got {u_l!r}")
+    t = np.array([0.0, 0.5])
+    try:
+        out = np.broadcast_to(np.asarray(u_l(t), dtype=float), t.shape)
+    except Exception as exc:  # noqa: BLE001 - any failure of the user's callable is this error
+        raise ValueError(f"{what}; on a probe call it raised {type(exc).__name__}: {exc}") from None
+    if not np.all(np.isfinite(out)):
+        raise ValueError(f"{what}; on a probe call it returned non-finite values")
+    return u_l
+
+
+def flag(name: str, value: Any) -> bool:
+    """A switch: ``True`` or ``False`` (numpy's too); a ``ValueError`` naming it otherwise (``bool("no")`` is
+    True, so a string read from a spec is refused rather than taken for a yes)."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name} must be true or false; got {value!r}")
+    return bool(value)

@@ -9,8 +9,8 @@ on an exception, so it never stays among the results; readers that list a folder
 :func:`is_lock_file`.
 
 Within one process the lock is re-entrant for the thread that holds it (the command line locks the
-folder, and the library writer it calls may lock it again); another thread is refused like another
-process. Layer 0: importable by ``baselines.rl`` and ``baselines.harness``.
+folder, and the library writer it calls locks it again: :func:`out_lock_if`); another thread is refused
+like another process. Layer 0: importable by ``baselines.rl`` and ``baselines.harness``.
 """
 
 from __future__ import annotations
@@ -26,12 +26,15 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-__all__ = ["LOCK_NAME", "OutFolderLocked", "out_lock", "is_lock_file", "read_lock"]
+__all__ = ["LOCK_NAME", "OutFolderLocked", "out_lock", "out_lock_if", "is_lock_file", "read_lock"]
 
 LOCK_NAME = ".ptc-env.lock"
 _GUARD_NAME = ".ptc-env.lock.takeover"
 _HELD: dict[Path, list[int]] = {}  # folder -> [thread ident, depth], for re-entry in this process
 _HELD_MUTEX = threading.Lock()
+#: How long a lock file that is not a complete record (being written, or left empty by a crash right after
+#: it was created) is waited for before it is taken over.
+INCOMPLETE_S = 1.0
 
 
 class OutFolderLocked(ValueError):
@@ -125,7 +128,7 @@ def _acquire(out: Path, command: str) -> None:
             continue
         if not holder:  # being written right now, or left empty by a crash just after creating it
             incomplete_since = incomplete_since or time.monotonic()
-            if time.monotonic() - incomplete_since < 1.0:
+            if time.monotonic() - incomplete_since < INCOMPLETE_S:
                 time.sleep(0.02)
                 continue
         if holder and not _is_stale(holder):
@@ -171,3 +174,10 @@ def out_lock(out: str | Path, command: str = "ptc-env") -> Iterator[Path]:
         with contextlib.suppress(FileNotFoundError):
             if (read_lock(out) or {}).get("pid") == os.getpid():
                 (out / LOCK_NAME).unlink()
+
+
+def out_lock_if(out: str | Path | None, command: str) -> contextlib.AbstractContextManager[Path | None]:
+    """:func:`out_lock` of ``out``, or nothing when ``out`` is None: the library writers (compare, evaluate,
+    reproduce, run_benchmark) hold their folder with it while they run and write, so that two processes
+    writing one folder through the Python API are refused as two commands are."""
+    return contextlib.nullcontext() if out is None else out_lock(out, command)

@@ -1,16 +1,19 @@
-"""Outcome counts of the fuzz corpora of ``tests/test_fuzz.py``, with more examples than the test runs.
+"""Outcome counts of the fuzz corpora of ``tests/test_fuzz.py``, run with the test's examples or more.
 
-    python benchmarks/fuzz_report.py [--configs 5000] [--actions 2500]
+    python benchmarks/fuzz_report.py [--scale 1] [--only CORPUS ...] [--json PATH]
 
-Prints one table: per corpus, how many cases were tried and how many ended ``ok`` (a valid env or step
-that behaved), ``clean_error`` (a ValueError / TypeError naming the culprit), ``bad_crash``,
-``silent_accept``, ``silent_nan`` and ``hang`` (see the test module's docstring), then the first
-finding of each bad category.
+Prints one table: per corpus (``tests/test_fuzz.CORPORA``: configurations, actions, policy and scenario
+specs, run folders, resume and locks, sweeps, model callables), how many cases were tried and how many
+ended ``ok`` (correct behaviour), ``clean_error`` (a named error), ``bad_crash``, ``unnamed_error``,
+``silent_accept``, ``silent_nan`` and ``hang`` (see the test module's docstring), then the first finding
+of each bad category and the seconds each corpus took. ``--scale`` multiplies the test's example counts
+(the same derandomized cases first, then more); ``--json`` also writes the counts there.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 import warnings
@@ -23,49 +26,61 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path[:0] = [str(ROOT), str(ROOT / "tests")]  # this checkout's package, not an installed one
 import test_fuzz as fz  # noqa: E402
 
+GOOD = ("ok", "clean_error")
 
-def run(configs: int, actions: int) -> dict[str, Counter]:
-    counts = {"configurations": Counter(), "actions": Counter()}
-    first: dict[tuple[str, str], str] = {}
 
-    def record(corpus: str, category: str, detail: str, case: object) -> None:
-        counts[corpus]["tried"] += 1
-        counts[corpus][category] += 1
-        if category not in ("ok", "clean_error"):
-            first.setdefault((corpus, category), f"{detail} <- {case!r}"[:400])
+def run_corpus(name: str, examples: int, first: dict[tuple[str, str], str]) -> Counter:
+    """The outcome counts of ``examples`` cases of corpus ``name`` (``first``: the first bad finding of each
+    category, filled in)."""
+    strategy, classify, _ = fz.CORPORA[name]
+    counts: Counter = Counter()
 
-    @settings(max_examples=configs, **fz.SETTINGS)
-    @given(case=fz.config_cases())
-    def config_corpus(case):
-        record("configurations", *fz.classify_config(*case), case)
-
-    @settings(max_examples=actions, **fz.SETTINGS)
-    @given(case=fz.action_cases())
-    def action_corpus(case):
-        record("actions", *fz.classify_actions(*case), case)
+    @settings(max_examples=examples, **fz.SETTINGS)
+    @given(case=strategy())
+    def corpus(case):
+        category, detail = classify(*case)
+        counts["tried"] += 1
+        counts[category] += 1
+        if category not in GOOD:
+            first.setdefault((name, category), f"{detail} <- {case!r}"[:400])
 
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        config_corpus()
-        action_corpus()
-    columns = ("tried",) + fz.CATEGORIES
-    print(f"{'corpus':<16}" + "".join(f"{c:>15}" for c in columns))
-    for corpus, c in counts.items():
-        print(f"{corpus:<16}" + "".join(f"{c[col]:>15}" for col in columns))
-    for (corpus, category), text in first.items():
-        print(f"\nfirst {category} ({corpus}): {text}")
+        warnings.simplefilter("ignore")
+        corpus()
     return counts
 
 
-def main() -> None:
+def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--configs", type=int, default=5000)
-    parser.add_argument("--actions", type=int, default=2500)
+    parser.add_argument("--scale", type=float, default=1.0, help="examples per corpus: the test's times this")
+    parser.add_argument("--only", nargs="+", choices=list(fz.CORPORA), help="run only these corpora")
+    parser.add_argument("--json", help="also write the counts to this JSON file")
     args = parser.parse_args()
-    t0 = time.perf_counter()
-    run(args.configs, args.actions)
-    print(f"\n{time.perf_counter() - t0:.1f} s")
+    first: dict[tuple[str, str], str] = {}
+    table: dict[str, dict[str, float]] = {}
+    for name, (_, _, examples) in fz.CORPORA.items():
+        if args.only and name not in args.only:
+            continue
+        t0 = time.perf_counter()
+        counts = run_corpus(name, max(1, round(examples * args.scale)), first)
+        table[name] = {
+            **{c: counts[c] for c in ("tried", *fz.CATEGORIES)},
+            "seconds": round(time.perf_counter() - t0, 1),
+        }
+    columns = ("tried", *fz.CATEGORIES, "seconds")
+    print(f"{'corpus':<18}" + "".join(f"{c:>15}" for c in columns))
+    for name, row in table.items():
+        print(f"{name:<18}" + "".join(f"{row[c]:>15}" for c in columns))
+    total = {c: sum(row[c] for row in table.values()) for c in columns}
+    print(f"{'all':<18}" + "".join(f"{round(total[c], 1):>15}" for c in columns))
+    for (corpus, category), text in first.items():
+        print(f"\nfirst {category} ({corpus}): {text}")
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps({"scale": args.scale, "corpora": table, "all": total}, indent=1) + "\n")
+    bad = sum(total[c] for c in fz.CATEGORIES if c not in GOOD)
+    return 0 if bad == 0 else 1
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

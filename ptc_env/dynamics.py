@@ -50,10 +50,10 @@ class NormalForm:
 
     def __post_init__(self) -> None:
         if not callable(self.g):
-            if not np.isfinite(self.g) or self.g == 0:
-                raise ValueError(
-                    f"g must be a finite nonzero constant or a callable (relative degree n); got {self.g!r}"
-                )
+            allowed = "a finite nonzero constant or a callable (relative degree n)"
+            g = check_real("g", self.g, allowed=allowed)
+            if g == 0:
+                raise ValueError(f"g must be {allowed}; got 0")
         if self.f is not None and not callable(self.f):
             raise ValueError(f"f must be None or a callable f(x); got {self.f!r}")
 
@@ -139,6 +139,11 @@ class AgentModels:
                 f"agent model {self.name!r}: f and g must return one value per state column (shape (B,)) or a "
                 f"scalar; evaluating them on states of shape (n, B) = ({order}, {x.shape[2]}) failed: {exc}"
             ) from exc
+        for model, idx in zip(self.models, self._groups):  # f_g casts to real: look at the raw outputs
+            xs = x[idx].transpose(1, 0, 2)
+            if idx.size and (np.iscomplexobj(model.eval_f(xs)) or np.iscomplexobj(model.eval_g(xs))):
+                what = f"agent model {self.name!r} ({model.name})"
+                raise ValueError(f"{what}: f and g must return real values, not complex")
         bad = ~np.isfinite(f) | ~np.isfinite(g) | (g == 0)
         if np.any(bad):
             i, k = np.argwhere(bad)[0]

@@ -50,6 +50,7 @@ from .disturbances import BoundedRandom
 from .dynamics import AgentModels, paper_agents, with_mismatch
 from .metrics import BENCHMARK_EPS
 from .scenarios import EnvConfig, make_config
+from .validation import check_int
 
 __all__ = ["Task", "TASKS", "FREE_KEYS", "SPLITS", "get_task", "list_tasks", "register_task"]
 
@@ -96,7 +97,11 @@ class Task:
             raise ValueError(f"task {self.name!r}: {free} are chosen by the policy, not fixed by the task")
         object.__setattr__(self, "config", MappingProxyType(dict(self.config)))
         object.__setattr__(self, "train_task", self.train_task or self.name)
-        if set(self.seeds("test")) & set(self.seeds("validation")):
+        for key in ("episodes", "seed", "validation_episodes", "validation_seed"):
+            value = check_int(f"task {self.name!r} {key}", getattr(self, key), 0 if "seed" in key else 1)
+            object.__setattr__(self, key, value)
+        (a, n), (b, m) = self.split_range("test"), self.split_range("validation")
+        if a < b + m and b < a + n:  # the ranges [a, a + n) and [b, b + m) meet
             raise ValueError(f"task {self.name!r}: the validation seeds overlap the test seeds")
         make_config(**self.config)  # a task that cannot be built fails when it is defined
 

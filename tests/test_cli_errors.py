@@ -90,7 +90,7 @@ def test_a_malformed_model_zip_is_one_line(tmp_path, capsys):
 
 
 def test_a_long_scenario_spec_gets_a_short_file_name(tmp_path, capsys):
-    spec = "ring:" + ",".join(["dt=0.1"] * 60)
+    spec = "ring:dt=0.1" + "0" * 300 + ",t_f=5"  # a spec of 300 characters (a key may be given once)
     code, err = _run(
         ["evaluate", "--policy", "zero", "--scenario", spec, "--episodes", "1", "--out", str(tmp_path / "o")], capsys
     )

@@ -1,6 +1,6 @@
-"""Property-based fuzzing of the configuration and of the actions (deterministic: derandomized, no database).
+"""Property-based fuzzing of what ptc-env accepts (deterministic: derandomized, no database).
 
-Two corpora, each run through one classifier that ``benchmarks/fuzz_report.py`` shares:
+Corpora, each run through one classifier that ``benchmarks/fuzz_report.py`` shares:
 
 * configurations: every field drawn valid or invalid (wrong types, NaN, inf, huge, negative, numpy
   scalars, wrong shapes). A configuration either builds an env whose reset and zero-action steps give
@@ -10,32 +10,83 @@ Two corpora, each run through one classifier that ``benchmarks/fuzz_report.py`` 
   raises ``ValueError`` naming the offending agent (or the container problem) and leaves the env as it
   was, or returns finite observations and rewards (saturated and flagged ``diverged`` if the state blew
   up); after a divergence, ``reset(seed)`` continues bit for bit as a fresh env.
+* policy specs and scenario specs (what ``--policy`` and ``--scenario`` take): names, gains or options,
+  values that are numbers, lists, strings or no YAML at all, keys unknown or repeated, items malformed.
+  A spec is refused with a ValueError naming it (some also through ``ptc-env simulate``: exit 2, one
+  line), or builds a policy / env whose first steps are finite or flagged diverged.
+* run folders: a file that a command reads (config.yaml for a learned policy and for a resume,
+  vecnormalize.json, model.zip, evaluations.csv, logs/progress.csv, a benchmark's summary.json and
+  episodes.csv, a hyperparameter file) truncated, with a flipped byte, empty, replaced by another, with a
+  key missing or of the wrong type. It is refused with a ValueError naming the file, or read correctly;
+  a damage that leaves no valid file (a cut-off JSON, zip or row, a missing or wrong-typed key) must be
+  refused.
+* resume and locks: ``train(resume=...)`` with an option that would change the run (refused, naming
+  the option) or equal to the run's own (nothing to train, nothing written); an output folder holding a
+  lock of a live process or another host (refused, naming the holder) or of a dead one, or a lock file
+  that is no record (taken over with a warning).
+* sweeps: configurations with every key valid, invalid or absent (seed counts past the cap included):
+  refused before anything runs naming the key, or estimated (and, when small, run) correctly.
+* model callables: agent models (f, g) and leader inputs that are fine, vanish, are not finite, have the
+  wrong shape or raise: refused at construction naming the agents or leader input, or an episode whose
+  metrics are finite or flagged diverged.
 
-Outcome categories: ``ok`` (a valid env that behaved), ``clean_error``, ``bad_crash`` (another
-exception type, or an error that names nothing drawn), ``silent_accept`` (an invalid value taken),
-``silent_nan`` (a non-finite observation or reward not flagged), ``hang`` (a case over ``HANG_S``).
+Outcome categories: ``ok`` (correct behaviour), ``clean_error`` (a named error), ``bad_crash`` (another
+exception type, or a wrong result), ``unnamed_error`` (an error that names nothing drawn),
+``silent_accept`` (an invalid value taken), ``silent_nan`` (a non-finite value not flagged), ``hang`` (a
+case over ``HANG_S``).
 """
 
 from __future__ import annotations
 
+import atexit
+import contextlib
+import importlib.util
+import inspect
+import io
+import json
+import math
+import os
 import re
+import shutil
+import socket
+import tempfile
 import time
 import warnings
 from collections import Counter
-from typing import Any
+from collections.abc import Callable, Iterable
+from pathlib import Path
+from typing import Any, NamedTuple
 
 import numpy as np
 import pytest
+import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+import baselines  # noqa: F401 -- registers the policies
 import ptc_env
+from baselines import cli, outlock
+from baselines.harness import benchmark
+from baselines.harness import sweep as sw
+from baselines.harness.compare import run_policy
+from baselines.harness.evaluate import make_eval_policy, parse_scenario, policy_fields
+from baselines.harness.verdicts import time_to_solve
+from baselines.outlock import LOCK_NAME, out_lock, read_lock
+from baselines.registry import POLICIES
+from baselines.rl import train as train_module
+from baselines.rl.hyperparams import load_hyperparams
+from baselines.rl.learned import read_learned_config
+from baselines.rl.runs import check_model_archive, load_normalization, repair_csv_tail
+from baselines.rl.train import train
+from ptc_env import metrics
+from ptc_env.dynamics import AgentModels, NormalForm
 from ptc_env.observations import FIELDS
 from ptc_env.scenarios import SCENARIOS
 
+ROOT = Path(__file__).resolve().parents[1]
 HANG_S = 5.0  # a case (build, reset, a few steps) takes milliseconds; 5 s on a loaded machine is a hang
 ZERO_STEPS = 3
-CATEGORIES = ("ok", "clean_error", "bad_crash", "silent_accept", "silent_nan", "hang")
+CATEGORIES = ("ok", "clean_error", "bad_crash", "unnamed_error", "silent_accept", "silent_nan", "hang")
 SCENARIO_SIZES = {name: (spec["n_followers"], spec["order"]) for name, spec in SCENARIOS.items()}
 
 # ---------------------------------------------------------------------- value corpora
@@ -268,9 +319,9 @@ def _run_config(kwargs: dict[str, Any], bad: frozenset[str]) -> tuple[str, str]:
         msg = str(exc)
         if any(name in msg for name in kwargs):
             return "clean_error", msg
-        return "bad_crash", f"{type(exc).__name__} naming none of {sorted(kwargs)}: {msg}"
+        return "unnamed_error", f"{type(exc).__name__} naming none of {sorted(kwargs)}: {msg}"
     if bad:
-        return "silent_accept", f"accepted { ({k: kwargs[k] for k in bad})!r}"
+        return "silent_accept", f"accepted { ({k: kwargs.get(k) for k in bad})!r}"
     layout_size, dtype = env.observation_layout.size, np.dtype(env.config.obs_dtype)
     obs, infos = env.reset(seed=7)
     for _ in range(ZERO_STEPS + 1):
@@ -439,7 +490,7 @@ def _run_actions(index: int, seed: int, steps: list) -> tuple[str, str]:
                 named &= not any(_names(msg, a) for a in env.agents if a not in bad)
             if not named:
                 culprit = "the container" if bad is None else sorted(bad) or "nothing: every action was valid"
-                return "bad_crash", f"ValueError not naming {culprit}: {msg}"
+                return "unnamed_error", f"ValueError not naming {culprit}: {msg}"
             if not np.array_equal(before, env.state(), equal_nan=True):
                 return "bad_crash", "a rejected action changed the state"
             category, detail = "clean_error", msg
@@ -474,47 +525,750 @@ def _resets_like_fresh(env: Any, index: int, seed: int) -> bool:
     return np.array_equal(env.state(), fresh.state())
 
 
+# ---------------------------------------------------------------------- shared by the surfaces below
+
+
+def _classified(run: Callable[[], tuple[str, str]]) -> tuple[str, str]:
+    """``run()``'s ``(category, detail)``; an exception escaping it is a ``bad_crash``, a slow case a ``hang``."""
+    t0 = time.perf_counter()
+    try:
+        category, detail = run()
+    except Exception as exc:  # noqa: BLE001 - any escape is the finding
+        category, detail = "bad_crash", f"{type(exc).__name__}: {exc}"
+    if time.perf_counter() - t0 > HANG_S:
+        return "hang", f"{time.perf_counter() - t0:.1f} s"
+    return category, detail
+
+
+def _named(exc: BaseException, names: Iterable[str]) -> tuple[str, str]:
+    """A refusal: ``clean_error`` if it is a ValueError naming one of ``names`` (the option, the file),
+    ``unnamed_error`` if it names none, ``bad_crash`` for any other exception."""
+    msg = " ".join(str(exc).split())
+    if not isinstance(exc, ValueError):
+        return "bad_crash", f"{type(exc).__name__} (not a ValueError): {msg}"
+    if any(n and n in msg for n in names):
+        return "clean_error", msg
+    return "unnamed_error", f"naming none of {sorted(n for n in names if n)}: {msg}"
+
+
+# the metrics defined for an episode of any length (the others need it to reach t_f)
+RUN_METRICS = ("e0", "max_abs_v", "int_v2", "int_abs_v", "total_variation", "max_abs_u", "int_u2", "return")
+
+
+def _judge_episode(traj: Any) -> tuple[str, str]:
+    """An episode: its :data:`RUN_METRICS` are not NaN and its state is finite, unless it is flagged diverged."""
+    m = metrics.summarize(traj)
+    nan = [k for k in RUN_METRICS if math.isnan(m[k])]
+    if (nan or not np.all(np.isfinite(traj.x))) and not m["diverged"]:
+        return "silent_nan", f"NaN metrics {nan} (or a non-finite state) without diverged"
+    return "ok", ""
+
+
+_SCRATCH: list[Path] = []
+
+
+def scratch() -> Path:
+    """A fresh folder under one temporary root of this process (removed at exit)."""
+    if not _SCRATCH:
+        _SCRATCH.append(Path(tempfile.mkdtemp(prefix="ptc-fuzz-")))
+        atexit.register(shutil.rmtree, _SCRATCH[0], True)
+    return Path(tempfile.mkdtemp(dir=_SCRATCH[0]))
+
+
+# ---------------------------------------------------------------------- CLI specs
+
+GAINS = {name: tuple(inspect.signature(cls.__init__).parameters)[2:] for name, cls in POLICIES.items()}
+SPEC_VALUES = ["1", "0.5", "2.5", "1e-3", "-1", "0", "10", "1e300", "[1, 2]", "[0.5, 0.5]", "[1, 2, 3]", "true",
+               "null", "abc", "'1'", "nan", "inf", "1+5j", "{a: 1}", "[]", "[1, 2, x]", "-0.0", "5e-324"]  # fmt: skip
+UNPARSABLE = ["[1,2", "{a: 1", "a: b: c", "'open", "@x", "`x`", "]", "*x"]
+MALFORMED = ["K_fr", "=1", " =2", "x y"]
+SPEC_ENV = dict(scenario="paper_g1", dt=1e-2)
+SPEC_STEPS = 4
+# key -> (values valid for every scenario, values invalid for every scenario), as a spec writes them
+SCENARIO_VALUES: dict[str, tuple[list[str], list[str]]] = {
+    "n_followers": (["2", "3", "5"], ["0", "-1", "1.5", "abc", "true", "[3]", "1e12"]),
+    "order": (["1", "2", "3"], ["0", "21", "x", "2.5", "true"]),
+    "dt": (["0.01", "1e-2", "0.05"], ["0", "-1", "nan", "inf", "abc", "true", "[0.1]", "1+5j"]),
+    "t_f": (["1", "2.5"], ["0", "-1", "nan", "abc", "false"]),
+    "horizon": (["0.5", "1.5", "null"], ["0", "-1", "abc", "nan"]),
+    "integrator": (["euler", "rk4", "exact"], ["EULER", "rk45", "1", "true"]),
+    "comm_delay": (["0", "1", "2"], ["-1", "1.5", "x", "true"]),
+    "comm_dropout": (["0", "0.3"], ["1", "1.5", "-0.1", "x"]),
+    "initial_range": (["[-1, 1]", "[-2,2]"], ["[2, 1]", "[nan, 1]", "abc", "[1, 2, 3]", "5"]),
+    "disturbance": (["none", "paper", "constant"], ["gaussian", "1", "true"]),
+    "action_bound": (["10", "1e3", "inf"], ["0", "-1", "nan", "abc"]),
+}
+
+
+@st.composite
+def policy_spec_cases(draw: st.DrawFn) -> tuple[str, frozenset[str]]:
+    """``(a --policy spec, what in it is invalid)``: a name (registered or not) and up to three gains, each
+    a known, an unknown or a repeated key with a value from :data:`SPEC_VALUES` or :data:`UNPARSABLE`."""
+    culprits: set[str] = set()
+    if draw(st.integers(0, 11)) == 0:
+        name = draw(st.sampled_from(["nope", "TBG_LINEAR", "tbg_linear ", "tbg", ""]))
+        culprits.add(name.strip() or "policy")
+    else:
+        name = draw(st.sampled_from(sorted(POLICIES)))
+    gains = GAINS.get(name, ())
+    items: list[str] = []
+    for _ in range(draw(st.integers(0, 3))):
+        kind = draw(st.integers(0, 11))
+        if kind == 0:
+            items.append(draw(st.sampled_from(MALFORMED)))
+            culprits.add(items[-1].strip() or "policy")
+            continue
+        if kind == 1 or not gains:
+            key = draw(st.sampled_from(["gain", "k_fr", "K", "lam", "pole", "c"]))
+        elif kind == 2 and items:
+            key = items[-1].partition("=")[0]  # the previous key again
+        else:
+            key = draw(st.sampled_from(gains))
+        if key not in gains or key in [i.partition("=")[0] for i in items]:
+            culprits.add(key)
+        if draw(st.integers(0, 7)) == 0:
+            value = draw(st.sampled_from(UNPARSABLE))
+            culprits.add(key)
+        else:
+            value = draw(st.sampled_from(SPEC_VALUES))
+        items.append(f"{key}={value}")
+    return name + (":" + ",".join(items) if items else ""), frozenset(culprits)
+
+
+def _run_policy_spec(spec: str, culprits: frozenset[str]) -> tuple[str, str]:
+    try:
+        env = ptc_env.parallel_env(**SPEC_ENV, observation_fields=policy_fields(spec))
+        policy = make_eval_policy(spec, env)
+    except Exception as exc:  # noqa: BLE001 - classified
+        return _named(exc, {spec, *culprits})
+    if culprits:
+        return "silent_accept", f"accepted {spec!r} (invalid: {sorted(culprits)})"
+    return _judge_episode(ptc_env.rollouts(env, policy, [0], max_steps=SPEC_STEPS)[0])
+
+
+def classify_policy_spec(spec: str, culprits: frozenset[str]) -> tuple[str, str]:
+    return _classified(lambda: _run_policy_spec(spec, culprits))
+
+
+@st.composite
+def scenario_spec_cases(draw: st.DrawFn) -> tuple[str, frozenset[str], bool]:
+    """``(a --scenario spec, what in it is invalid, whether to run it through the command line too)``."""
+    culprits: set[str] = set()
+    if draw(st.integers(0, 11)) == 0:
+        name = draw(st.sampled_from(["nope", "RING", "ring2", ""]))
+        culprits.add("scenario")
+    else:
+        name = draw(st.sampled_from(sorted(SCENARIOS)))
+    items: list[str] = []
+    for key in draw(st.lists(st.sampled_from(sorted(SCENARIO_VALUES)), max_size=3)):
+        good, bad = SCENARIO_VALUES[key]
+        kind = draw(st.integers(0, 9))
+        if kind == 0:
+            value = draw(st.sampled_from(UNPARSABLE))
+        elif kind <= 2:
+            value = draw(st.sampled_from(bad))
+        else:
+            value = draw(st.sampled_from(good))
+        if kind <= 2 or key in [i.partition("=")[0] for i in items]:
+            culprits.add(key)
+        items.append(f"{key}={value}")
+    if draw(st.integers(0, 9)) == 0:
+        items.insert(draw(st.integers(0, len(items))), item := draw(st.sampled_from(MALFORMED + ["foo=1", "dtt=0.1"])))
+        culprits.add(item.partition("=")[0].strip() or item)
+    spec = name + (":" + ",".join(items) if items else "")
+    return spec, frozenset(culprits), bool(culprits) and draw(st.integers(0, 7)) == 0
+
+
+def _cli_refuses(spec: str) -> tuple[str, str] | None:
+    """``ptc-env simulate --scenario <spec>`` of an invalid spec: None if it exits 2 with one error line."""
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        try:
+            code = cli.main(["simulate", "--scenario", spec, "--out", str(scratch() / "out")])
+        except SystemExit as exc:
+            code = exc.code
+    lines = [ln for ln in err.getvalue().splitlines() if ln.strip()]
+    if code != 2 or len(lines) != 1 or "error:" not in lines[0]:
+        return "bad_crash", f"ptc-env simulate --scenario {spec!r}: exit {code}, stderr {lines[-3:]}"
+    return None
+
+
+def _run_scenario_spec(spec: str, culprits: frozenset[str], via_cli: bool) -> tuple[str, str]:
+    try:
+        _, kwargs = parse_scenario(spec)
+    except Exception as exc:  # noqa: BLE001 - classified
+        found = _named(exc, {spec, *culprits})
+    else:
+        found = _run_config(kwargs, culprits)
+    if found[0] == "clean_error" and via_cli:
+        return _cli_refuses(spec) or found
+    return found
+
+
+def classify_scenario_spec(spec: str, culprits: frozenset[str], via_cli: bool = False) -> tuple[str, str]:
+    return _classified(lambda: _run_scenario_spec(spec, culprits, via_cli))
+
+
+# ---------------------------------------------------------------------- run folders
+
+SHIPPED_RUN = ROOT / "benchmarks/results/runs/consensus_disturbed_v0/ppo_gain_tbg_sampled/seed0"
+SHIPPED_BENCHMARK = ROOT / "benchmarks/results/headline/consensus_nominal_v0"
+HYPERPARAMS = ROOT / "baselines/rl/hyperparams/ppo.yaml"
+EPISODE_ROWS = 40  # of the shipped episodes.csv: enough to read, quick to parse
+WRONG = {
+    "str": [5, None, [], {}],
+    "num": ["abc", None, [], {}, True],
+    "int": ["abc", 2.5, None, True, []],
+    "list": ["abc", 5, {}, None],
+    "map": ["abc", 5, [], None],
+    "bool": ["yes", 1, None],
+}
+
+
+class RunFile(NamedTuple):
+    """A file that a command reads: where its intact copy is, its format, the keys (or CSV columns, or zip
+    entries) its reader needs with their type, and whether every truncation of it must be refused."""
+
+    folder: str  # "run", "benchmark" or "hp": the case folder it is read in
+    name: str
+    kind: str  # "yaml", "json", "csv" or "zip"
+    keys: dict[str, str]
+    always_whole: bool
+
+
+RUN_FILES = {
+    "config.yaml": RunFile("run", "config.yaml", "yaml", {"observation.fields": "list", "observation.slices": "map",
+                           "env.resolved.order": "int", "env.resolved.action_bound": "num", "env.resolved.dt": "num",
+                           "algo": "str"}, False),
+    "config.yaml@resume": RunFile("run", "config.yaml", "yaml", {"algo": "str", "hyperparams": "map",
+                                  "env.kwargs": "map", "seed": "int", "n_envs": "int", "timesteps": "int"}, False),
+    "vecnormalize.json": RunFile("run", "vecnormalize.json", "json", {"format": "str", "obs_rms.mean": "list",
+                                 "obs_rms.var": "list", "obs_rms.count": "num", "ret_rms.var": "num",
+                                 "clip_obs": "num", "gamma": "num", "norm_obs": "bool"}, True),
+    "model.zip": RunFile("run", "model.zip", "zip", {"data": "entry", "policy.pth": "entry"}, True),
+    "evaluations.csv": RunFile("run", "evaluations.csv", "csv", {"timesteps": "num", "wall_s": "num",
+                               "success_1e-2": "num"}, True),
+    "progress.csv": RunFile("run", "logs/progress.csv", "csv", {"time/total_timesteps": "num"}, False),
+    "summary.json": RunFile("benchmark", "summary.json", "json", {"task.name": "str", "task.config": "map",
+                            "task.eps": "list", "task.episodes": "int", "rows": "list"}, True),
+    "episodes.csv": RunFile("benchmark", "episodes.csv", "csv", {"policy": "text", "run": "text"}, True),
+    "ppo.yaml": RunFile("hp", "ppo.yaml", "yaml", {"default": "map", "version": "any"}, False),
+}  # fmt: skip
+DAMAGES = ("truncate", "flip", "empty", "foreign", "drop", "wrong_type")
+HAVE_SB3 = importlib.util.find_spec("stable_baselines3") is not None
+NEEDS_SB3 = ("model.zip", "config.yaml@resume")  # read through SB3's loader
+
+
+def _intact() -> Path:
+    """The intact folders every case starts from (made once): a copy of a shipped run and of a shipped
+    benchmark (its episodes.csv cut to :data:`EPISODE_ROWS` rows), and the PPO hyperparameter file."""
+    if not _INTACT:
+        root = scratch()
+        shutil.copytree(SHIPPED_RUN, root / "run")
+        (root / "benchmark").mkdir()
+        for name in ("summary.json", "curves.csv", "validation.csv"):
+            shutil.copy(SHIPPED_BENCHMARK / name, root / "benchmark" / name)
+        lines = (SHIPPED_BENCHMARK / "episodes.csv").read_text().splitlines(keepends=True)
+        (root / "benchmark" / "episodes.csv").write_text("".join(lines[: EPISODE_ROWS + 1]))
+        (root / "hp").mkdir()
+        shutil.copy(HYPERPARAMS, root / "hp" / "ppo.yaml")
+        _INTACT.append(root)
+    return _INTACT[0]
+
+
+_INTACT: list[Path] = []
+
+
+@st.composite
+def run_file_cases(draw: st.DrawFn) -> tuple[str, str, int, int]:
+    """``(target, damage, a position or key index, a byte or a choice)``: which file of :data:`RUN_FILES`,
+    how it is damaged, and where."""
+    target = draw(st.sampled_from([t for t in sorted(RUN_FILES) if HAVE_SB3 or t not in NEEDS_SB3]))
+    damage = draw(st.sampled_from(DAMAGES))
+    return target, damage, draw(st.integers(0, 2**31)), draw(st.integers(1, 255))
+
+
+def _structured(f: RunFile, data: bytes, damage: str, where: int, pick: int) -> bytes:
+    """``data`` with one of ``f.keys`` removed (``drop``) or given a value of another type (``wrong_type``)."""
+    keys = [k for k, t in f.keys.items() if damage == "drop" or t not in ("any", "text", "entry")]
+    if not keys:  # nothing typed to get wrong: a required entry goes missing instead
+        damage, keys = "drop", list(f.keys)
+    key = keys[where % len(keys)]
+    if f.kind == "zip":
+        import zipfile
+
+        src, out = zipfile.ZipFile(io.BytesIO(data)), io.BytesIO()
+        with zipfile.ZipFile(out, "w") as zf:
+            for item in src.infolist():
+                if item.filename != key:
+                    zf.writestr(item, src.read(item))
+        return out.getvalue()
+    if f.kind == "csv":
+        lines = data.decode().splitlines(keepends=True)
+        header = lines[0].rstrip("\n").split(",")
+        col = header.index(key)
+        if damage == "drop":
+            header[col] += "_x"
+            return (",".join(header) + "\n" + "".join(lines[1:])).encode()
+        row = 1 + pick % (len(lines) - 1)
+        cells = lines[row].rstrip("\n").split(",")
+        cells[col] = "abc"
+        lines[row] = ",".join(cells) + "\n"
+        return "".join(lines).encode()
+    doc = json.loads(data) if f.kind == "json" else yaml.safe_load(data)
+    *parents, last = key.split(".")
+    node = doc
+    for part in parents:
+        node = node[part]
+    if damage == "drop":
+        del node[last]
+    else:
+        choices = WRONG[f.keys[key]]
+        node[last] = choices[pick % len(choices)]
+    return (json.dumps(doc) if f.kind == "json" else yaml.safe_dump(doc, sort_keys=False)).encode()
+
+
+def _damaged(target: str, damage: str, where: int, pick: int) -> tuple[bytes, bool]:
+    """The damaged bytes, and whether the reader must refuse them."""
+    f = RUN_FILES[target]
+    data = (_intact() / f.folder / f.name).read_bytes()
+    if damage == "truncate":
+        cut = 1 + where % (len(data) - 1)
+        at_line_end = data[cut - 1 : cut] == b"\n"
+        if f.kind == "csv":  # a row cut off is refused; fewer whole rows are a shorter file
+            must = f.always_whole and not at_line_end
+        elif f.name == "config.yaml":  # written with a line end: a cut line is refused
+            must = not at_line_end
+        else:  # a JSON object or a zip: no prefix is one
+            must = f.always_whole
+        return data[:cut], must
+    if damage == "flip":
+        k = where % len(data)
+        return data[:k] + bytes([data[k] ^ pick]) + data[k + 1 :], False
+    if damage == "empty":
+        return b"", target != "progress.csv"
+    if damage == "foreign":
+        others = sorted({(g.folder, g.name) for g in RUN_FILES.values()} - {(f.folder, f.name)})
+        folder, name = others[where % len(others)]
+        return (_intact() / folder / name).read_bytes(), True
+    return _structured(f, data, damage, where, pick), True
+
+
+def _case_folder(f: RunFile, data: bytes) -> Path:
+    """A case folder: links to the intact files of ``f.folder``, and ``f.name`` holding ``data``."""
+    case = scratch()
+    src = _intact() / f.folder
+    for p in src.rglob("*"):
+        if p.is_file():
+            (case / p.relative_to(src)).parent.mkdir(parents=True, exist_ok=True)
+            (case / p.relative_to(src)).symlink_to(p)
+    (case / f.name).unlink()
+    (case / f.name).write_bytes(data)
+    return case
+
+
+def _read(target: str, case: Path) -> Any:
+    """What a command does with the file: the reader it goes through."""
+    if target == "config.yaml":
+        return read_learned_config(case / "config.yaml")
+    if target == "config.yaml@resume":  # a target below the run's steps: nothing to train, whatever the file says
+        return train(resume=case, timesteps=1, progress=False, verbose=0, stop_requested=lambda: True)
+    if target == "vecnormalize.json":
+        return load_normalization(case / "vecnormalize.json")
+    if target == "model.zip":
+        from stable_baselines3 import PPO
+
+        return PPO.load(str(check_model_archive(case / "model.zip")), device="cpu")
+    if target == "evaluations.csv":
+        return time_to_solve(case / "evaluations.csv"), benchmark._evaluations(case)
+    if target == "progress.csv":  # what a resume does: end a cut-off log, then find its last row
+        repair_csv_tail(case / "logs" / "progress.csv")
+        return train_module._last_logged(case / "logs" / "progress.csv")
+    if target in ("summary.json", "episodes.csv"):
+        return benchmark.load_result(case)
+    return load_hyperparams("ppo", path=case / "ppo.yaml")
+
+
+def _last_whole_row(data: bytes) -> int | None:
+    """The time/total_timesteps of the last whole row (one with its line end) of a progress.csv's bytes."""
+    lines = data[: data.rfind(b"\n") + 1].decode(errors="replace").splitlines()
+    if not lines or "time/total_timesteps" not in lines[0].split(","):
+        return None
+    col = lines[0].split(",").index("time/total_timesteps")
+    steps = [r.split(",")[col] for r in lines[1:]]
+    return int(float(steps[-1])) if steps and steps[-1] else None
+
+
+def _run_run_file(target: str, damage: str, where: int, pick: int) -> tuple[str, str]:
+    f = RUN_FILES[target]
+    data, must_refuse = _damaged(target, damage, where, pick)
+    case = _case_folder(f, data)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            got = _read(target, case)
+    except Exception as exc:  # noqa: BLE001 - classified
+        return _named(exc, {str(case / f.name)})
+    finally:
+        shutil.rmtree(case, ignore_errors=True)
+    if must_refuse:
+        return "silent_accept", f"{target} ({damage} at {where}) was read"
+    if target == "progress.csv" and damage == "truncate" and got != _last_whole_row(data):
+        return "silent_accept", f"progress.csv cut at {where}: the resume found {got}, the last whole row is another"
+    return "ok", ""
+
+
+def classify_run_file(target: str, damage: str, where: int, pick: int) -> tuple[str, str]:
+    return _classified(lambda: _run_run_file(target, damage, where, pick))
+
+
+# ---------------------------------------------------------------------- resume and locks
+
+RESUME_OPTIONS: dict[str, tuple[list[Any], Any]] = {
+    # option -> (values, the run's own value: None where it is read from config.yaml)
+    "algo": (["sac", "td3", "ppo"], "ppo"),
+    "scenario": (["ring", "paper_g2"], None),
+    "task": (["consensus_nominal_v0", "consensus_disturbed_v0"], "consensus_disturbed_v0"),
+    "residual": (["tbg_linear", "tbg_sampled"], None),
+    "n_envs": ([1, 3, "own"], None),
+    "seed": ([0, 5, "own"], None),
+    "hyperparams": ([{"n_steps": 24}, {"learning_rate": 1e-3}], None),
+    "dt": ([0.2, 1e-3], None),
+}
+LOCK_RECORDS = ("dead", "alive", "other_host", "bad_pid", "garbage", "empty", "list")
+# every case of this corpus, each distinct (the resumes need SB3)
+RESUME_LOCK_CASES = HAVE_SB3 * sum(len(values) for values, _ in RESUME_OPTIONS.values()) + len(LOCK_RECORDS)
+
+
+@st.composite
+def resume_lock_cases(draw: st.DrawFn) -> tuple[str, str, Any]:
+    """``("resume", option, value)``: train(resume=<the run>) with one option, or ``("lock", record, None)``:
+    out_lock of a folder holding a lock file of that kind (:data:`LOCK_RECORDS`)."""
+    if HAVE_SB3 and draw(st.booleans()):
+        option = draw(st.sampled_from(sorted(RESUME_OPTIONS)))
+        return "resume", option, draw(st.sampled_from(RESUME_OPTIONS[option][0]))
+    return "lock", draw(st.sampled_from(LOCK_RECORDS)), None
+
+
+def _resume_run() -> Path:
+    """A copy of the shipped run, at its target (a resume of it has nothing to train)."""
+    if not _RESUMABLE:
+        _RESUMABLE.append(scratch() / "run")
+        shutil.copytree(SHIPPED_RUN, _RESUMABLE[0])
+    return _RESUMABLE[0]
+
+
+_RESUMABLE: list[Path] = []
+
+
+def _run_resume(option: str, value: Any) -> tuple[str, str]:
+    run = _resume_run()
+    saved = yaml.safe_load((run / "config.yaml").read_text())
+    own = {"n_envs": saved["n_envs"], "seed": saved["seed"]}
+    value = own[option] if value == "own" else value
+    conflict = {
+        "algo": value != saved["algo"],
+        "task": value != (saved.get("task") or {}).get("name"),
+        "residual": value != (saved.get("residual") or {}).get("base"),
+        "n_envs": value != saved["n_envs"],
+        "seed": value != saved["seed"],
+    }.get(option, True)  # a task run: any scenario, env option or other hyperparameter changes it
+    before = {n: (run / n).read_bytes() for n in ("config.yaml", "command.txt")}
+    kwargs = {"hyperparams": value} if option == "hyperparams" else {option: value}
+    flag = "--hp" if option == "hyperparams" else f"--{option.replace('_', '-')}"
+    try:
+        train(resume=run, progress=False, verbose=0, stop_requested=lambda: True, **kwargs)
+    except Exception as exc:  # noqa: BLE001 - classified
+        found = _named(exc, {flag})
+        if found[0] == "clean_error" and not conflict:
+            return "bad_crash", f"{option}={value!r}, the run's own, was refused: {found[1]}"
+        return found
+    if conflict:
+        return "silent_accept", f"resume accepted {option}={value!r}, which the run does not have"
+    if {n: (run / n).read_bytes() for n in before} != before:
+        return "bad_crash", "a resume with nothing to train changed config.yaml or command.txt"
+    return "ok", ""
+
+
+def _lock_record(kind: str) -> str:
+    gone = 2**22 + 12345  # above the default pid_max: no such process
+    host = socket.gethostname()
+    records = {
+        "dead": {"pid": gone, "host": host, "command": "x", "started": time.time()},
+        "alive": {"pid": os.getppid(), "host": host, "command": "x", "started": time.time()},
+        "other_host": {"pid": os.getpid(), "host": host + "-elsewhere", "command": "x", "started": 0.0},
+        "bad_pid": {"pid": "123", "host": host, "command": "x", "started": "yesterday"},
+    }
+    if kind in records:
+        return json.dumps(records[kind])
+    return {"garbage": '{"pid": 12', "empty": "", "list": "[1, 2]"}[kind]
+
+
+def _run_lock(kind: str) -> tuple[str, str]:
+    out = scratch()
+    (out / LOCK_NAME).write_text(_lock_record(kind))
+    takes_over = kind in ("dead", "garbage", "empty", "list")  # gone, or never a complete record
+    wait, outlock.INCOMPLETE_S = outlock.INCOMPLETE_S, 0.05  # how long an incomplete record is waited for
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            with out_lock(out, "fuzz"):
+                held = read_lock(out) or {}
+        except Exception as exc:  # noqa: BLE001 - classified
+            if takes_over:
+                return "bad_crash", f"a {kind} lock was not taken over: {exc}"
+            return _named(exc, {LOCK_NAME, "pid"})
+        finally:
+            outlock.INCOMPLETE_S = wait
+    if not takes_over:
+        return "silent_accept", f"a {kind} lock was overridden"
+    if held.get("pid") != os.getpid() or not any("took over" in str(w.message) for w in caught):
+        return "bad_crash", f"a {kind} lock: held by {held}, warnings {[str(w.message) for w in caught]}"
+    if (out / LOCK_NAME).exists():
+        return "bad_crash", "the lock was left after its block"
+    return "ok", ""
+
+
+def classify_resume_lock(what: str, option: str, value: Any) -> tuple[str, str]:
+    return _classified(lambda: _run_resume(option, value) if what == "resume" else _run_lock(option))
+
+
+# ---------------------------------------------------------------------- sweeps
+
+SWEEP_KEYS: dict[str, tuple[list[Any], list[Any]]] = {
+    "scenario": (["paper_g2", "ring", "paper_g1"], ["nope", 5, None, ["ring"], {"a": 1}]),
+    "env": ([{}, {"dt": 0.05}, {"t_f": 1.0, "dt": 0.05}], [{"dtt": 1}, {"dt": "abc"}, "abc", {"render_mode": "human"},
+                                                          {"dt": -1.0}, {"reward": 5}]),
+    "seeds": ([[0], [0, 1, 2], {"start": 3, "count": 4}, {"count": sw.MAX_SEEDS}],
+              [{"count": 10**12}, {"count": 10**9}, {"count": 0}, {"count": -1}, {"count": 1.5}, {"count": True},
+               {"start": -1, "count": 2}, {"foo": 1}, [], [0, -1], [0, 1.5], [True], "abc", 5,
+               {"count": sw.MAX_SEEDS + 1}]),
+    "tol": ([1e-4, 0.1], [0, -1.0, _NAN, _INF, "abc", True]),
+    "max_steps": ([None, 3, 40], [0, -1, 1.5, "3", True]),
+    "max_batch": ([None, 2, 16], [0, -1, 2.5]),
+    "tags": ([{}, {"a": 1}], [{"seed": 1}, {"a": [1]}, "abc"]),
+    "gains": ([{}], ["abc", [1]]),
+}  # fmt: skip
+SWEEP_RUN_STEPS = 400  # a valid configuration of at most this many control steps in all is also run
+
+
+@st.composite
+def sweep_cases(draw: st.DrawFn) -> tuple[dict[str, Any], frozenset[str]]:
+    """``(a sweep configuration, its keys drawn invalid)``: every key absent, valid or invalid (one in eight),
+    the policy registered or not, and now and then a key that is not one."""
+    bad: set[str] = set()
+    if draw(st.integers(0, 11)) == 0:
+        cfg: dict[str, Any] = {"policy": draw(st.sampled_from(["nope", 5, None, "TBG_LINEAR", ["tbg_linear"]]))}
+        bad.add("policy")
+    elif draw(st.integers(0, 19)) == 0:
+        cfg, _ = {}, bad.add("policy")
+    else:
+        cfg = {"policy": draw(st.sampled_from(["tbg_linear", "tbg_robust", "linear_consensus", "fixed_time"]))}
+    for key, (good, wrong) in SWEEP_KEYS.items():
+        kind = draw(st.integers(0, 15))
+        if kind < 8:
+            continue
+        if kind >= 14:
+            cfg[key] = draw(st.sampled_from(wrong))
+            bad.add(key)
+        else:
+            cfg[key] = draw(st.sampled_from(good))
+    if draw(st.integers(0, 19)) == 0:
+        cfg[draw(st.sampled_from(["foo", "seed", "Policy"]))] = 1
+        bad.add("config")
+    return cfg, frozenset(bad)
+
+
+def _run_sweep(cfg: dict[str, Any], bad: frozenset[str]) -> tuple[str, str]:
+    try:
+        size = sw.estimate(cfg)
+    except Exception as exc:  # noqa: BLE001 - classified
+        return _named(exc, set(bad) | set(map(str, cfg)))
+    if bad:
+        return "silent_accept", f"estimated {sorted(bad)} of {cfg!r}"
+    episodes = len(sw.seed_list(cfg.get("seeds", [0])))
+    if size["episodes"] != episodes or size["approx_bytes"] != episodes * sw._ROW_BYTES:
+        return "bad_crash", f"estimate {size} for {episodes} episodes"
+    if size["control_steps"] > SWEEP_RUN_STEPS:
+        return "ok", ""
+    rows = sw.run_config(cfg)
+    if len(rows) != episodes + 1 or rows[-1]["n_episodes"] != episodes:
+        return "bad_crash", f"{len(rows)} rows for {episodes} episodes"
+    for row in rows[:-1]:
+        nan = [k for k in RUN_METRICS if math.isnan(row[k])]
+        if nan and not row["diverged"]:
+            return "silent_nan", f"NaN {nan} in an episode row, not diverged"
+    return "ok", ""
+
+
+def classify_sweep(cfg: dict[str, Any], bad: frozenset[str]) -> tuple[str, str]:
+    return _classified(lambda: _run_sweep(cfg, bad))
+
+
+# ---------------------------------------------------------------------- model callables
+
+GOOD_F = [None, lambda x: -x[0], lambda x: 0.1 * x[0] * x[-1], lambda x: np.sin(x[0]), lambda x: 0.0]
+GOOD_G = [1.0, -2.0, 0.5, lambda x: 1 + x[0] ** 2, lambda x: 2.0 + 0 * x[0], lambda x: -3.0]
+BAD_F = [lambda x: np.nan * x[0], lambda x: np.inf + 0 * x[0], lambda x: np.zeros(3), lambda x: 1 / 0, lambda x: "a",
+         lambda x: None, lambda x: x[99], lambda x: np.zeros((2, 2, 2)), lambda x: [1.0, 2.0]]  # fmt: skip
+BAD_G = [lambda x: x[0], lambda x: 0 * x[0], lambda x: np.nan + 0 * x[0], lambda x: np.ones(7), lambda x: 1 / 0,
+         lambda x: 0.0, lambda x: np.inf + 0 * x[0]]  # fmt: skip
+BAD_G_CONSTANT = [0.0, _NAN, _INF, -_INF, np.float64(0.0)]
+GOOD_U = [None, lambda t: np.zeros_like(t), lambda t: np.sin(t), lambda t: 0.5]
+BAD_U = [lambda t: 1 / 0, lambda t: np.nan * t, lambda t: np.zeros(5), lambda t: "a", 5, "sin", lambda t: np.inf * t]
+MODEL_NAMES = ("agents", "agent model", "leader_input", "g must", "f must", "assignment", "followers")
+
+
+@st.composite
+def model_cases(draw: st.DrawFn) -> tuple[int, int, list[tuple[Any, Any]], list[int], Any, bool]:
+    """``(N, n, [(f, g) per model], assignment, leader input, whether something is invalid)``."""
+    N, n = draw(st.integers(2, 4)), draw(st.integers(1, 3))
+    bad = False
+    models = []
+    for _ in range(draw(st.integers(1, min(3, N)))):
+        kind = draw(st.integers(0, 9))
+        f, g = draw(st.sampled_from(GOOD_F)), draw(st.sampled_from(GOOD_G))
+        if kind == 0:
+            f, bad = draw(st.sampled_from(BAD_F)), True
+        elif kind == 1:
+            g, bad = draw(st.sampled_from(BAD_G)), True
+        elif kind == 2:
+            g, bad = draw(st.sampled_from(BAD_G_CONSTANT)), True
+        models.append((f, g))
+    assignment = [draw(st.integers(0, len(models) - 1)) for _ in range(N)]
+    for m in range(len(models)):  # every model is used, so that a bad one is probed
+        assignment[m % N] = m
+    if draw(st.integers(0, 11)) == 0:
+        assignment = assignment + [0] if draw(st.booleans()) else assignment[:-1]
+        bad = True
+    u = draw(st.sampled_from(GOOD_U))
+    if draw(st.integers(0, 9)) == 0:
+        u, bad = draw(st.sampled_from(BAD_U)), True
+    return N, n, models, assignment, u, bad
+
+
+def _run_models(N: int, n: int, models: list, assignment: list[int], u: Any, bad: bool) -> tuple[str, str]:
+    try:
+        agents = AgentModels(tuple(NormalForm(f, g) for f, g in models), np.array(assignment))
+        config = dict(scenario="ring", n_followers=N, order=n, dt=1e-2, t_f=0.5, agents=agents, leader_input=u)
+        ptc_env.parallel_env(**config)
+    except Exception as exc:  # noqa: BLE001 - classified
+        return _named(exc, MODEL_NAMES)
+    if bad:
+        return "silent_accept", f"accepted models {models} / leader input {u}"
+    return _judge_episode(run_policy("tbg_linear", **config))
+
+
+def classify_models(N: int, n: int, models: list, assignment: list[int], u: Any, bad: bool) -> tuple[str, str]:
+    with np.errstate(all="ignore"):
+        return _classified(lambda: _run_models(N, n, models, assignment, u, bad))
+
+
 # ---------------------------------------------------------------------- the tests
 
-N_CONFIG_CASES = 1100
-N_ACTION_CASES = 550
 SETTINGS = dict(
     derandomize=True,
     deadline=None,
     database=None,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much],
 )
-COUNTS: Counter = Counter()
+# corpus -> (its cases, their classifier, how many the test runs)
+CORPORA: dict[str, tuple[Callable[[], st.SearchStrategy], Callable[..., tuple[str, str]], int]] = {
+    "configurations": (config_cases, classify_config, 1100),
+    "actions": (action_cases, classify_actions, 550),
+    "policy specs": (policy_spec_cases, classify_policy_spec, 300),
+    "scenario specs": (scenario_spec_cases, classify_scenario_spec, 300),
+    "run folders": (run_file_cases, classify_run_file, 240),
+    "resume and locks": (resume_lock_cases, classify_resume_lock, RESUME_LOCK_CASES),
+    "sweeps": (sweep_cases, classify_sweep, 300),
+    "model callables": (model_cases, classify_models, 200),
+}
+COUNTS: dict[str, Counter] = {name: Counter() for name in CORPORA}
 
 pytestmark = [
     pytest.mark.filterwarnings("ignore::RuntimeWarning"),  # overflow that diverges, on purpose
+    pytest.mark.filterwarnings("ignore::UserWarning"),  # a taken-over lock, a learned run's dt: expected here
     pytest.mark.xdist_group("fuzz"),  # one worker: test_fuzz_case_counts reads what the others counted
 ]
 
 
-@settings(max_examples=N_CONFIG_CASES, **SETTINGS)
-@given(case=config_cases())
-def test_fuzz_configurations(case):
-    kwargs, bad = case
-    COUNTS["config"] += 1
+def check(corpus: str, case: tuple) -> None:
+    """Classify one case of ``corpus``, count it, and fail on anything but correct behaviour or a named error."""
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        category, detail = classify_config(kwargs, bad)
-    assert category in ("ok", "clean_error"), (category, detail, kwargs)
-
-
-@settings(max_examples=N_ACTION_CASES, **SETTINGS)
-@given(case=action_cases())
-def test_fuzz_actions(case):
-    COUNTS["actions"] += 1
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        category, detail = classify_actions(*case)
+        warnings.simplefilter("ignore")
+        category, detail = CORPORA[corpus][1](*case)
+    COUNTS[corpus][category] += 1
     assert category in ("ok", "clean_error"), (category, detail, case)
 
 
+@settings(max_examples=CORPORA["configurations"][2], **SETTINGS)
+@given(case=config_cases())
+def test_fuzz_configurations(case):
+    check("configurations", case)
+
+
+@settings(max_examples=CORPORA["actions"][2], **SETTINGS)
+@given(case=action_cases())
+def test_fuzz_actions(case):
+    check("actions", case)
+
+
+@settings(max_examples=CORPORA["policy specs"][2], **SETTINGS)
+@given(case=policy_spec_cases())
+def test_fuzz_policy_specs(case):
+    check("policy specs", case)
+
+
+@settings(max_examples=CORPORA["scenario specs"][2], **SETTINGS)
+@given(case=scenario_spec_cases())
+def test_fuzz_scenario_specs(case):
+    check("scenario specs", case)
+
+
+@settings(max_examples=CORPORA["run folders"][2], **SETTINGS)
+@given(case=run_file_cases())
+def test_fuzz_run_folders(case):
+    check("run folders", case)
+
+
+@settings(max_examples=CORPORA["resume and locks"][2], **SETTINGS)
+@given(case=resume_lock_cases())
+def test_fuzz_resume_and_locks(case):
+    check("resume and locks", case)
+
+
+@settings(max_examples=CORPORA["sweeps"][2], **SETTINGS)
+@given(case=sweep_cases())
+def test_fuzz_sweeps(case):
+    check("sweeps", case)
+
+
+@settings(max_examples=CORPORA["model callables"][2], **SETTINGS)
+@given(case=model_cases())
+def test_fuzz_model_callables(case):
+    check("model callables", case)
+
+
 def test_fuzz_case_counts():
-    """The corpora above were exercised in full (run after them: pytest keeps the file's order)."""
-    if not COUNTS:
+    """Every corpus ran its cases (run after them: pytest keeps the file's order), and each had both
+    outcomes: cases behaving correctly and named errors (a corpus of one kind only tests half a surface)."""
+    if not any(COUNTS.values()):
         pytest.skip("run with the fuzz tests above")
-    assert COUNTS["config"] >= 1000 and COUNTS["actions"] >= 500, dict(COUNTS)
+    for corpus, (_, _, examples) in CORPORA.items():
+        got = COUNTS[corpus]
+        # hypothesis stops early once it has tried every case of a small space (resume and locks: all)
+        assert sum(got.values()) >= (examples if corpus == "resume and locks" else 0.9 * examples), (corpus, got)
+        assert got["ok"] > 0 and got["clean_error"] > 0, (corpus, dict(got))
+
+
+# Found by the model corpus in ptc_env.dynamics.
+def test_a_complex_model_output_is_refused():
+    agents = AgentModels((NormalForm(lambda x: 1j * x[0], 1.0),), np.zeros(3, dtype=int))
+    with pytest.raises(ValueError, match="agent"):
+        ptc_env.parallel_env(scenario="ring", n_followers=3, order=2, dt=1e-2, agents=agents)
+
+
+@pytest.mark.parametrize("g", ["1", None])
+def test_a_constant_g_that_is_no_number_is_a_named_value_error(g):
+    with pytest.raises(ValueError, match="g must be"):
+        NormalForm(None, g)

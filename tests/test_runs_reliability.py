@@ -273,3 +273,198 @@ def test_the_readers_raise_a_value_error_naming_the_file(tmp_path):
     env = ptc_env.parallel_env(config=ptc_env.make_config("paper_g2"))
     with pytest.raises(RunFileError, match=r"config\.yaml: the run configuration has no 'env\.resolved\.order'"):
         LearnedPolicy(env, run)
+
+
+# ------------------------------------------------------------------ the library writers take the lock too
+def _writer(name: str, out: Path):
+    """One library writer into ``out``, as small as it gets."""
+    from baselines.harness.benchmark import run_benchmark
+    from baselines.harness.compare import compare
+    from baselines.harness.evaluate import evaluate
+    from baselines.harness.reproduce import reproduce
+
+    quiet = dict(progress=False, figures=False)
+    return {
+        "compare": lambda: compare(["tbg_linear"], scenario="ring", disturbances=["none"], out=out, dt=0.1,
+                                   workers=1, **quiet),
+        "evaluate": lambda: evaluate(["zero"], scenario="ring", episodes=1, out=out, dt=0.1, **quiet),
+        "reproduce": lambda: reproduce(out, quick=True, only=["f"], progress=False, workers=1),
+        "run_benchmark": lambda: run_benchmark("consensus_nominal_v0", ["zero"], out=out, **quiet),
+    }[name]  # fmt: skip
+
+
+@pytest.mark.parametrize("name", ["compare", "evaluate", "reproduce", "run_benchmark"])
+def test_a_library_writer_is_refused_while_another_process_writes_its_folder(holder, name):
+    out, pid = holder
+    t0 = time.perf_counter()
+    with pytest.raises(OutFolderLocked, match=f"pid {pid} on {socket.gethostname()} \\(test holder") as exc:
+        _writer(name, out)()
+    assert isinstance(exc.value, ValueError) and len(str(exc.value).splitlines()) == 1
+    assert time.perf_counter() - t0 < 10  # refused before its runs, not after
+    assert sorted(p.name for p in out.iterdir()) == [LOCK_NAME]  # nothing of it was written
+
+
+def test_a_library_writer_reenters_the_lock_of_its_command_and_another_thread_is_refused(tmp_path):
+    from concurrent.futures import ThreadPoolExecutor
+
+    out = tmp_path / "out"
+    with out_lock(out, "ptc-env compare"):  # what the command line holds while it calls compare()
+        _writer("compare", out)()
+        assert read_lock(out)["command"] == "ptc-env compare" and (out / "summary.json").exists()
+        with ThreadPoolExecutor(1) as pool:  # another writer in this process: refused as another process is
+            with pytest.raises(OutFolderLocked, match=f"pid {os.getpid()}"):
+                pool.submit(_writer("evaluate", out)).result()
+    assert read_lock(out) is None
+    _writer("evaluate", out)()  # released: the next writer goes ahead
+    assert read_lock(out) is None and (out / "episodes.csv").exists()
+
+
+# ------------------------------------------------------------------ every file read is checked where it is read
+def _cut(path: Path) -> None:
+    path.write_bytes(path.read_bytes()[:-7])
+
+
+def _set(path: Path, key: str, value) -> None:
+    doc = (json.loads if path.suffix == ".json" else yaml.safe_load)(path.read_text())
+    *parents, last = key.split(".")
+    node = doc
+    for part in parents:
+        node = node[part]
+    if value is _DROP:
+        del node[last]
+    else:
+        node[last] = value
+    path.write_text(json.dumps(doc) if path.suffix == ".json" else yaml.safe_dump(doc, sort_keys=False))
+
+
+_DROP = object()
+BENCHMARK = ROOT / "benchmarks/results/headline/consensus_nominal_v0"
+
+
+def _read_evaluations(run: Path):
+    from baselines.harness.verdicts import time_to_solve
+
+    return time_to_solve(run / "evaluations.csv")
+
+
+def _read_learned(run: Path):
+    from baselines.rl.learned import read_learned_config
+
+    return read_learned_config(run)
+
+
+def _read_statistics(run: Path):
+    from baselines.rl.runs import load_normalization
+
+    return load_normalization(run / "vecnormalize.json")
+
+
+@pytest.mark.parametrize(
+    "name, damage, read, expected",
+    [
+        ("evaluations.csv", _cut, _read_evaluations, "cut off (its last line has no line end); expected the periodic"),
+        ("evaluations.csv", lambda p: p.write_text("a,b\n1,2\n"), _read_evaluations,
+         "the periodic evaluations of ptc-env train has no 'success_1e-2' column"),
+        ("evaluations.csv", lambda p: p.write_text(p.read_text().replace("\n0,", "\nzero,", 1)), _read_evaluations,
+         "line 2, column 'timesteps' is 'zero'; expected a number"),
+        ("evaluations.csv", lambda p: p.write_text(""), _read_evaluations, "empty; expected the periodic evaluations"),
+        ("config.yaml", _cut, _read_learned, "cut off (its last line has no line end); expected a run configuration"),
+        ("config.yaml", lambda p: _set(p, "env.resolved.order", "three"), _read_learned,
+         "the run configuration's 'env.resolved.order' is 'three'; expected an integer >= 1"),
+        ("config.yaml", lambda p: _set(p, "algo", "dqn"), _read_learned, "'algo' is 'dqn'; expected one of"),
+        ("vecnormalize.json", lambda p: _set(p, "norm_obs", "yes"), _read_statistics, "norm_obs is 'yes': of the"),
+        ("vecnormalize.json", lambda p: _set(p, "obs_rms.var", [1.0] * 99), _read_statistics, "obs_rms.mean has"),
+    ],
+)  # fmt: skip
+def test_a_damaged_run_file_raises_a_value_error_naming_it(tmp_path, name, damage, read, expected):
+    from baselines.rl.runs import RunFileError
+
+    run = tmp_path / "seed0"
+    shutil.copytree(SHIPPED, run)
+    damage(run / name)
+    with pytest.raises(RunFileError) as exc:
+        read(run)
+    assert str(exc.value).startswith(f"{run / name}: ") and expected in str(exc.value), str(exc.value)
+
+
+@pytest.mark.parametrize(
+    "name, damage, expected",
+    [
+        ("summary.json", lambda p: p.write_text(p.read_text()[:500]), "not valid JSON; expected a benchmark summary"),
+        ("summary.json", lambda p: _set(p, "rows", _DROP), "the benchmark summary has no 'rows' section"),
+        ("summary.json", lambda p: _set(p, "task.eps", "1e-2"), "'task.eps' is '1e-2'; expected a list of tolerances"),
+        ("episodes.csv", _cut, "cut off (its last line has no line end); expected the episodes of a benchmark"),
+        ("episodes.csv", lambda p: p.write_text("x\n1\n"), "the episodes of a benchmark has no 'policy' column"),
+    ],
+)
+def test_a_damaged_benchmark_folder_raises_a_value_error_naming_the_file(tmp_path, name, damage, expected):
+    from baselines.harness.benchmark import load_result, reaggregate
+    from baselines.rl.runs import RunFileError
+
+    out = tmp_path / "bench"
+    shutil.copytree(BENCHMARK, out, ignore=shutil.ignore_patterns("figures"))
+    damage(out / name)
+    for read in (load_result, reaggregate):
+        with pytest.raises(RunFileError) as exc:
+            read(out)
+        assert str(exc.value).startswith(f"{out / name}: ") and expected in str(exc.value), str(exc.value)
+    assert read_lock(out) is None  # reaggregate, a writer, released its lock on the error
+
+
+def test_a_damaged_hyperparameter_or_search_space_file_is_one_line(tmp_path, capsys):
+    from baselines.rl.hyperparams import load_hyperparams
+    from baselines.rl.runs import RunFileError
+
+    hp = tmp_path / "ppo.yaml"
+    hp.write_text("version: 1\nscenarios: {}\n")
+    with pytest.raises(RunFileError, match=f"^{hp}: the hyperparameter file has no 'default' section"):
+        load_hyperparams("ppo", path=hp)
+    hp.write_text("version: 1\ndefault: [1, 2]\n")
+    with pytest.raises(RunFileError, match=f"^{hp}: its 'default' section is not a mapping"):
+        load_hyperparams("ppo", path=hp)
+    space = tmp_path / "space.yaml"
+    space.write_text("algo: {choice: [ppo, sac]\n")  # unclosed
+    assert main(["tune", "--space", str(space), "--out", str(tmp_path / "t")]) == 2
+    assert _error(capsys).startswith(f"ptc-env tune: error: {space}: not valid YAML; expected a search space")
+    space.write_text("- algo\n")
+    assert main(["tune", "--space", str(space), "--out", str(tmp_path / "t")]) == 2
+    assert f"{space}: not a search space: a mapping of train() arguments" in _error(capsys)
+
+
+def test_a_resume_mends_what_a_hard_kill_left_and_marks_it(tmp_path):
+    """A row cut off in progress.csv and evaluations.csv and a temporary file of an atomic write, as SIGKILL
+    leaves them: the resume drops the cut rows, removes the temporary file, and marks where it continues."""
+    import csv
+
+    calls = []
+    stop = lambda: len(calls) > 13 or calls.append(1)  # noqa: E731  (stops after 14 steps of 24 slots)
+    out = train("ppo", scenario="ring", timesteps=576, out=tmp_path / "r", hyperparams=SMALL, progress=False,
+                verbose=0, stop_requested=stop, **TINY)  # fmt: skip
+    with open(out / "logs" / "progress.csv", "a") as fh:
+        fh.write("1.5,2")  # a row being written when the process was killed
+    with open(out / "evaluations.csv", "a") as fh:
+        fh.write("999,1.0,-3")
+    (out / "checkpoints" / ".rl_model_999_steps.zip.abcd.tmp").write_bytes(b"half a model")
+    train(resume=out, progress=False, verbose=0)
+    rows = list(csv.reader(open(out / "logs" / "progress.csv")))
+    assert all(len(r) == len(rows[0]) for r in rows) and not any("1.5" == r[0] for r in rows)
+    assert "999" not in (out / "evaluations.csv").read_text() and not list(out.rglob("*.tmp"))
+    marks = [r for r in csv.DictReader(open(out / "logs" / "progress.csv")) if r.get("resume/from_timesteps")]
+    assert [m["resume/from_timesteps"] for m in marks] == ["336"] and "not logged" in marks[0]["resume/note"]
+
+
+def test_a_resume_of_a_config_with_wrong_sections_names_the_file(done, tmp_path):
+    from baselines.rl.runs import RunFileError
+
+    run = tmp_path / "run"
+    shutil.copytree(done, run)
+    for key, value, expected in [
+        ("n_envs", _DROP, "the run configuration has no 'n_envs' section"),
+        ("seed", "zero", "the run configuration's 'seed' is 'zero'; expected an integer"),
+        ("hyperparams.eval.every", "often", "hyperparameter eval.every is 'often'; expected a number >= 1"),
+    ]:
+        shutil.copy(done / "config.yaml", run / "config.yaml")
+        _set(run / "config.yaml", key, value)
+        with pytest.raises(RunFileError, match=f"^{run / 'config.yaml'}: ") as exc:
+            train(resume=run, progress=False, verbose=0)
+        assert expected in str(exc.value), str(exc.value)

@@ -37,7 +37,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from ..gains import real_gains
+from ..gains import feedforward, positive_gain, real_gains
 from ..policy import Policy
 from ..registry import register
 
@@ -105,10 +105,9 @@ class _TVGBase(Policy):
         # Default cap: s_min_default control periods (10 here, 20 for the buffered distributed variant).
         # A cap of a few control periods is too tight: the sampled loop cannot follow gains that grow within
         # a few steps, and the residual and max|v| grow sharply (numbers: docs/measurements.md).
-        self.s_min = self.s_min_default * dt if s_min is None else float(s_min)
-        if not self.s_min > 0:
-            raise ValueError(f"s_min must be > 0 (the gains are infinite at t = t_f); got {s_min!r}")
-        self.v_max = None if v_max is None else float(v_max)
+        why = "the gains are infinite at t = t_f"
+        self.s_min = self.s_min_default * dt if s_min is None else positive_gain("s_min", s_min, why)
+        self.v_max = None if v_max is None else positive_gain("v_max", v_max, "the bound |v| <= v_max; None: none")
         # Powers of 1/s multiplying e_k: s^{-(n-k+1)}, k = 1..n.
         self._powers = np.arange(n, 0, -1, dtype=float)
 
@@ -154,7 +153,7 @@ class PrescribedTimeTVG(_TVGBase):
         u_l: Callable[[np.ndarray], np.ndarray] | None = None,
     ) -> None:
         super().__init__(env_or_spec, a=a, roots=roots, s_min=s_min, v_max=v_max)
-        self.u_l = u_l
+        self.u_l = feedforward("u_l", u_l)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         e = self.field(obs, "leader_relative_state")

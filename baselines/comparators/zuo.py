@@ -27,7 +27,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from ..gains import binomial_chain_gains, positive_gain, real_gains, sig
+from ..gains import binomial_chain_gains, feedforward, positive_gain, real_gains, sig
 from ..policy import Policy
 from ..registry import register
 
@@ -88,7 +88,7 @@ class FixedTime(Policy):
                 raise ValueError(f"{name} must have {n} entries (one per chain state); got shape {arr.shape}")
         if not (np.all(self.alpha > 0) and np.all(self.alpha < 1) and np.all(self.beta > 1)):
             raise ValueError(f"need 0 < alpha_k < 1 < beta_k; got alpha={self.alpha}, beta={self.beta}")
-        self.u_l = u_l
+        self.u_l = feedforward("u_l", u_l)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         e = self.field(obs, "leader_relative_state")

@@ -55,8 +55,11 @@ from ptc_env import metrics
 from ptc_env.tasks import Task, get_task
 from ptc_env.trajectory import Trajectory
 
+from .. import limits
 from .._jsonable import json_default
+from ..outlock import out_lock, out_lock_if
 from ..registry import POLICIES, parse_policy_spec
+from ..rl.runs import is_real
 from .compare import objective_error
 from .evaluate import PolicyLike, check_gains, make_eval_policy, policy_fields
 from .figures import SeriesStyle, figure_stem, legend_below, series_styles
@@ -71,6 +74,8 @@ if TYPE_CHECKING:  # pragma: no cover
 
 __all__ = [
     "run_benchmark",
+    "estimate",
+    "read_summary",
     "BenchmarkResult",
     "resolve_policy",
     "default_policies",
@@ -208,19 +213,20 @@ class BenchmarkResult:
         return [{"t": float(t), **{p: float(c[k]) for p, c in self.curves.items()}} for k, t in enumerate(self.t)]
 
     def write(self, out: str | Path, figures: bool = True) -> list[Path]:
+        """The benchmark folder's files under ``out`` (locked while they are written)."""
         out = Path(out)
-        out.mkdir(parents=True, exist_ok=True)
-        files = [out / "summary.md", out / "summary.csv", out / "summary.json", out / "episodes.csv"]
-        files[0].write_text(self.summary())
-        files[1].write_text(csv_text(self.flat_rows()))
-        files[2].write_text(_summary_json(self))
-        files[3].write_text(csv_text(self.episodes))
-        if self.validation:
-            files.append(out / VALIDATION_FILE)
-            files[-1].write_text(csv_text(self.validation))
-        files.append(self.write_curves(out))
-        if figures:
-            files += self.write_figures(out)
+        with out_lock(out, "python: BenchmarkResult.write()"):
+            files = [out / "summary.md", out / "summary.csv", out / "summary.json", out / "episodes.csv"]
+            files[0].write_text(self.summary())
+            files[1].write_text(csv_text(self.flat_rows()))
+            files[2].write_text(_summary_json(self))
+            files[3].write_text(csv_text(self.episodes))
+            if self.validation:
+                files.append(out / VALIDATION_FILE)
+                files[-1].write_text(csv_text(self.validation))
+            files.append(self.write_curves(out))
+            if figures:
+                files += self.write_figures(out)
         self.files = files
         return files
 
@@ -401,45 +407,73 @@ def run_benchmark(
     for p in specs:  # ... a wrong gain too
         check_gains(p, lambda fields: task.parallel_env(observation_fields=fields))
     spec_of = {label: own_spec_text(p) if is_own_spec(p) else p for (label, _), p in zip(resolved, specs, strict=True)}
-    seeds = task.seeds(split)  # an unknown split fails before any episode
+    size = estimate(task, sum(len(r) for _, r in resolved), split)  # an unknown split or too many episodes fail here
+    if size.episodes > limits.LARGE_EPISODES:
+        limits.announce(f"{task.name}: a large benchmark", size)
     result = BenchmarkResult(task=task, split=split)
     eps_names = [metrics.eps_name(x) for x in task.eps]
-    bar = tqdm(total=sum(len(r) for _, r in resolved), desc=task.name, unit="run", disable=not progress)
-    for label, runs in resolved:
-        per_run: list[list[dict]] = []
-        trained_on = None
-        for k, spec in enumerate(runs):
-            try:
-                rows, curve, t, trained_on = _run_episodes(task, spec, label, allow_pickle, split)
-            except BaseException:
-                bar.close()  # so that the error is a line of its own, below the bar
-                raise
-            per_run.append(rows)
-            if k == 0:
-                result.curves[label], result.t = curve, t
-            run = label if is_own_spec(spec) else Path(spec).name
-            for j, m in enumerate(rows):
-                result.episodes.append({"policy": label, "run": run, "episode": j, "seed": seeds[j], **m})
-            bar.update()
-
-        row: dict[str, Any] = {
-            "policy": label,
-            "kind": _kind(runs[0]),
-            "runs": len(runs),
-            "spec": spec_of[label],
-            "runs_paths": [own_spec_text(r) if is_own_spec(r) else r for r in runs],
-            "episodes": len(seeds),
-            "trained_on": trained_on,
-            **aggregate_row(per_run, eps_names, n_resamples),
-        }
-        result.rows.append(row)
-    bar.close()
-    if compare and split == "test" and result.has_learned():
-        result.validation = validation_rows(task, result.rows, n_resamples, progress)
-        add_comparisons(result, n_resamples)
-    if out is not None:
-        result.write(out, figures=figures)
+    with out_lock_if(out, "python: run_benchmark()"):
+        with tqdm(total=sum(len(r) for _, r in resolved), desc=task.name, unit="run", disable=not progress) as bar:
+            for label, runs in resolved:
+                row, per_run = _benchmark_row(result, label, runs, spec_of[label], allow_pickle, split, bar)
+                result.rows.append({**row, **aggregate_row(per_run, eps_names, n_resamples)})
+        if compare and split == "test" and result.has_learned():
+            result.validation = validation_rows(task, result.rows, n_resamples, progress)
+            add_comparisons(result, n_resamples)
+        if out is not None:
+            result.write(out, figures=figures)
     return result
+
+
+def estimate(task: Task, runs: int, split: str = "test") -> limits.Estimate:
+    """What :func:`run_benchmark` of ``runs`` policy runs on ``task``'s ``split`` costs, before any episode:
+    the episodes, their control steps and the bytes held (an episode row and a relative-error curve per
+    episode, one batch of trajectories). Past :data:`baselines.limits.MAX_EPISODES` episode rows or
+    :data:`baselines.limits.MAX_BYTES` it raises :class:`baselines.limits.LimitError` naming the task's
+    episodes."""
+    _, n = task.split_range(split)
+    total = n * runs
+    option = f"task {task.name}: episodes ({split})"
+    limits.check_at_most(total, limits.MAX_EPISODES, option, "episode rows per benchmark",
+                         "each keeps a metrics row in memory", "give the task fewer episodes or evaluate fewer runs",
+                         shown=f"{n} episodes x {runs} runs = {total}")  # fmt: skip
+    cfg = task.parallel_env().config
+    steps = cfg.max_steps
+    trajectory = limits.trajectory_bytes(steps, cfg.n_followers, cfg.order)
+    held = total * limits.ROW_BYTES + n * 8 * (steps + 1) + min(25, n) * trajectory
+    size = limits.Estimate(total, total * steps, held, memory="rows, curves and trajectories")
+    limits.check_memory(size, option, f"{n} episodes of {steps} steps", "give the task fewer or shorter episodes")
+    return size
+
+
+def _benchmark_row(
+    result: BenchmarkResult, label: str, runs: list[PolicyLike], spec: Any, allow_pickle: bool, split: str, bar: Any
+) -> tuple[dict[str, Any], list[list[dict]]]:
+    """One row of :func:`run_benchmark` without its statistics, and its runs' episode metrics: every run of
+    ``label`` on the episodes of ``split`` (added to ``result.episodes``, the first run's curve to
+    ``result.curves``)."""
+    seeds = result.task.seeds(split)
+    per_run: list[list[dict]] = []
+    trained_on = None
+    for k, one in enumerate(runs):
+        rows, curve, t, trained_on = _run_episodes(result.task, one, label, allow_pickle, split)
+        per_run.append(rows)
+        if k == 0:
+            result.curves[label], result.t = curve, t
+        run = label if is_own_spec(one) else Path(one).name
+        for j, m in enumerate(rows):
+            result.episodes.append({"policy": label, "run": run, "episode": j, "seed": seeds[j], **m})
+        bar.update()
+    row = {
+        "policy": label,
+        "kind": _kind(runs[0]),
+        "runs": len(runs),
+        "spec": spec,
+        "runs_paths": [own_spec_text(r) if is_own_spec(r) else r for r in runs],
+        "episodes": len(seeds),
+        "trained_on": trained_on,
+    }
+    return row, per_run
 
 
 def _figure(width: float, height: float) -> Figure | None:
@@ -518,13 +552,12 @@ def task_figure(result: BenchmarkResult) -> Figure | None:
 
 
 def _evaluations(run: Path) -> dict[str, np.ndarray]:
-    """A run's evaluations.csv as columns of floats (inf where it never settled; nan where a column is empty)."""
-    import csv
+    """A run's evaluations.csv as columns of floats (inf where it never settled; nan where a cell is empty)."""
+    from ..rl.runs import read_csv
 
-    with open(run / "evaluations.csv") as fh:
-        rows = list(csv.DictReader(fh))
+    rows = read_csv(run / "evaluations.csv", "the periodic evaluations of ptc-env train", numbers=True)
     keys = rows[0].keys() if rows else []
-    return {k: np.array([float(r[k]) if r.get(k) not in (None, "") else np.nan for r in rows]) for k in keys}
+    return {k: np.array([r[k] for r in rows]) for k in keys}
 
 
 def _draw_settling(ax: Axes, steps: np.ndarray, t_s: np.ndarray, style: SeriesStyle) -> None:
@@ -680,10 +713,13 @@ def _unflatten(flat: dict[str, Any]) -> dict[str, Any]:
     return row
 
 
-def _csv_rows(path: Path, text_columns: Sequence[str] = ()) -> list[dict[str, Any]]:
+def _csv_rows(
+    path: Path, what: str, text_columns: Sequence[str] = (), columns: tuple[str, ...] = ()
+) -> list[dict[str, Any]]:
     """The rows :func:`.io.csv_text` wrote: numbers back as the int or float they were (``text_columns``
-    stay text), so that writing them again gives the same file."""
-    import csv
+    stay text), so that writing them again gives the same file; a damaged file raises RunFileError naming
+    it (``what`` says what it should be)."""
+    from ..rl.runs import read_csv
 
     def value(key: str, text: str) -> Any:
         if key in text_columns or text == "":
@@ -697,27 +733,63 @@ def _csv_rows(path: Path, text_columns: Sequence[str] = ()) -> list[dict[str, An
         except ValueError:
             return text
 
-    with open(path, newline="") as fh:
-        return [{k: value(k, v) for k, v in r.items()} for r in csv.DictReader(fh)]
+    return [{k: value(k, v) for k, v in r.items()} for r in read_csv(path, what, columns=columns)]
+
+
+def _is_count(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and v >= 1
+
+
+#: What summary.json of a benchmark folder must hold for :func:`load_result` (and the docs pages) to read it.
+SUMMARY_TYPES = {
+    "task.name": (lambda v: isinstance(v, str) and bool(v), "a task name"),
+    "task.config": (lambda v: isinstance(v, dict), "a mapping of env options"),
+    "task.eps": (lambda v: isinstance(v, list) and bool(v) and all(map(is_real, v)), "a list of tolerances"),
+    "task.episodes": (_is_count, "an integer >= 1"),
+    "rows": (lambda v: isinstance(v, list) and all(isinstance(r, dict) for r in v), "a list of table rows"),
+}
+
+
+def read_summary(path: str | Path) -> dict[str, Any]:
+    """summary.json of a benchmark folder, checked: valid JSON whose :data:`SUMMARY_TYPES` sections have
+    their types; else RunFileError naming the file."""
+    from ..rl.runs import read_json, require_types
+
+    data = read_json(path, "a benchmark summary of ptc-env evaluate --task")
+    require_types(data, path, "the benchmark summary", SUMMARY_TYPES)
+    return data
 
 
 def load_result(out: str | Path) -> BenchmarkResult:
     """The :class:`BenchmarkResult` a benchmark folder's files record: the task and rows of summary.json,
     the episodes of episodes.csv and, where the folder has curves.csv, the curves of the figure. Writing it
-    again gives the same summary.md, summary.csv, summary.json and episodes.csv."""
+    again gives the same summary.md, summary.csv, summary.json and episodes.csv. A damaged or foreign file
+    raises RunFileError naming it."""
+    from ..rl.runs import RunFileError
+
     out = Path(out)
-    data = json.loads((out / "summary.json").read_text())
-    result = BenchmarkResult(
-        task=_task_from_dict(data["task"]), rows=[_unflatten(r) for r in data["rows"]], split=data.get("split", "test")
-    )
-    result.episodes = _csv_rows(out / "episodes.csv", text_columns=("policy", "run"))
+    data = read_summary(out / "summary.json")
+    try:
+        task = _task_from_dict(data["task"])
+        rows = [_unflatten(r) for r in data["rows"]]
+    except (TypeError, ValueError, KeyError, AttributeError) as exc:
+        raise RunFileError(
+            f"{out / 'summary.json'}: not a benchmark summary of ptc-env evaluate --task ({exc})"
+        ) from exc
+    result = BenchmarkResult(task=task, rows=rows, split=data.get("split", "test"))
+    result.episodes = _csv_rows(out / "episodes.csv", "the episodes of a benchmark", text_columns=("policy", "run"),
+                                columns=("policy", "run", "episode", "seed"))  # fmt: skip
     if (out / VALIDATION_FILE).is_file():
-        result.validation = _csv_rows(out / VALIDATION_FILE, text_columns=("policy", "spec", "split"))
+        result.validation = _csv_rows(out / VALIDATION_FILE, "the validation rows of a benchmark",
+                                      text_columns=("policy", "spec", "split"))  # fmt: skip
     if (out / "curves.csv").is_file():
-        columns = _csv_rows(out / "curves.csv")
+        columns = _csv_rows(out / "curves.csv", "the curves of a benchmark figure")
         if columns:
-            result.t = np.array([float(r["t"]) for r in columns])
-            result.curves = {k: np.array([float(r[k]) for r in columns]) for k in columns[0] if k != "t"}
+            try:
+                result.t = np.array([float(r["t"]) for r in columns])
+                result.curves = {k: np.array([float(r[k]) for r in columns]) for k in columns[0] if k != "t"}
+            except (KeyError, ValueError) as exc:
+                raise RunFileError(f"{out / 'curves.csv'}: not the curves of a benchmark figure ({exc})") from exc
     return result
 
 
@@ -780,10 +852,11 @@ def replot(out: str | Path, *, allow_pickle: bool = False, progress: bool = True
     once for its curve (:func:`_fill_curves`) and keeps it in curves.csv. summary.csv, summary.json and
     episodes.csv are left as they are."""
     out = Path(out)
-    result = load_result(out)
-    _fill_curves(result, allow_pickle, progress)
-    (out / "summary.md").write_text(result.summary())
-    result.files = [out / "summary.md", result.write_curves(out), *result.write_figures(out)]
+    with out_lock(out, "python: replot()"):
+        result = load_result(out)
+        _fill_curves(result, allow_pickle, progress)
+        (out / "summary.md").write_text(result.summary())
+        result.files = [out / "summary.md", result.write_curves(out), *result.write_figures(out)]
     return result
 
 
@@ -793,18 +866,21 @@ def reaggregate(out: str | Path, *, n_resamples: int = 2000) -> BenchmarkResult:
     trained_on, ...) are summary.json's. Evaluates nothing: the way a change of the statistics reaches
     shipped results. ``n_resamples`` must be the benchmark's for the bootstrap ends to be the same."""
     out = Path(out)
-    result = load_result(out)
-    eps_names = [metrics.eps_name(x) for x in result.task.eps]
-    for k, row in enumerate(result.rows):
-        per_run = runs_of(result.episodes, row["policy"])
-        if len(per_run) != row["runs"]:
-            raise ValueError(f"{out}: {row['policy']}: {len(per_run)} runs in episodes.csv, summary.json {row['runs']}")
-        result.rows[k] = {**row, **aggregate_row(per_run, eps_names, n_resamples)}
-    add_comparisons(result, n_resamples)
-    files = [out / "summary.md", out / "summary.csv", out / "summary.json"]
-    files[0].write_text(result.summary())
-    files[1].write_text(csv_text(result.flat_rows()))
-    files[2].write_text(_summary_json(result))
+    with out_lock(out, "python: reaggregate()"):
+        result = load_result(out)
+        eps_names = [metrics.eps_name(x) for x in result.task.eps]
+        for k, row in enumerate(result.rows):
+            per_run = runs_of(result.episodes, row["policy"])
+            if len(per_run) != row["runs"]:
+                raise ValueError(
+                    f"{out}: {row['policy']}: {len(per_run)} runs in episodes.csv, summary.json {row['runs']}"
+                )
+            result.rows[k] = {**row, **aggregate_row(per_run, eps_names, n_resamples)}
+        add_comparisons(result, n_resamples)
+        files = [out / "summary.md", out / "summary.csv", out / "summary.json"]
+        files[0].write_text(result.summary())
+        files[1].write_text(csv_text(result.flat_rows()))
+        files[2].write_text(_summary_json(result))
     result.files = files
     return result
 
@@ -819,9 +895,10 @@ def write_validation(out: str | Path, *, n_resamples: int = 2000, progress: bool
     row a learned one is compared with is chosen from this file (:func:`.verdicts.strongest_scripted`),
     so that the choice is not fitted to the test episodes the comparison then reports."""
     out = Path(out)
-    result = load_result(out)
-    path = out / VALIDATION_FILE
-    path.write_text(csv_text(validation_rows(result.task, result.rows, n_resamples, progress)))
+    with out_lock(out, "python: write_validation()"):
+        result = load_result(out)
+        path = out / VALIDATION_FILE
+        path.write_text(csv_text(validation_rows(result.task, result.rows, n_resamples, progress)))
     return path
 
 

@@ -35,6 +35,8 @@ import ptc_env
 from ptc_env import metrics
 from ptc_env.trajectory import Trajectory
 
+from ..limits import Estimate, check_memory, trajectory_bytes
+from ..outlock import out_lock_if
 from ..registry import POLICIES, fields_for, make_policy
 from .figures import OverlayCurve, format_number, overlay_curve, plot_overlay
 from .io import write_csv
@@ -361,15 +363,18 @@ def compare(
     ``per_run_figures`` also draws each run on its own (``figures/<policy>__<disturbance>.png``), and
     ``save_trajectories`` writes each run's record (``trajectories/<policy>__<disturbance>.npz``).
     ``keep_trajectories`` also returns every trajectory (in memory: 8 (2 N n + n + 1 + 4 N) bytes a step).
+    ``out`` is locked while the runs simulate and write (:func:`baselines.outlock.out_lock_if`: another
+    writer of that folder is refused); a comparison whose trajectories would exceed
+    :data:`baselines.limits.MAX_BYTES` is refused before it runs (:func:`check_compare_size`).
     """
     names = list(POLICIES) if policies is None else list(policies)
     out = None if out is None else Path(out)
-    if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
     keep = keep_trajectories
     draw = out is not None and figures and _have_matplotlib()
     want_curves = draw or keep
     n_workers = default_workers() if workers is None else int(workers)
+    cfg = ptc_env.make_config(scenario, **config)
+    check_compare_size(len(names), len(disturbances), cfg, keep)
     # Every disturbance's policies split into as many batches as there are workers: each batch is one
     # simulator, and the writing of files is shared out too.
     parts = max(1, min(n_workers, len(names)))
@@ -382,45 +387,72 @@ def compare(
         for c in chunks
         if c
     ]
-    results: list[Any] = [None] * len(jobs)
-    with tqdm(total=len(names) * len(disturbances), desc=f"compare on {scenario}", disable=not progress) as bar:
-        for i, res in parallel_map(_compare_run, jobs, workers):
-            results[i] = dict(zip(jobs[i].names, res, strict=True))
-            bar.update(len(res))
-    ordered = [
-        (job.key(p), results[jobs.index(job)][p])
-        for d in disturbances
-        for p in names
-        for job in jobs
-        if job.disturbance == d and p in job.names
-    ]
-    rows = {key: res[0] for key, res in ordered}
-    trajs = {key: res[2] for key, res in ordered if res[2] is not None}
-    curves = {key: res[3] for key, res in ordered if res[3] is not None}
-    cfg = ptc_env.make_config(scenario, **config)
-    numerics = (
-        f"{_INTEGRATORS.get(cfg.integrator, cfg.integrator)}, dt = {format_number(cfg.dt)} s, t_f = {cfg.t_f:g} s, "
-        f"seed {seed}, tolerance {format_number(tol)}"
-    )
-    caption = _caption(scenario, config, disturbances, seed, tol)
-    result = CompareResult(rows, trajs, [], curves, scenario, tol, caption, numerics)
-    if out is not None:
-        files = result.files
-        files.append(out / "summary.md")
-        files[-1].write_text(result.markdown())
-        files.append(out / "summary.json")
-        summary = {"scenario": scenario, "seed": seed, "tol": tol, "caption": result.caption, "rows": rows}
-        files[-1].write_text(json.dumps(summary, indent=2))
-        table = []
-        for k, r in rows.items():
-            p, d = k.rsplit(" [", 1)
-            table.append({"policy": p, "disturbance": d.rstrip("]"), **r})
-        files.append(write_csv(out / "summary.csv", table))
-        if draw:
-            from ptc_env.render import save_figure
-
-            for d in disturbances:
-                files.append(save_figure(overlay_figure(result, d), out / "figures" / f"overlay__{d}.png"))
-        for _, res in ordered:
-            files += res[1]
+    with out_lock_if(out, "python: compare()"):
+        results: list[Any] = [None] * len(jobs)
+        with tqdm(total=len(names) * len(disturbances), desc=f"compare on {scenario}", disable=not progress) as bar:
+            for i, res in parallel_map(_compare_run, jobs, workers):
+                results[i] = dict(zip(jobs[i].names, res, strict=True))
+                bar.update(len(res))
+        ordered = [
+            (job.key(p), results[jobs.index(job)][p])
+            for d in disturbances
+            for p in names
+            for job in jobs
+            if job.disturbance == d and p in job.names
+        ]
+        rows = {key: res[0] for key, res in ordered}
+        trajs = {key: res[2] for key, res in ordered if res[2] is not None}
+        curves = {key: res[3] for key, res in ordered if res[3] is not None}
+        numerics = (
+            f"{_INTEGRATORS.get(cfg.integrator, cfg.integrator)}, dt = {format_number(cfg.dt)} s, t_f = "
+            f"{cfg.t_f:g} s, seed {seed}, tolerance {format_number(tol)}"
+        )
+        caption = _caption(scenario, config, disturbances, seed, tol)
+        result = CompareResult(rows, trajs, [], curves, scenario, tol, caption, numerics)
+        if out is not None:
+            _write_compare(result, out, seed, disturbances, [res[1] for _, res in ordered], draw)
     return result
+
+
+def check_compare_size(n_policies: int, n_disturbances: int, cfg: Any, keep: bool) -> Estimate:
+    """The size of a comparison (:class:`baselines.limits.Estimate`: its runs, their control steps and the
+    trajectories held at once: one per policy while a disturbance's runs simulate, plus every run's when
+    they are kept), refused past :data:`baselines.limits.MAX_BYTES` naming what sets the length."""
+    runs = n_policies * n_disturbances
+    held = n_policies + (runs if keep else 0)
+    size = Estimate(runs, runs * cfg.max_steps, held * trajectory_bytes(cfg.max_steps, cfg.n_followers, cfg.order),
+                    memory="trajectories")  # fmt: skip
+    check_memory(
+        size,
+        "the episode length (dt, t_f, horizon)",
+        f"{n_policies} policies x {n_disturbances} disturbances of {cfg.max_steps} steps (N = {cfg.n_followers})"
+        + (", kept," if keep else ""),
+        "raise dt, shorten the horizon, or compare fewer policies at a time",
+    )
+    return size
+
+
+def _write_compare(
+    result: CompareResult, out: Path, seed: int, disturbances: Sequence[str], run_files: list[list[Path]], draw: bool
+) -> None:
+    """summary.{md,json,csv} and the overlay figures of ``result`` under ``out``; ``run_files``: the files the
+    runs wrote themselves."""
+    files = result.files
+    files.append(out / "summary.md")
+    files[-1].write_text(result.markdown())
+    files.append(out / "summary.json")
+    summary = {"scenario": result.scenario, "seed": seed, "tol": result.tol, "caption": result.caption,
+               "rows": result.rows}  # fmt: skip
+    files[-1].write_text(json.dumps(summary, indent=2))
+    table = []
+    for k, r in result.rows.items():
+        p, d = k.rsplit(" [", 1)
+        table.append({"policy": p, "disturbance": d.rstrip("]"), **r})
+    files.append(write_csv(out / "summary.csv", table))
+    if draw:
+        from ptc_env.render import save_figure
+
+        for d in disturbances:
+            files.append(save_figure(overlay_figure(result, d), out / "figures" / f"overlay__{d}.png"))
+    for f in run_files:
+        files += f

@@ -49,8 +49,10 @@ import ptc_env
 from ptc_env import metrics
 from ptc_env.trajectory import Trajectory
 
+from .. import limits
 from .._jsonable import json_default
 from .._overrides import parse_overrides
+from ..outlock import out_lock, out_lock_if
 from ..policy import Policy
 from ..registry import POLICIES, fields_for, make_policy, parse_policy_spec
 from .compare import describe_disturbance, describe_numerics
@@ -66,6 +68,7 @@ __all__ = [
     "RandomPolicy",
     "EvalResult",
     "evaluate",
+    "estimate",
     "check_gains",
     "make_eval_policy",
     "parse_scenario",
@@ -141,11 +144,11 @@ def policy_fields(spec: PolicyLike) -> tuple[str, ...]:
         return fields_for([scripted[0]])
     if spec in ("zero", "random"):
         return fields_for([])
-    if spec.endswith(".py") or not Path(spec).exists():
+    if not spec.strip() or spec.endswith(".py") or not Path(spec).exists():  # "" is no path: not "."
         raise _unknown_policy(spec)
-    from ..rl.runs import load_run_config
+    from ..rl.learned import read_learned_config
 
-    return tuple(load_run_config(spec, require=("observation.fields",))["observation"]["fields"])
+    return tuple(read_learned_config(spec)["observation"]["fields"])
 
 
 def check_gains(spec: PolicyLike, make_env: Callable[[tuple[str, ...]], Any]) -> None:
@@ -174,7 +177,7 @@ def make_eval_policy(spec: PolicyLike, env: Any, *, allow_pickle: bool = False) 
         return ZeroPolicy(env)
     if spec == "random":
         return RandomPolicy(env)
-    if spec.endswith(".py") or not Path(spec).exists():
+    if not spec.strip() or spec.endswith(".py") or not Path(spec).exists():  # "" is no path: not "."
         raise _unknown_policy(spec)
     from ..rl.learned import LearnedPolicy
 
@@ -293,16 +296,17 @@ class EvalResult:
         return csv_text(self.rows)
 
     def write(self, out: str | Path, figures: bool = True) -> list[Path]:
+        """The tables and figures under ``out`` (locked while they are written)."""
         out = Path(out)
-        out.mkdir(parents=True, exist_ok=True)
-        files = [out / "summary.md", out / "summary.csv", out / "summary.json", out / "episodes.csv"]
-        files[0].write_text(self.caption(figures) + "\n\n" + self.markdown() + "\n")
-        files[1].write_text(self.csv())
-        summary = {"tol": self.tol, "numerics": self.numerics, "caption": self.caption(figures), "rows": self.rows}
-        files[2].write_text(json.dumps(summary, indent=2, default=json_default))
-        files[3].write_text(csv_text(self.episodes))
-        if figures:
-            files += plot_overlays(self, out / "figures")
+        with out_lock(out, "python: EvalResult.write()"):
+            files = [out / "summary.md", out / "summary.csv", out / "summary.json", out / "episodes.csv"]
+            files[0].write_text(self.caption(figures) + "\n\n" + self.markdown() + "\n")
+            files[1].write_text(self.csv())
+            summary = {"tol": self.tol, "numerics": self.numerics, "caption": self.caption(figures), "rows": self.rows}
+            files[2].write_text(json.dumps(summary, indent=2, default=json_default))
+            files[3].write_text(csv_text(self.episodes))
+            if figures:
+                files += plot_overlays(self, out / "figures")
         self.files = files
         return files
 
@@ -357,11 +361,48 @@ def _episodes(
         x0s.append(np.array(traj.x[0]))
         bar.update()
 
-    # about 35 MB per trajectory at dt = 1e-4 and 8 followers: hold at most ~0.5 GB of them
-    per_episode = env.config.max_steps * env.config.n_followers * (2 * env.config.order + 3) * 8
-    max_batch = int(max(1, min(16, 5e8 // max(per_episode, 1))))
+    max_batch = _batch(env.config)
     ptc_env.rollouts(env, policy, [seed + k for k in range(episodes)], reduce=reduce, max_batch=max_batch)
     return eps, x0s, first[0] if first else None
+
+
+def _batch(cfg: Any) -> int:
+    """Episodes simulated at once: their trajectories within :data:`baselines.limits.BATCH_BYTES`."""
+    return limits.fit_batch(limits.trajectory_bytes(cfg.max_steps, cfg.n_followers, cfg.order), None, "episodes",
+                            "the episode length (dt, t_f, horizon)")  # fmt: skip
+
+
+def estimate(
+    scenarios: Sequence[str | Mapping[str, Any]],
+    disturbances: Sequence[str],
+    n_policies: int,
+    episodes: int,
+    config: Mapping[str, Any] | None = None,
+) -> limits.Estimate:
+    """What :func:`evaluate` of ``n_policies`` policies costs, before anything runs: the episodes, their
+    control steps and the bytes held (a metrics row and x(0) per episode, one batch of trajectories).
+    Past :data:`baselines.limits.MAX_EPISODES` episode rows or :data:`baselines.limits.MAX_BYTES` it
+    raises :class:`baselines.limits.LimitError` naming ``episodes``."""
+    if isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer)) or episodes < 1:
+        raise ValueError(f"episodes: must be an integer >= 1; got {episodes!r}")
+    per_scenario = len(disturbances) * n_policies * int(episodes)
+    total = len(scenarios) * per_scenario
+    limits.check_at_most(
+        total, limits.MAX_EPISODES, "episodes", "episode rows per evaluation", "each keeps a metrics row in memory",
+        "lower episodes, or evaluate fewer policies, scenarios or disturbances at a time",
+        shown=f"{episodes} x {n_policies} policies x {len(scenarios)} scenarios x {len(disturbances)} disturbances "
+        f"= {total}",
+    )  # fmt: skip
+    steps = held = batch = 0
+    for spec in scenarios:
+        cfg = ptc_env.make_config(**{**dict(config or {}), **parse_scenario(spec)[1]})
+        steps += per_scenario * cfg.max_steps
+        held += per_scenario * (limits.ROW_BYTES + 8 * cfg.n_followers * cfg.order)
+        one = limits.trajectory_bytes(cfg.max_steps, cfg.n_followers, cfg.order)
+        batch = max(batch, _batch(cfg) * one)
+    size = limits.Estimate(total, steps, held + batch, memory="rows and trajectories")
+    limits.check_memory(size, "episodes", f"{total} episodes", "lower episodes or evaluate fewer at a time")
+    return size
 
 
 def evaluate(
@@ -383,10 +424,14 @@ def evaluate(
     Args:
         policies: policy specs (see the module docstring).
         scenario: a scenario spec or a list of them (``"ring:n_followers=200,order=3"`` or a dict).
+        episodes: per policy, scenario and disturbance; all of them together at most
+            :data:`baselines.limits.MAX_EPISODES` (:func:`estimate`, checked before anything runs; the
+            estimate is printed on stderr above :data:`baselines.limits.LARGE_EPISODES`).
         disturbances: disturbance names to run each scenario under (default: ``config["disturbance"]``
             or ``"none"``).
         tol: consensus / settling tolerance on ||e^f||.
-        out: write the tables and figures there.
+        out: write the tables and figures there; the folder is locked from the first episode to the last
+            file (:func:`baselines.outlock.out_lock_if`), so another writer of it is refused.
         allow_pickle: let learned runs with pickled normalization statistics (older run folders) load;
             only for runs from a trusted source.
         config: env options common to every scenario (``dt``, ``t_f``, ``action_bound``, ``integrator``, ...);
@@ -404,60 +449,67 @@ def evaluate(
         while lab in labels:
             lab += "'"
         labels.append(lab)
-    result = EvalResult(tol=tol)
     for spec in specs:
         parse_scenario(spec)
     first = {**config, **parse_scenario(specs[0])[1], "disturbance": dists[0]}
     for pspec in policies:  # every spec is checked before any episode runs
         policy_fields(pspec)
         check_gains(pspec, lambda fields: ptc_env.parallel_env(**first, observation_fields=fields))
-    total = len(specs) * len(dists) * len(policies) * episodes
-    bar = tqdm(total=total, desc="evaluate", unit="ep", disable=not progress)
-    for spec in specs:
-        s_label, s_cfg = parse_scenario(spec)
-        for dist in dists:
-            base = {**config, **s_cfg, "disturbance": dist}
-            for pspec, plabel in zip(policies, labels, strict=True):
-                env = ptc_env.parallel_env(**{**base, "observation_fields": policy_fields(pspec)})
-                result.numerics.setdefault(s_label, describe_numerics(env.config))
-                result.disturbances.setdefault(dist, describe_disturbance(env.config.disturbance))
-                policy = make_eval_policy(pspec, env, allow_pickle=allow_pickle)
-                trained = _trained_dt(policy, env, plabel)
-                try:
-                    eps, x0s, first = _episodes(env, policy, seed, episodes, tol, bar)
-                except BaseException:
-                    bar.close()  # so that the error is a line of its own, below the bar
-                    raise
-                for k, m in enumerate(eps):
-                    result.episodes.append(
-                        {
-                            "scenario": s_label,
-                            "disturbance": dist,
-                            "policy": plabel,
-                            "episode": k,
-                            "seed": seed + k,
-                            **m,
-                        }
-                    )
-                if first is not None:
-                    result.trajectories[(s_label, dist, plabel)] = first
-                result.initial_states[(s_label, dist, plabel)] = x0s
-                result.rows.append(
-                    {
-                        "scenario": s_label,
-                        "disturbance": dist,
-                        "policy": plabel,
-                        "spec": own_spec_text(pspec) if is_own_spec(pspec) else pspec,
-                        "episodes": episodes,
-                        "seed": seed,
-                        **_aggregate(eps),
-                        **trained,
-                    }
-                )
-    bar.close()
-    if out is not None:
-        result.write(out, figures=figures)
+    size = estimate(specs, dists, len(policies), episodes, {**config, "disturbance": dists[0]})
+    if size.episodes > limits.LARGE_EPISODES:
+        limits.announce("evaluate: a large evaluation", size)
+    result = EvalResult(tol=tol)
+    with out_lock_if(out, "python: evaluate()"):
+        with tqdm(total=size.episodes, desc="evaluate", unit="ep", disable=not progress) as bar:
+            for spec in specs:
+                s_label, s_cfg = parse_scenario(spec)
+                for dist in dists:
+                    base = {**config, **s_cfg, "disturbance": dist}
+                    for pspec, plabel in zip(policies, labels, strict=True):
+                        _evaluate_one(result, base, (s_label, dist, pspec, plabel), seed, episodes, tol, bar,
+                                      allow_pickle)  # fmt: skip
+        if out is not None:
+            result.write(out, figures=figures)
     return result
+
+
+def _evaluate_one(
+    result: EvalResult,
+    base: dict[str, Any],
+    which: tuple[str, str, PolicyLike, str],
+    seed: int,
+    episodes: int,
+    tol: float,
+    bar: Any,
+    allow_pickle: bool,
+) -> None:
+    """The episodes of one (scenario, disturbance, policy) of :func:`evaluate`, added to ``result``."""
+    s_label, dist, pspec, plabel = which
+    env = ptc_env.parallel_env(**{**base, "observation_fields": policy_fields(pspec)})
+    result.numerics.setdefault(s_label, describe_numerics(env.config))
+    result.disturbances.setdefault(dist, describe_disturbance(env.config.disturbance))
+    policy = make_eval_policy(pspec, env, allow_pickle=allow_pickle)
+    trained = _trained_dt(policy, env, plabel)
+    eps, x0s, first = _episodes(env, policy, seed, episodes, tol, bar)
+    for k, m in enumerate(eps):
+        result.episodes.append(
+            {"scenario": s_label, "disturbance": dist, "policy": plabel, "episode": k, "seed": seed + k, **m}
+        )
+    if first is not None:
+        result.trajectories[(s_label, dist, plabel)] = first
+    result.initial_states[(s_label, dist, plabel)] = x0s
+    result.rows.append(
+        {
+            "scenario": s_label,
+            "disturbance": dist,
+            "policy": plabel,
+            "spec": own_spec_text(pspec) if is_own_spec(pspec) else pspec,
+            "episodes": episodes,
+            "seed": seed,
+            **_aggregate(eps),
+            **trained,
+        }
+    )
 
 
 def plot_overlays(result: EvalResult, folder: Path) -> list[Path]:

@@ -165,18 +165,24 @@ def _split_row(line: str) -> list[str]:
 
 def _summary(headline_dir: Path, name: str) -> dict[str, Any]:
     """The caption, header, rows (cell strings) and JSON rows of a task's shipped summary."""
+    from ..rl.runs import RunFileError
+    from .benchmark import read_summary
+
     folder = headline_dir / name
-    text = (folder / "summary.md").read_text()
+    text = (folder / "summary.md").read_text(encoding="utf-8", errors="replace")
     lines = text.splitlines()
     caption = "\n".join(ln for ln in lines if ln.strip() and not ln.startswith("|")).strip()
     table = [ln for ln in lines if ln.startswith("|")]
+    if len(table) < 2:
+        raise RunFileError(f"{folder / 'summary.md'}: no Markdown table (a header and its alignment row); "
+                           "expected the summary of ptc-env evaluate --task")  # fmt: skip
     header = _split_row(table[0])
     align = [c.strip() for c in table[1].strip().strip("|").split("|")]
     rows = [_split_row(ln) for ln in table[2:]]
     for r in rows:
         if len(r) != len(header):
-            raise ValueError(f"{folder / 'summary.md'}: a row has {len(r)} cells, the header {len(header)}")
-    data = json.loads((folder / "summary.json").read_text())
+            raise RunFileError(f"{folder / 'summary.md'}: a row has {len(r)} cells, the header {len(header)}")
+    data = read_summary(folder / "summary.json")
     return {
         "caption": caption,
         "header": header,

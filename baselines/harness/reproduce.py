@@ -34,6 +34,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from ..outlock import out_lock, out_lock_if
+
 __all__ = ["Numerics", "X_STAR", "KEY_FIGURES", "EXPERIMENTS", "reproduce"]
 
 #: The specified-time comparator's agreement point on G2 reported by the paper (Fig. fig_Specified_DiGraph).
@@ -514,19 +516,29 @@ def reproduce(
     ``quick`` uses :meth:`Numerics.quick_numerics` (dt = 1e-3, three sweep points) unless ``numerics``
     is given. ``figures_dir`` also receives the :data:`KEY_FIGURES` (for docs/figures). ``workers``:
     processes simulating independent runs (default two where there are two cores; 1 runs in-process);
-    the files do not depend on it (but for the ``wall_s`` columns and the timings).
+    the files do not depend on it (but for the ``wall_s`` columns and the timings). ``out`` (and
+    ``figures_dir``) are locked while the experiments run and write (:mod:`baselines.outlock`): another
+    writer of them is refused.
     """
-    from functools import partial
-
     import baselines  # noqa: F401 -- registers the policies
-
-    from .runs import Runner
 
     num = numerics or (Numerics.quick_numerics() if quick else Numerics())
     chosen = [e for e in EXPERIMENTS if only is None or e[0] in only]
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    sink = _Out(out, None if figures_dir is None else Path(figures_dir))
+    figures_dir = None if figures_dir is None else Path(figures_dir)
+    with out_lock(out, "python: reproduce()"), out_lock_if(figures_dir, "python: reproduce() key figures"):
+        return _reproduce(out, num, chosen, figures_dir, workers, progress)
+
+
+def _reproduce(
+    out: Path, num: Numerics, chosen: list, figures_dir: Path | None, workers: int | None, progress: bool
+) -> list[Path]:
+    """:func:`reproduce` with its folders held: the runs, the experiments' files, numerics.json, README.md."""
+    from functools import partial
+
+    from .runs import Runner
+
+    sink = _Out(out, figures_dir)
     plans = {name: plan(num) for name, plan, _ in chosen}
     total = len({r.key() for runs in plans.values() for r in runs})
     posts = {"a": post_a, "b": post_b}

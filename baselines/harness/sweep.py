@@ -32,8 +32,9 @@ it pickles to a worker and round-trips through JSON or YAML. Its keys (anything 
     the tolerance of the settling time and of the success verdict (``metrics.summarize``).
 ``max_steps`` (default None: the whole horizon)
     stop every episode after this many control steps.
-``max_batch`` (default None: 16)
-    at most this many episodes simulated at once (memory); it does not change the results.
+``max_batch`` (default None: 16, fewer for long episodes)
+    at most this many episodes simulated at once (memory); it does not change the results. A batch whose
+    trajectories would exceed :data:`baselines.limits.MAX_BYTES` is refused.
 ``tags`` (default ``{}``)
     free columns copied to every row (scalars; :func:`grid` puts its axis values here).
 
@@ -60,7 +61,6 @@ import hashlib
 import itertools
 import json
 import math
-import sys
 import threading
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
@@ -75,6 +75,7 @@ from ptc_env import metrics
 from ptc_env.reward import RewardConfig
 from ptc_env.scenarios import SCENARIOS, EnvConfig
 
+from .. import limits
 from ..outlock import out_lock
 from ..registry import POLICIES, fields_for, list_policies, make_policy
 from .compare import objective, objective_error
@@ -113,13 +114,13 @@ _ROW_COLUMNS = ("config_id", "scenario", "policy", "objective", "tol", "episode"
 # The real-valued metrics of metrics.summarize (the two verdicts are aggregated as rates).
 AGGREGATE_METRICS: tuple[str, ...] = tuple(k for k in metrics.SUMMARY_KEYS if k not in ("consensus_at_tf", "diverged"))
 _SCALARS = (str, int, float, bool, type(None))
-# One configuration keeps a metrics row per episode (a dict of about 25 numbers and strings, about 2 kB
-# as Python objects) plus its summary until it returns: 100,000 seeds hold about 200 MB, what a laptop
-# affords next to the simulation batch; 10**9 would need terabytes. Checked before any list is built.
-MAX_SEEDS = 100_000
-_ROW_BYTES = 2_000
+# One configuration keeps a metrics row per episode until it returns (baselines.limits: the cap and the
+# estimate are the evaluations' too); checked before any list is built.
+MAX_SEEDS = limits.MAX_EPISODES
+_ROW_BYTES = limits.ROW_BYTES
 # Above this many episodes run_config prints its estimate first (minutes of simulation, not seconds).
-LARGE_EPISODES = 10_000
+LARGE_EPISODES = limits.LARGE_EPISODES
+_WHY = "each keeps a metrics row in memory"
 
 
 # --------------------------------------------------------------------------- the schema
@@ -163,20 +164,14 @@ def seed_list(seeds: Any) -> list[int]:
             raise ValueError(f"seeds.start: must be an integer >= 0; got {start!r}")
         if not _is_int(count) or count < 1:
             raise ValueError(f"seeds.count: must be an integer >= 1; got {count!r}")
-        if count > MAX_SEEDS:
-            raise ValueError(
-                f"seeds.count: at most {MAX_SEEDS} episodes per configuration (each keeps a metrics row in "
-                f"memory); got {count}; split the seeds over several configurations"
-            )
+        limits.check_at_most(count, MAX_SEEDS, "seeds.count", "episodes per configuration", _WHY,
+                             "split the seeds over several configurations")  # fmt: skip
         return list(range(start, start + count))
     if isinstance(seeds, (list, tuple)):
         if not seeds:
             raise ValueError("seeds: must not be empty")
-        if len(seeds) > MAX_SEEDS:
-            raise ValueError(
-                f"seeds: at most {MAX_SEEDS} seeds per configuration (each keeps a metrics row in memory); "
-                f"got a list of {len(seeds)}; split them over several configurations"
-            )
+        limits.check_at_most(len(seeds), MAX_SEEDS, "seeds", "seeds per configuration", _WHY,
+                             "split them over several configurations", shown=f"a list of {len(seeds)}")  # fmt: skip
         bad = [s for s in seeds if not _is_int(s) or s < 0]
         if bad:
             raise ValueError(f"seeds: must be integers >= 0; got {bad[0]!r}")
@@ -196,9 +191,9 @@ def validate(cfg: Any) -> dict[str, Any]:
     out.update(copy.deepcopy(dict(cfg)))
     if "policy" not in cfg:
         raise ValueError(f"policy: required; choose from {list_policies()}")
-    if out["policy"] not in POLICIES:
+    if not isinstance(out["policy"], str) or out["policy"] not in POLICIES:
         raise ValueError(f"policy: unknown policy {out['policy']!r}; choose from {list_policies()}")
-    if out["scenario"] not in SCENARIOS:
+    if not isinstance(out["scenario"], str) or out["scenario"] not in SCENARIOS:
         raise ValueError(f"scenario: unknown scenario {out['scenario']!r}; choose from {list(SCENARIOS)}")
     for key in ("env", "gains", "tags"):
         if not isinstance(out[key], dict):
@@ -284,39 +279,34 @@ def _steps_per_episode(full: Mapping[str, Any], config: EnvConfig) -> int:
     return config.max_steps if full["max_steps"] is None else min(int(full["max_steps"]), config.max_steps)
 
 
+def _estimate(full: Mapping[str, Any], config: EnvConfig) -> limits.Estimate:
+    episodes = len(seed_list(full["seeds"]))
+    steps = _steps_per_episode(full, config)
+    return limits.Estimate(episodes, episodes * steps, episodes * _ROW_BYTES)
+
+
 def estimate(cfg: Mapping[str, Any]) -> dict[str, int]:
     """What running ``cfg`` costs, before running it: ``episodes``, ``control_steps`` (all episodes
     together) and ``approx_bytes`` (the episode rows it keeps), so that a large configuration can be
     split or shortened up front instead of after minutes of simulation."""
     full = validate(cfg)
-    episodes = len(seed_list(full["seeds"]))
-    steps = _steps_per_episode(full, _env_config(full))
-    return {"episodes": episodes, "control_steps": episodes * steps, "approx_bytes": episodes * _ROW_BYTES}
-
-
-def _announce(size: Mapping[str, int]) -> None:
-    print(
-        f"sweep: a large configuration: {size['episodes']} episodes, {size['control_steps']} control steps, "
-        f"about {size['approx_bytes'] / 1e6:.0f} MB of rows",
-        file=sys.stderr,
-    )
+    return _estimate(full, _env_config(full)).as_dict()
 
 
 def run_config(cfg: Mapping[str, Any]) -> list[dict[str, Any]]:
     """One row per episode of ``cfg`` plus one aggregate row (``episode = "all"``); module docstring.
 
-    All seeds run through one :func:`ptc_env.rollouts` call, reduced to their metrics on the fly. Above
-    ``LARGE_EPISODES`` episodes, :func:`estimate`'s numbers are printed on stderr first.
+    All seeds run through one :func:`ptc_env.rollouts` call, reduced to their metrics on the fly, in batches
+    of ``max_batch`` episodes (default: 16, fewer where their trajectories would exceed
+    :data:`baselines.limits.BATCH_BYTES`). Above ``LARGE_EPISODES`` episodes, :func:`estimate`'s numbers are
+    printed on stderr first and a progress bar follows the episodes.
     """
     full = validate(cfg)
     config = _env_config(full)
-    n_episodes = len(seed_list(full["seeds"]))
-    if n_episodes > LARGE_EPISODES:
-        _announce({
-            "episodes": n_episodes,
-            "control_steps": n_episodes * _steps_per_episode(full, config),
-            "approx_bytes": n_episodes * _ROW_BYTES,
-        })  # fmt: skip
+    size = _estimate(full, config)
+    large = size.episodes > LARGE_EPISODES
+    if large:
+        limits.announce("sweep: a large configuration", size)
     name = full["policy"]
     env = ptc_env.parallel_env(config=config)
     try:
@@ -324,14 +314,17 @@ def run_config(cfg: Mapping[str, Any]) -> list[dict[str, Any]]:
     except TypeError as exc:
         raise ValueError(f"gains: {exc}") from None
     seeds = seed_list(full["seeds"])
-    summaries = ptc_env.rollouts(
-        env,
-        policy,
-        seeds,
-        max_steps=full["max_steps"],
-        max_batch=full["max_batch"],
-        reduce=_Summarize(name, config.graph.adjacency, float(full["tol"])),
-    )
+    steps = _steps_per_episode(full, config)
+    batch = limits.fit_batch(limits.trajectory_bytes(steps, config.n_followers, config.order), full["max_batch"],
+                             "max_batch", "env.dt / env.horizon")  # fmt: skip
+    summarize = _Summarize(name, config.graph.adjacency, float(full["tol"]))
+    with tqdm(total=size.episodes, desc=f"sweep {config_id(full)}", unit="ep", disable=not large) as bar:
+
+        def reduce(traj: Any) -> dict[str, float]:
+            bar.update()
+            return summarize(traj)
+
+        summaries = ptc_env.rollouts(env, policy, seeds, max_steps=full["max_steps"], max_batch=batch, reduce=reduce)
     head = {
         "config_id": config_id(full),
         "scenario": full["scenario"],

@@ -31,7 +31,6 @@ an episode's difficulty is shared by every policy on it. Pairing the episodes re
 
 from __future__ import annotations
 
-import csv
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -128,10 +127,12 @@ def _scores(episodes: Sequence[Mapping[str, Any]], policy: str, key: str) -> np.
 def time_to_solve(evaluations: str | Path, eps_name: str = "1e-2", level: float = SOLVED) -> tuple[float, float]:
     """``(timesteps, wall_s)`` of a run's evaluations.csv at the first evaluation whose success(eps) is at
     least ``level``; ``(inf, inf)`` if none is."""
-    with open(evaluations, newline="") as fh:
-        for r in csv.DictReader(fh):
-            if float(r[f"success_{eps_name}"]) >= level:
-                return float(r["timesteps"]), float(r["wall_s"])
+    from ..rl.runs import read_csv
+
+    keys = (f"success_{eps_name}", "timesteps", "wall_s")
+    for r in read_csv(evaluations, "the periodic evaluations of ptc-env train", columns=keys, numbers=keys):
+        if r[keys[0]] >= level:
+            return r["timesteps"], r["wall_s"]
     return math.inf, math.inf
 
 

@@ -44,7 +44,7 @@ from typing import Any
 
 import numpy as np
 
-from ..gains import positive_gain, real_gains
+from ..gains import flag, positive_gain, real_gains
 from ..registry import register
 from ._common import TBGProtocol
 
@@ -98,7 +98,7 @@ class TBGContinuous(TBGProtocol):
         self.c, self.b = _positive("c", c, n), _positive("b", b, n)
         self.alpha, self.beta_exp = _positive("alpha", alpha, n), _positive("beta_exp", beta_exp, n)
         self.K = positive_gain("K", K, "du_n/dt = K sign(s)")
-        self.keep_linear_feedback = bool(keep_linear_feedback)
+        self.keep_linear_feedback = flag("keep_linear_feedback", keep_linear_feedback)
         self.dt = float(self.spec.dt)
         self._u_n = np.zeros(0)
         self._xi_prev = np.zeros(0)

@@ -40,6 +40,7 @@ from typing import Any
 
 import numpy as np
 
+from ..gains import flag, real_gains
 from ..registry import register
 from .tbg_sampled import window_plan
 from .tbg_sampled_robust import TBGSampledRobust, _check_int, disturbance_gains
@@ -89,9 +90,9 @@ class TBGSampledDelay(TBGSampledRobust):
         if comm_delay is None:
             comm_delay = 1 if self.spec.comm_delay is None else self.spec.comm_delay
         self.comm_delay = _check_int("comm_delay", comm_delay, 0, 10_000)
-        self.basis = bool(basis)
-        self.max_condition = float(max_condition)
-        self.memory = 0.2 * self.spec.t_f if memory is None else float(memory)
+        self.basis = flag("basis", basis)
+        self.max_condition = _above("max_condition", max_condition, 1.0, "a condition number")
+        self.memory = 0.2 * self.spec.t_f if memory is None else _above("memory", memory, 0.0, "a time [s]; inf: none")
         self._forget = float(np.exp(-self.h / self.memory)) if self.memory < np.inf else 1.0
         self._nbr = self.spec.slices["neighbour_input"].start
         # Kbar_k at row k + 1, with zero rows before (k < 0: nothing received) and after (from t_f on the
@@ -176,3 +177,11 @@ class TBGSampledDelay(TBGSampledRobust):
             self._bn += x[:, :, None] * x[:, None, :]
             self._br += x * obs[:, self._nbr, None]
         return super().act(obs)
+
+
+def _above(name: str, value: Any, low: float, what: str) -> float:
+    """One real number > ``low`` (inf allowed), or a ValueError naming it."""
+    arr = real_gains(name, value)
+    if arr.shape != (1,) or not arr[0] > low:
+        raise ValueError(f"{name} must be a number > {low:g} ({what}); got {value!r}")
+    return float(arr[0])

@@ -63,6 +63,7 @@ import numpy as np
 from ptc_env.chain import zoh, zoh_residual
 from ptc_env.grid import sample_index
 
+from ..gains import flag
 from ..policy import Policy, PolicySpec
 from ..registry import register
 from .tbg_sampled import plan_tables, window_plan
@@ -193,17 +194,17 @@ class TBGSampledRobust(Policy):
         # The first moment needs the period's inside: n = 1 has none, an Euler-integrated plant shows none.
         self.slopes = _check_int("slopes", slopes, 0, 8) if n > 1 and model == "zoh" else 0
         self.means = _check_int("means", means, 1, 8)
-        self.estimator = bool(estimator)
+        self.estimator = flag("estimator", estimator)
         if gain_adaptation is None:  # through a buffer the neighbours' inputs would be read as a gain
             gain_adaptation = (self.spec.comm_delay or 0) == 0
-        self.gain_adaptation = bool(gain_adaptation)
+        self.gain_adaptation = flag("gain_adaptation", gain_adaptation)
         if isinstance(gain_bound, bool) or not isinstance(gain_bound, (int, float, np.floating, np.integer)):
             raise ValueError(f"gain_bound must be a number in [0, 1); got {gain_bound!r}")
         self.gain_bound = float(gain_bound)
         if not 0.0 <= self.gain_bound < 1.0:
             raise ValueError(f"gain_bound must be in [0, 1); got {gain_bound!r}")
         self.preview = _check_int("preview", n if preview is None else preview, 1, 1_000)
-        self.tail = bool(tail)
+        self.tail = flag("tail", tail)
         self.h = h = float(self.spec.dt)
         if hold_steps is None:  # the window of the hold law: one prescribed time
             hold_steps = max(n, sample_index(self.spec.t_f, h))

@@ -18,9 +18,17 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import CSVOutputFormat
 
 from .evaluation import evaluate_model
-from .runs import Normalization, checkpoint_paths, save_model
+from .runs import Normalization, checkpoint_paths, read_csv, repair_csv_tail, save_model
 
-__all__ = ["ProgressBar", "PTCEval", "Checkpoint", "StopOnRequest", "AppendingCSVOutputFormat", "append_csv_row"]
+__all__ = [
+    "ProgressBar",
+    "PTCEval",
+    "Checkpoint",
+    "StopOnRequest",
+    "AppendingCSVOutputFormat",
+    "append_csv_row",
+    "FAULT_ENV",
+]
 
 
 class AppendingCSVOutputFormat(CSVOutputFormat):
@@ -30,14 +38,11 @@ class AppendingCSVOutputFormat(CSVOutputFormat):
     def __init__(self, filename: str | Path) -> None:
         path = Path(filename)
         keys: list[str] = []
+        repair_csv_tail(path)  # a row cut off by a hard kill is dropped, so that the next one is whole
         if path.exists() and path.stat().st_size > 0:
             with open(path) as fh:
                 header = fh.readline().rstrip("\n")
             keys = header.split(",") if header else []
-            with open(path, "rb+") as fh:  # a row cut off by a hard kill: end it, so the next row stays whole
-                fh.seek(-1, os.SEEK_END)
-                if fh.read(1) != b"\n":
-                    fh.write(b"\n")
         self.file = open(path, "r+" if path.exists() else "w+")
         self.file.seek(0, os.SEEK_END)
         self.keys = keys
@@ -141,11 +146,9 @@ class PTCEval(BaseCallback):
         # Resumed: the best so far of this run folder's evaluations (the folder holds one run: train()
         # refuses a folder of another run), which is what best_model.zip is.
         if self.out.joinpath("evaluations.csv").exists() and self.out.joinpath("best_model.zip").exists():
-            try:
-                with open(self.out / "evaluations.csv") as fh:
-                    self.best = max(float(r["mean_return"]) for r in csv.DictReader(fh))
-            except (ValueError, KeyError, TypeError):
-                pass
+            rows = read_csv(self.out / "evaluations.csv", "the periodic evaluations of ptc-env train",
+                            columns=("mean_return",), numbers=("mean_return",))  # fmt: skip
+            self.best = max((r["mean_return"] for r in rows), default=-math.inf)
         self._evaluate()
         self._next = self.num_timesteps + self.every
 
@@ -156,12 +159,29 @@ class PTCEval(BaseCallback):
         return True
 
 
+#: Fault injection for the kill tests (benchmarks/kill_train.py): ``PTC_ENV_FAULT=exit_after_checkpoint:K``
+#: makes the K-th periodic checkpoint of the process (K = 1 if omitted) end it with ``os._exit(FAULT_EXIT)``
+#: right after the checkpoint is saved, before the rollout's row reaches progress.csv: a hard kill at the
+#: one moment a checkpoint is newer than the log. Read once when the callback is made; unset, it costs nothing.
+FAULT_ENV = "PTC_ENV_FAULT"
+FAULT_EXIT = 86
+
+
+def _fault_after_checkpoint() -> int | None:
+    """K of ``PTC_ENV_FAULT=exit_after_checkpoint[:K]``, or None."""
+    name, _, k = os.environ.get(FAULT_ENV, "").partition(":")
+    if name != "exit_after_checkpoint":
+        return None
+    return int(k) if k.isdigit() and int(k) > 0 else 1
+
+
 class Checkpoint(BaseCallback):
     """Every ``every`` timesteps: :func:`save_checkpoint` (atomic; replaces SB3's CheckpointCallback)."""
 
     def __init__(self, every: int, run: Path) -> None:
         super().__init__()
         self.every, self.run = max(int(every), 1), Path(run)
+        self._exit_at = _fault_after_checkpoint()
 
     def _on_training_start(self) -> None:
         self._next = (self.num_timesteps // self.every + 1) * self.every
@@ -170,6 +190,10 @@ class Checkpoint(BaseCallback):
         if self.num_timesteps >= self._next:
             save_checkpoint(self.model, self.run)
             self._next = (self.num_timesteps // self.every + 1) * self.every
+            if self._exit_at is not None:
+                self._exit_at -= 1
+                if self._exit_at == 0:
+                    os._exit(FAULT_EXIT)
         return True
 
 

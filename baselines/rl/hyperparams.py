@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["ALGOS", "HYPERPARAMS_DIR", "load_hyperparams", "algo_class"]
+__all__ = ["ALGOS", "HYPERPARAMS_DIR", "load_hyperparams", "read_hyperparams_file", "algo_class"]
 
 ALGOS = ("ppo", "sac", "td3", "recurrent_ppo")
 HYPERPARAMS_DIR = Path(__file__).with_name("hyperparams")
@@ -66,6 +66,25 @@ def _nest(flat: Mapping[str, Any]) -> dict:
     return out
 
 
+def read_hyperparams_file(file: str | Path) -> dict[str, Any]:
+    """A hyperparameter file, checked: YAML with ``version`` and a ``default`` mapping, its ``scenarios`` and
+    ``tasks`` (if any) mappings of mappings; else RunFileError naming the file and the section."""
+    from .runs import RunFileError, read_yaml, require_sections
+
+    what = "a hyperparameter file (version, default, scenarios, tasks)"
+    doc = read_yaml(file, what)
+    require_sections(doc, file, "the hyperparameter file", ("version", "default"))
+    for key in ("default", "scenarios", "tasks"):
+        section = doc.get(key) if key != "default" else doc[key]
+        if key != "default" and section is None:
+            continue
+        if not isinstance(section, Mapping) or (
+            key != "default" and not all(isinstance(v, Mapping) or v is None for v in section.values())
+        ):
+            raise RunFileError(f"{file}: its {key!r} section is not a mapping of settings; expected {what}")
+    return doc
+
+
 def load_hyperparams(
     algo: str, scenario: str | None = None, overrides: Mapping[str, Any] | None = None, path: str | Path | None = None
 ) -> dict[str, Any]:
@@ -73,15 +92,10 @@ def load_hyperparams(
 
     The result holds ``version`` and ``file`` besides the sections, and ``scenario`` (the given one or the
     file's ``default_scenario``)."""
-    import yaml
-
     if algo not in ALGOS:
         raise ValueError(f"algo must be one of {ALGOS}; got {algo!r}")
     file = Path(path) if path is not None else HYPERPARAMS_DIR / f"{algo}.yaml"
-    with open(file) as fh:
-        doc = yaml.safe_load(fh)
-    if "version" not in doc or "default" not in doc:
-        raise ValueError(f"{file}: a hyperparameter file needs 'version' and 'default' keys")
+    doc = read_hyperparams_file(file)
     hp = copy.deepcopy(doc["default"])
     scenario = scenario or hp.get("default_scenario", "paper_g2")
     # a benchmark task's section (``tasks:``) or a scenario's (``scenarios:``)

@@ -42,10 +42,17 @@ from ptc_env.chain import zoh, zoh_residual
 
 from ..policy import Policy, PolicySpec
 from ..registry import make_policy
-from .hyperparams import algo_class
-from .runs import check_model_archive, find_run_files, load_normalization, load_run_config
+from .hyperparams import ALGOS, algo_class
+from .runs import (
+    RunFileError,
+    check_model_archive,
+    find_run_files,
+    is_real,
+    load_normalization,
+    load_run_config,
+)
 
-__all__ = ["LearnedPolicy", "ResidualAction", "ResidualVecEnv"]  # noqa: F822
+__all__ = ["LearnedPolicy", "ResidualAction", "ResidualVecEnv", "read_learned_config"]  # noqa: F822
 
 
 #: Features a residual learner may see besides its observation row, computed from the agent's own history.
@@ -357,7 +364,7 @@ class LearnedPolicy(Policy):
         super().__init__(env_or_spec)
         self.path = Path(path)
         model_path, vecnorm_path, config_path = find_run_files(path, allow_pickle)
-        self.run_config = load_run_config(config_path, require=_READ_SECTIONS)
+        self.run_config = read_learned_config(config_path)
         trained = _layout(self.run_config["observation"]["slices"])
         here = _layout(dict(self.spec.slices))
         if (
@@ -373,6 +380,12 @@ class LearnedPolicy(Policy):
         self.algo = self.run_config["algo"]
         self.model = _load_model(self.algo, model_path)
         self.vecnorm = load_normalization(vecnorm_path, allow_pickle)  # the statistics, not updated
+        seen = tuple(getattr(self.model.observation_space, "shape", ()) or ())
+        if self.vecnorm.norm_obs and self.vecnorm.obs_mean.shape != seen:
+            raise RunFileError(
+                f"{vecnorm_path}: normalization statistics of shape {self.vecnorm.obs_mean.shape} for the model's "
+                f"observations of shape {seen}; expected the statistics of this run"
+            )
         self.deterministic = bool(deterministic)
         resolved = self.run_config["env"]["resolved"]
         self.train_bound = float(resolved["action_bound"])
@@ -419,8 +432,32 @@ class LearnedPolicy(Policy):
         return a * self.train_bound
 
 
-# the sections of config.yaml that LearnedPolicy reads
-_READ_SECTIONS = ("observation.slices", "env.resolved.order", "env.resolved.action_bound", "env.resolved.dt", "algo")
+def _is_slices(value: Any) -> bool:
+    return isinstance(value, dict) and all(
+        isinstance(k, str) and isinstance(v, list) and len(v) == 2 and all(isinstance(i, int) for i in v)
+        for k, v in value.items()
+    )
+
+
+def _is_order(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= 1
+
+
+# the sections of config.yaml that LearnedPolicy reads, and what each must be
+_READ_TYPES = {
+    "observation.fields": (lambda v: isinstance(v, list) and all(isinstance(f, str) for f in v), "a list of names"),
+    "observation.slices": (_is_slices, "a mapping of field names to [start, stop]"),
+    "env.resolved.order": (_is_order, "an integer >= 1"),
+    "env.resolved.action_bound": (is_real, "a number"),
+    "env.resolved.dt": (is_real, "a number"),
+    "algo": (lambda v: v in ALGOS, f"one of {list(ALGOS)}"),
+}
+
+
+def read_learned_config(path: str | Path) -> dict[str, Any]:
+    """config.yaml of a learned run (a run folder, model or checkpoint path, or the file), with the sections
+    a learned policy reads checked for their types: a damaged or foreign file is RunFileError naming it."""
+    return load_run_config(path, types=_READ_TYPES)
 
 
 def _load_model(algo: str, path: Path) -> Any:

@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import os
 import re
 import shlex
@@ -51,7 +52,7 @@ import shutil
 import sys
 import tempfile
 import warnings
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import asdict, dataclass, fields, is_dataclass
 from pathlib import Path
 from typing import IO, Any
@@ -64,6 +65,11 @@ __all__ = [
     "RunFileError",
     "read_yaml",
     "read_json",
+    "read_csv",
+    "repair_csv_tail",
+    "require_sections",
+    "require_types",
+    "is_real",
     "check_model_archive",
     "relative_to_run",
     "relative_command",
@@ -109,29 +115,103 @@ class RunFileError(ValueError):
     a parser (YAML, JSON, SB3's loader) with a message that names neither."""
 
 
-def read_yaml(path: str | Path, what: str) -> Any:
-    """The YAML document in ``path``; ``what`` (e.g. "the run configuration") names it in the error."""
+def read_yaml(path: str | Path, what: str, complete: bool = False) -> Any:
+    """The YAML document in ``path``; ``what`` (e.g. "the run configuration") names it in the error.
+    ``complete``: the file is one that its writer always ends with a line end (config.yaml), so one
+    without is a cut-off file, refused (a YAML prefix may still parse, with a shortened last value)."""
     import yaml
 
-    return _read(path, what, "YAML", yaml.safe_load, yaml.YAMLError)
+    return _read(path, what, "YAML", yaml.safe_load, yaml.YAMLError, complete)
 
 
 def read_json(path: str | Path, what: str) -> Any:
     """The JSON document in ``path``; ``what`` names it in the error (a truncated file is reported with
     its name, not as a bare decoder position)."""
-    return _read(path, what, "JSON", json.load, json.JSONDecodeError)
+    return _read(path, what, "JSON", json.loads, json.JSONDecodeError)
 
 
-def _read(path: str | Path, what: str, kind: str, load: Any, error: type[Exception]) -> Any:
+def read_csv(
+    path: str | Path, what: str, columns: tuple[str, ...] = (), numbers: tuple[str, ...] | bool = ()
+) -> list[dict]:
+    """The rows of the CSV file ``path`` as dicts; ``what`` names it in the error. Every row must have the
+    header's number of fields, the header every name in ``columns``; the ``numbers`` columns (True: every
+    column) are returned as floats (an empty cell as NaN; ``inf`` as written). A truncated, ragged or
+    non-numeric file raises :class:`RunFileError` naming the file, the line and what was expected."""
+    import csv
+
     path = Path(path)
     try:
-        with open(path) as fh:
-            return load(fh)
-    except (error, UnicodeDecodeError) as exc:
+        text = path.read_text(encoding="utf-8")
+        if text and not text.endswith("\n"):
+            raise RunFileError(f"{path}: cut off (its last line has no line end); expected {what}")
+        reader = csv.reader(text.splitlines(keepends=True))
+        header = next(reader, None)
+        body = list(reader)
+    except (csv.Error, UnicodeDecodeError) as exc:
+        raise RunFileError(f"{path}: not valid CSV; expected {what} ({_first_line(exc)})") from exc
+    needed = tuple(columns) + (tuple(numbers) if isinstance(numbers, tuple) else ())
+    if not header:
+        if needed:
+            raise RunFileError(f"{path}: empty; expected {what} (a header with {', '.join(map(repr, needed))})")
+        return []
+    missing = [c for c in needed if c not in header]
+    if missing:
+        raise RunFileError(f"{path}: {what} has no {missing[0]!r} column (its header: {','.join(header)[:200]})")
+    numbers = tuple(header) if numbers is True else tuple(numbers or ())
+    rows = []
+    for k, cells in enumerate(body, start=2):
+        if not cells:  # a blank line, as csv.DictReader skips it
+            continue
+        if len(cells) != len(header):
+            raise RunFileError(
+                f"{path}: line {k} has {len(cells)} fields, the header {len(header)}; expected {what} (a row cut "
+                f"off, or two writers in one file)"
+            )
+        row = dict(zip(header, cells, strict=True))
+        for c in numbers:
+            row[c] = _csv_number(row[c], path, k, c, what)
+        rows.append(row)
+    return rows
+
+
+def _csv_number(text: str, path: Path, line: int, column: str, what: str) -> float:
+    if text == "":
+        return float("nan")
+    try:
+        return float(text)
+    except ValueError:
+        raise RunFileError(
+            f"{path}: line {line}, column {column!r} is {text[:40]!r}; expected a number in {what}"
+        ) from None
+
+
+def repair_csv_tail(path: str | Path) -> bool:
+    """Drop the last line of a log that a hard kill cut off: every row is written with its line end, so a
+    last line without one was being written (its field count can look whole while a value is cut short).
+    The rows before it are untouched; appending then starts a whole row. True if the file was changed."""
+    path = Path(path)
+    if not path.is_file():
+        return False
+    data = path.read_bytes()
+    if not data or data.endswith(b"\n"):
+        return False
+    with atomic_open(path, "wb") as fh:
+        fh.write(data[: data.rfind(b"\n") + 1])
+    return True
+
+
+def _read(path: str | Path, what: str, kind: str, load: Any, error: type[Exception], complete: bool = False) -> Any:
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+        if complete and text and not text.endswith("\n"):
+            raise RunFileError(f"{path}: cut off (its last line has no line end); expected {what}")
+        return load(text)
+    except (error, UnicodeDecodeError, RecursionError) as exc:
         raise RunFileError(f"{path}: not valid {kind}; expected {what} ({_first_line(exc)})") from exc
 
 
-def require_sections(doc: Any, path: str | Path, what: str, keys: tuple[str, ...]) -> None:
+def require_sections(doc: Any, path: str | Path, what: str, keys: Iterable[str]) -> None:
     """Raise :class:`RunFileError` unless ``doc`` is a mapping holding every dotted key in ``keys``
     (``"observation.slices"``): the readers index these sections, and a missing one would surface as a
     bare ``KeyError``."""
@@ -143,6 +223,34 @@ def require_sections(doc: Any, path: str | Path, what: str, keys: tuple[str, ...
             if not isinstance(node, Mapping) or part not in node:
                 raise RunFileError(f"{path}: {what} has no {key!r} section (expected one written by ptc-env train)")
             node = node[part]
+
+
+def _is_reals(value: Any) -> bool:
+    return isinstance(value, list) and all(is_real(v) for v in value)
+
+
+def _section(doc: Any, key: str) -> Any:
+    for part in key.split("."):
+        doc = doc[part]
+    return doc
+
+
+def is_real(value: Any) -> bool:
+    """A real number as a run file holds one (not a bool, not a string)."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def require_types(
+    doc: Any, path: str | Path, what: str, kinds: Mapping[str, tuple[Callable[[Any], bool], str]]
+) -> None:
+    """:func:`require_sections` of the keys of ``kinds``, then each value checked: ``kinds[key] = (check,
+    what it should be)``; a value that fails is :class:`RunFileError` naming the file, the key and the type
+    expected (a wrong-typed value would otherwise be coerced, or fail deep inside its user)."""
+    require_sections(doc, path, what, kinds)
+    for key, (check, expected) in kinds.items():
+        value = _section(doc, key)
+        if not check(value):
+            raise RunFileError(f"{path}: {what}'s {key!r} is {repr(value)[:60]}; expected {expected}")
 
 
 _MODEL_ENTRIES = ("data", "policy.pth")  # what stable_baselines3 save_to_zip_file writes and load reads
@@ -232,6 +340,18 @@ def atomic_open(path: str | Path, mode: str = "w") -> Iterator[IO]:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
+
+
+def remove_partial_writes(folder: str | Path) -> list[Path]:
+    """Remove the temporary files that :func:`atomic_open` left under ``folder`` when its writer was killed
+    mid-write (``.<name>.<random>.tmp``); the files they were to replace are untouched. Only for a folder
+    that no live writer holds (its lock taken). Returns what was removed."""
+    removed = []
+    for tmp in Path(folder).rglob(".*.tmp"):
+        if tmp.is_file():
+            tmp.unlink(missing_ok=True)
+            removed.append(tmp)
+    return removed
 
 
 def atomic_copy(src: Path, dst: Path) -> None:
@@ -333,9 +453,24 @@ class Normalization:
 
     @classmethod
     def from_json(cls, doc: Mapping[str, Any]) -> Normalization:
-        if doc.get("format") != cls.FORMAT or int(doc.get("version", 0)) > cls.VERSION:
+        """The statistics of a ``to_json`` document; ValueError / KeyError / TypeError naming what is wrong
+        (a missing key, a wrong-typed value, mean and variance of different shapes)."""
+        version = doc.get("version", 0)
+        if doc.get("format") != cls.FORMAT or not is_real(version) or version > cls.VERSION:
             raise ValueError(f"not {cls.FORMAT} version <= {cls.VERSION} statistics: {doc.get('format')!r}")
         o, r = doc["obs_rms"], doc["ret_rms"]
+        vectors = (o["mean"], o["var"])
+        numbers = {"obs_rms.count": o["count"], **{f"ret_rms.{k}": r[k] for k in ("mean", "var", "count")}}
+        numbers |= {k: doc[k] for k in ("clip_obs", "clip_reward", "gamma", "epsilon")}
+        bad = [k for k, v in numbers.items() if not is_real(v)]
+        bad += [k for k in ("norm_obs", "norm_reward") if not isinstance(doc[k], bool)]
+        bad += [f"obs_rms.{k}" for k, v in zip(("mean", "var"), vectors) if not _is_reals(v)]
+        if bad:
+            raise ValueError(f"{bad[0]} is {repr(_section(doc, bad[0]))[:40]}: of the wrong type")
+        if not all(math.isfinite(v) for v in [*vectors[0], *vectors[1], o["count"], r["count"]]):
+            raise ValueError("obs_rms or ret_rms holds a value that is not finite")
+        if len(vectors[0]) != len(vectors[1]):
+            raise ValueError(f"obs_rms.mean has {len(vectors[0])} entries, obs_rms.var {len(vectors[1])}")
         return cls(
             obs_mean=np.asarray(o["mean"], dtype=np.float64),
             obs_var=np.asarray(o["var"], dtype=np.float64),
@@ -464,9 +599,14 @@ def find_resume_point(path: str | Path, allow_pickle: bool = False) -> tuple[Pat
     return find_run_files(p, allow_pickle)
 
 
-def load_run_config(path: str | Path, require: tuple[str, ...] = ()) -> dict[str, Any]:
+def load_run_config(
+    path: str | Path,
+    require: tuple[str, ...] = (),
+    types: Mapping[str, tuple[Callable[[Any], bool], str]] | None = None,
+) -> dict[str, Any]:
     """The resolved config.yaml of a run (folder, model or checkpoint path). ``require``: dotted keys the
-    caller reads (``"observation.slices"``), checked here so that a missing one names the file."""
+    caller reads (``"observation.slices"``), checked here so that a missing one names the file; ``types``:
+    keys whose values are checked too (:func:`require_types`)."""
     p = Path(path)
     if p.suffix in (".yaml", ".yml"):
         cfg = p
@@ -475,8 +615,10 @@ def load_run_config(path: str | Path, require: tuple[str, ...] = ()) -> dict[str
         cfg = run / "config.yaml"
         if not cfg.exists():
             raise FileNotFoundError(f"learned policy {str(path)!r}: missing {cfg}")
-    doc = read_yaml(cfg, "a run configuration")
+    doc = read_yaml(cfg, "a run configuration", complete=True)
     require_sections(doc, cfg, "the run configuration", require)
+    if types:
+        require_types(doc, cfg, "the run configuration", types)
     return doc
 
 

@@ -52,10 +52,11 @@ import shlex
 import shutil
 import sys
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
+from .. import limits
 from .._jsonable import plain
 from ..outlock import is_lock_file, out_lock
 from .evaluation import evaluate_model
@@ -63,6 +64,7 @@ from .hyperparams import _algo_kwargs, _deep_merge, _nest, algo_class, load_hype
 from .runs import (
     RUN_DIRS,
     RUN_FILES,
+    RunFileError,
     _kwargs_for_yaml,
     _resolved,
     _versions,
@@ -73,11 +75,22 @@ from .runs import (
     find_resume_point,
     load_normalization,
     load_run_config,
+    read_csv,
     relative_command,
     relative_to_run,
+    remove_partial_writes,
+    repair_csv_tail,
 )
 
-__all__ = ["train", "make_train_env", "evaluate_model", "prepare_out", "planned_timesteps", "resume_conflicts"]
+__all__ = [
+    "train",
+    "make_train_env",
+    "evaluate_model",
+    "prepare_out",
+    "planned_timesteps",
+    "resume_conflicts",
+    "check_training_size",
+]
 
 
 def _refuse_a_file(out: Path) -> None:
@@ -107,6 +120,10 @@ def prepare_out(out: Path, *, resuming_here: bool = False, overwrite: bool = Fal
             if (out / name).is_dir():
                 shutil.rmtree(out / name)
     out.mkdir(parents=True, exist_ok=True)
+    if resuming_here:  # what a writer killed mid-write left (the caller holds the folder's lock)
+        remove_partial_writes(out)
+        for log in (out / "logs" / "progress.csv", out / "evaluations.csv"):
+            repair_csv_tail(log)
 
 
 def planned_timesteps(model: Any, target: int) -> tuple[int, str]:
@@ -195,17 +212,13 @@ def resume_conflicts(
 
 
 def _last_logged(progress_csv: Path) -> int | None:
-    """The ``time/total_timesteps`` of the last complete row of SB3's progress.csv, if any."""
-    import csv
-
-    if not progress_csv.exists():
+    """The ``time/total_timesteps`` of the last row of SB3's progress.csv, if any (a damaged log raises
+    RunFileError naming it)."""
+    if not progress_csv.exists() or progress_csv.stat().st_size == 0:  # killed before SB3's first row
         return None
-    last = None
-    with open(progress_csv, newline="") as fh:
-        for row in csv.DictReader(fh):
-            with contextlib.suppress(TypeError, ValueError):
-                last = int(float(row.get("time/total_timesteps") or ""))
-    return last
+    rows = read_csv(progress_csv, "the training log of SB3 (progress.csv)", numbers=("time/total_timesteps",))
+    steps = [r["time/total_timesteps"] for r in rows if math.isfinite(r["time/total_timesteps"])]
+    return int(steps[-1]) if steps else None
 
 
 def mark_resume(csv_format: Any, progress_csv: Path, steps: int, checkpoint: Path) -> None:
@@ -227,6 +240,96 @@ def mark_resume(csv_format: Any, progress_csv: Path, steps: int, checkpoint: Pat
         "resume/note": note,
     }
     csv_format.write(row, {k: None for k in row})
+
+
+def check_training_size(algo: str, hp: Mapping[str, Any], n_envs: int, cfg: Any, timesteps: int) -> limits.Estimate:
+    """What a run of ``timesteps`` slot-steps on ``n_envs`` x N slots costs, before anything is built: its
+    control steps and the bytes of the learner's buffer plus the env's observation arrays
+    (:class:`baselines.limits.Estimate`). Past :data:`baselines.limits.MAX_TIMESTEPS` or
+    :data:`baselines.limits.MAX_BYTES` it raises :class:`baselines.limits.LimitError` naming ``timesteps``
+    or ``n_envs``."""
+    from ptc_env.observations import ObservationLayout
+
+    if timesteps < 1:
+        raise ValueError(f"timesteps: must be an integer >= 1; got {timesteps}")
+    limits.check_at_most(timesteps, limits.MAX_TIMESTEPS, "timesteps", "slot-steps per run",
+                         "the length of a run that one machine finishes; docs/reliability.md",
+                         "train in several runs, or resume this one to a new target later")  # fmt: skip
+    if isinstance(n_envs, bool) or not isinstance(n_envs, int) or n_envs < 1:
+        raise ValueError(f"n_envs: must be an integer >= 1; got {n_envs!r}")
+    slots = n_envs * cfg.n_followers
+    obs_size = ObservationLayout(cfg.observation_fields, cfg.order, cfg.t_f).size
+    itemsize = 4 if cfg.obs_dtype == "float32" else 8
+    buffer = limits.learner_buffer_bytes(algo, dict(hp.get("algo") or {}), slots, obs_size, itemsize)
+    env = 4 * 8 * slots * (obs_size + 2 * cfg.order + 4)  # observations, states and their copies, float64
+    size = limits.Estimate(0, limits.control_steps(timesteps, slots), buffer + env, "learner buffer and env arrays",
+                           timesteps)  # fmt: skip
+    limits.check_memory(size, "n_envs", f"{n_envs} environments x {cfg.n_followers} followers = {slots} slots",
+                        "lower n_envs, or n_steps (PPO) / buffer_size (SAC, TD3)")  # fmt: skip
+    return size
+
+
+def _is_count(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= 1
+
+
+# the sections of config.yaml that a resume reads, and what each must be
+_RESUMED_TYPES = {
+    "algo": (lambda v: isinstance(v, str), "an algorithm name"),
+    "hyperparams": (lambda v: isinstance(v, dict), "a mapping of hyperparameters"),
+    "env.kwargs": (lambda v: isinstance(v, dict), "a mapping of env options"),
+    "seed": (lambda v: isinstance(v, int) and not isinstance(v, bool), "an integer"),
+    "n_envs": (_is_count, "an integer >= 1"),
+    "timesteps": (_is_count, "an integer >= 1"),
+}
+
+
+@contextlib.contextmanager
+def _blame_config(resume_files: tuple[Path, Path, Path] | None) -> Iterator[None]:
+    """While a resumed run is rebuilt from its config.yaml, an error of what the file says names the file."""
+    try:
+        yield
+    except RunFileError:
+        raise
+    except (TypeError, ValueError, KeyError, AttributeError) as exc:
+        if resume_files is None:
+            raise
+        why = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
+        raise RunFileError(
+            f"{resume_files[2]}: its settings do not rebuild the run ({why}); expected the configuration that "
+            "ptc-env train wrote"
+        ) from exc
+
+
+# hyperparameters train() reads as numbers (YAML 1.1 may hold them as strings: 2.5e5), and their least value
+_SETTINGS = {"torch_threads": 1, "checkpoint_every": 0, "eval.every": 1, "eval.episodes": 1, "eval.seed": 0}
+_RESIDUAL = {"base": str, "scale": (int, float), "history": int, "form": str, "features": list}
+
+
+def check_settings(hp: Mapping[str, Any], residual: Mapping[str, Any] | None, config: Path | None = None) -> None:
+    """The settings train() reads besides the algorithm's: :data:`_SETTINGS` numbers and a residual run's
+    section; a bad one is a ValueError naming it (and config.yaml, for a resumed run: RunFileError)."""
+    where = f"{config}: hyperparameter" if config is not None else f"hyperparameter (from {hp.get('file')} or --hp)"
+    error = RunFileError if config is not None else ValueError
+    for key, least in _SETTINGS.items():
+        node: Any = hp
+        for part in key.split("."):
+            node = node.get(part) if isinstance(node, Mapping) else None
+        if node is None:
+            continue
+        try:
+            ok = not isinstance(node, bool) and float(node) >= least and math.isfinite(float(node))
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
+            raise error(f"{where} {key} is {node!r}; expected a number >= {least}")
+    if residual is not None:
+        if not isinstance(residual, Mapping):
+            residual = {}
+        bad = [k for k, kind in _RESIDUAL.items() if k in residual and not isinstance(residual[k], kind)]
+        if "base" not in residual or bad:
+            what = f"{config}: its residual section" if config is not None else "residual"
+            raise error(f"{what} has a missing or wrong-typed {(bad or ['base'])[0]!r}; expected {_RESIDUAL}")
 
 
 def make_train_env(config, n_envs: int, seed: int | None, residual: Mapping[str, Any] | None = None):
@@ -320,7 +423,7 @@ def train(
                 "--overwrite / overwrite=True cannot be given with --resume: it would remove the run it resumes"
             )
         resume_files = find_resume_point(resume, allow_pickle)
-        saved = load_run_config(resume_files[2])
+        saved = load_run_config(resume_files[2], types=_RESUMED_TYPES)
         run_dir = resume_files[2].parent
         conflicts = resume_conflicts(
             saved,
@@ -412,18 +515,23 @@ def train(
         resuming_here = False
         timesteps_history = [{"timesteps": int(float(timesteps if timesteps is not None else hp["timesteps"])),
                               "set_by": "created"}]  # fmt: skip
+    check_settings(hp, res_cfg, None if resume_files is None else resume_files[2])
     if not res_cfg:  # the network's input in float32 (a residual run's env stays float64 for its exact base)
         env_kwargs.setdefault("obs_dtype", "float32")
-    if res_cfg:
-        from ..registry import fields_for
-
-        fields_needed = fields_for([res_cfg["base"]], tuple(env_kwargs.get("observation_fields") or ()) or None)
-        env_kwargs["observation_fields"] = list(fields_needed)
     timesteps = int(float(timesteps if timesteps is not None else hp["timesteps"]))
     n_envs = int(n_envs or hp["n_envs"])
-    cfg = env_config_from_kwargs(env_kwargs)
+    with _blame_config(resume_files):
+        if res_cfg:
+            from ..registry import fields_for
+
+            fields = fields_for([res_cfg["base"]], tuple(env_kwargs.get("observation_fields") or ()) or None)
+            env_kwargs["observation_fields"] = list(fields)
+        cfg = env_config_from_kwargs(env_kwargs)
     if not (cfg.normalize_actions and math.isfinite(cfg.action_bound)):
         raise ValueError("training needs normalize_actions=True and a finite action_bound (e.g. action_bound=10)")
+    size = check_training_size(algo, hp, n_envs, cfg, timesteps)
+    if verbose and (size.timesteps > limits.LARGE_TIMESTEPS or size.approx_bytes > limits.BATCH_BYTES):
+        limits.announce(f"{algo}: a large run", size)
     stats = load_normalization(resume_files[1], allow_pickle) if resume_files is not None else None
     _refuse_a_file(out)
     with out_lock(out, "ptc-env train"):  # one writer per run folder
@@ -448,14 +556,22 @@ def train(
         torch.set_num_threads(int(hp.get("torch_threads", 1)))
         set_random_seed(seed)
 
-        raw = make_train_env(cfg, n_envs, seed, res_cfg)
+        with _blame_config(resume_files):
+            raw = make_train_env(cfg, n_envs, seed, res_cfg)
         venv = VecMonitor(raw)
         norm = dict(hp.get("normalize") or {})
         cls = algo_class(algo)
         algo_hp = dict(hp["algo"])
         if resume_files is not None:
-            venv = stats.to_vec_normalize(venv, training=True)
-            model = cls.load(str(check_model_archive(resume_files[0])), env=venv, device="cpu")
+            archive = str(check_model_archive(resume_files[0]))
+            try:
+                venv = stats.to_vec_normalize(venv, training=True)
+                model = cls.load(archive, env=venv, device="cpu")
+            except (TypeError, ValueError, KeyError) as exc:
+                raise RunFileError(
+                    f"{resume_files[0]}: does not fit the env and statistics that {resume_files[2]} and "
+                    f"{resume_files[1]} describe ({' '.join(str(exc).split())}); expected the files of one run"
+                ) from exc
             if model.num_timesteps >= timesteps:
                 if verbose:
                     print(

@@ -91,14 +91,15 @@ def search_space(plain: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def load_space(path: str | Path) -> dict[str, Any]:
-    """:func:`search_space` of a YAML (``.yaml``, ``.yml``) or JSON file."""
-    import yaml
+    """:func:`search_space` of a YAML (``.yaml``, ``.yml``) or JSON file; a file that does not parse, or is
+    no mapping, raises RunFileError naming it."""
+    from .runs import RunFileError, read_json, read_yaml
 
     path = Path(path)
-    with open(path) as fh:
-        doc = json.load(fh) if path.suffix == ".json" else yaml.safe_load(fh)
+    what = f"a search space: a mapping of train() arguments ({', '.join(TRIAL_KEYS)})"
+    doc = read_json(path, what) if path.suffix == ".json" else read_yaml(path, what)
     if not isinstance(doc, Mapping):
-        raise ValueError(f"space {str(path)!r}: not a mapping of train() arguments ({list(TRIAL_KEYS)})")
+        raise RunFileError(f"{path}: not {what}; got {type(doc).__name__}")
     return search_space(doc)
 
 
