@@ -274,8 +274,12 @@ def _times(code, c, t0, k, dt, s, substeps, times, trig):  # noqa: ANN001, ANN20
     h = dt / substeps
     for b in range(times.shape[1]):
         t = t0[b] if s == 0 else (k[b] + s / substeps) * dt
+        if s > 0 and t == times[2, b]:  # this substep starts where the last ended: the same sines, reused
+            trig[0, 0, b], trig[0, 1, b] = trig[2, 0, b], trig[2, 1, b]
+        else:
+            trig[0, 0, b], trig[0, 1, b] = _env_trig(code, c, t)
         times[0, b], times[1, b], times[2, b] = t, t + 0.5 * h, t + h
-        for q in range(3):
+        for q in range(1, 3):
             trig[q, 0, b], trig[q, 1, b] = _env_trig(code, c, times[q, b])
 
 
@@ -306,6 +310,7 @@ def _loop(S, rows, B, n, V, U, P, t0, k, dt, substeps, integ, mode, models, code
     times, trig = work[: 3 * B].reshape((3, B)), work[3 * B : 9 * B].reshape((3, 2, B))
     R, W = work[9 * B : 10 * B], work[10 * B : 14 * B].reshape((4, B))
     Y = work[14 * B : (14 + 4 * n) * B].reshape((4, n, B))
+    last = n - 1
     for s in range(substeps):
         if code != _D_NONE:  # the times only feed rho
             _times(code, c, t0, k, dt, s, substeps, times, trig)
@@ -313,9 +318,11 @@ def _loop(S, rows, B, n, V, U, P, t0, k, dt, substeps, integ, mode, models, code
             x, m = S[i, : n * B].reshape((n, B)), models[i]
             _input(W[0], x, i, V, U, P, mode, m, code, c, 0, times, trig, R, False)
             if integ == 0:  # forward Euler
-                for j in range(n):
+                for j in range(last):
                     for b in range(B):
-                        x[j, b] = x[j, b] + (x[j + 1, b] if j < n - 1 else W[0, b]) * h
+                        x[j, b] = x[j, b] + x[j + 1, b] * h
+                for b in range(B):
+                    x[last, b] = x[last, b] + W[0, b] * h
                 continue
             if integ == 2:  # the exact ZOH transition
                 for j in range(n):
@@ -327,19 +334,17 @@ def _loop(S, rows, B, n, V, U, P, t0, k, dt, substeps, integ, mode, models, code
                 continue
             for q in range(1, 4):  # classical RK4, as BatchSim._rk4
                 cq = h if q == 3 else half
-                for j in range(n):
+                prev = x if q == 1 else Y[q - 1]
+                for j in range(last):
                     for b in range(B):
-                        if j == n - 1:
-                            d = W[q - 1, b]
-                        else:
-                            d = x[j + 1, b] if q == 1 else Y[q - 1, j + 1, b]
-                        Y[q, j, b] = x[j, b] + cq * d
+                        Y[q, j, b] = x[j, b] + cq * prev[j + 1, b]
+                for b in range(B):
+                    Y[q, last, b] = x[last, b] + cq * W[q - 1, b]
                 tq = 2 if q == 3 else 1  # t + h/2 (twice: the same rho), t + h
                 _input(W[q], Y[q], i, V, U, P, mode, m, code, c, tq, times, trig, R, q == 2)
-            for j in range(n):
+            for j in range(last):
                 for b in range(B):
-                    if j < n - 1:
-                        d0, d1, d2, d3 = x[j + 1, b], Y[1, j + 1, b], Y[2, j + 1, b], Y[3, j + 1, b]
-                    else:
-                        d0, d1, d2, d3 = W[0, b], W[1, b], W[2, b], W[3, b]
-                    x[j, b] = x[j, b] + sixth * (((d0 + 2.0 * d1) + 2.0 * d2) + d3)
+                    d = ((x[j + 1, b] + 2.0 * Y[1, j + 1, b]) + 2.0 * Y[2, j + 1, b]) + Y[3, j + 1, b]
+                    x[j, b] = x[j, b] + sixth * d
+            for b in range(B):
+                x[last, b] = x[last, b] + sixth * (((W[0, b] + 2.0 * W[1, b]) + 2.0 * W[2, b]) + W[3, b])
