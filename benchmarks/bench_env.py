@@ -4,7 +4,8 @@
 
 1. ParallelEnv, paper scenario (N = 8, n = 3), one physics step per control step, prebuilt action dict.
 2. BatchSim, n = 3, no disturbance, B x N >= 100,000 agents, a TBG-like linear feedback computed in
-   numpy outside the core: agent-steps per second.
+   numpy outside the core: agent-steps per second; and the core's step alone (a fixed action, no
+   feedback), on the compiled path and on numpy's.
 """
 
 from __future__ import annotations
@@ -63,6 +64,19 @@ def bench_core(graph: graphs.Graph, n_envs: int, steps: int = 200) -> float:
     return steps * n_envs * graph.n_followers / elapsed
 
 
+def bench_core_step(graph: graphs.Graph, n_envs: int, backend: str = "auto", steps: int = 200) -> float:
+    """Agent-steps/s of ``BatchSim.step`` alone under a fixed action: the core without a policy around it."""
+    sim = BatchSim(graph=graph, order=3, dt=1e-3, n_envs=n_envs, backend=backend)
+    sim.seed(0)
+    sim.reset()
+    v = np.zeros((n_envs, graph.n_followers))
+    sim.step(v)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        sim.step(v)
+    return steps * n_envs * graph.n_followers / (time.perf_counter() - t0)
+
+
 def core_memory(graph: graphs.Graph, n_envs: int, steps: int = 20) -> dict[str, float]:
     """Bytes the core allocates (construction, reset, steps; tracemalloc peak) relative to its state x."""
     import tracemalloc
@@ -109,6 +123,12 @@ def main() -> None:
     for name, (graph, B) in cases.items():
         runs = [bench_core(graph, B) for _ in range(args.repeats)]
         results[f"{name} (agent-steps/s)"] = {"median": statistics.median(runs), "min": min(runs), "max": max(runs)}
+
+    for backend in ("auto", "numpy"):
+        runs = [bench_core_step(graphs.paper_g2(), 12_500, backend) for _ in range(args.repeats)]
+        path = "compiled" if backend == "auto" else "numpy"
+        name = f"core step alone, paper_g2 N=8 x B=12500, {path} (agent-steps/s)"
+        results[name] = {"median": statistics.median(runs), "min": min(runs), "max": max(runs)}
 
     memory = core_memory(graphs.paper_g2(), 12_500)
     width = max(len(k) for k in results)

@@ -244,18 +244,18 @@ def _rho(code: int, c: np.ndarray, P: np.ndarray, i: int, b: int, t: float, sw: 
     return 0.0
 
 
-def _w(mode: int, m: np.ndarray, y0: float, y1: float, y2: float, v: float, u: float) -> float:
+def _w(mode: int, m: np.ndarray, i: int, y0: float, y1: float, y2: float, v: float, u: float) -> float:
     """x_n' without the disturbance: f_p + g_p (v - f)/g (eq. CLtransformation) or f_p + g_p u.
 
-    ``m`` holds the agent's (kind, scale, offset, g) of the nominal model (0:4) and the plant (4:8); each f is
+    ``m[i]`` holds agent i's (kind, scale, offset, g) of the nominal model (0:4) and the plant (4:8); each f is
     scale base(x) + offset with base the paper's x1 x2 sin x3 + 0.1 x1 x3 or 0, evaluated once for both.
     """
-    plant_paper, nominal_paper = m[4] == _F_PAPER, mode == _V_TRANSFORM and m[0] == _F_PAPER
+    plant_paper, nominal_paper = m[i, 4] == _F_PAPER, mode == _V_TRANSFORM and m[i, 0] == _F_PAPER
     base = y0 * y1 * np.sin(y2) + 0.1 * y0 * y2 if plant_paper or nominal_paper else 0.0
-    fp = m[5] * (base if plant_paper else 0.0) + m[6]
+    fp = m[i, 5] * (base if plant_paper else 0.0) + m[i, 6]
     if mode == _V_TRANSFORM:
-        u = (v - (m[1] * (base if nominal_paper else 0.0) + m[2])) / m[3]
-    return fp + m[7] * u
+        u = (v - (m[i, 1] * (base if nominal_paper else 0.0) + m[i, 2])) / m[i, 3]
+    return fp + m[i, 7] * u
 
 
 def _env_trig(code: int, c: np.ndarray, t: float) -> tuple[float, float]:
@@ -283,23 +283,30 @@ def _times(code, c, t0, k, dt, s, substeps, times, trig):  # noqa: ANN001, ANN20
             trig[q, 0, b], trig[q, 1, b] = _env_trig(code, c, times[q, b])
 
 
-def _input(out, Y, i, V, U, P, mode, m, code, c, tq, times, trig, R, reuse):  # noqa: ANN001, ANN202 - compiled
-    """x_n' = w + rho of agent i at the states ``Y`` ``(n, B)`` of every environment, into ``out``; ``R`` keeps
-    this call's rho (``reuse``: take it from the last call, the same time)."""
-    n, B = Y.shape
-    j2 = min(2, n - 1)  # the paper's f reads x3 (its models need n >= 3; the index only stays in bounds)
+def _input(W, q, S, Y, i, B, n, V, U, P, mode, m, code, c, tq, times, trig, R, reuse):  # noqa: ANN001, ANN202
+    """W[q] = x_n' = w + rho of agent i in every environment, at the state (q = 0: ``S``'s row i) or at RK4
+    stage q's (``Y[q]``); ``R`` keeps this call's rho (``reuse``: take it from the last call, the same time).
+    Indexes the buffers directly: a view per agent and call would cost more than the arithmetic."""
+    j1, j2 = min(1, n - 1), min(2, n - 1)  # the paper's f reads x3 (its models need n >= 3)
     for b in range(B):
-        w = V[i, b] if mode == _LINEAR else _w(mode, m, Y[0, b], Y[min(1, n - 1), b], Y[j2, b], V[i, b], U[i, b])
+        w = V[i, b]
+        if mode != _LINEAR:
+            if q == 0:
+                y0, y1, y2 = S[i, b], S[i, j1 * B + b], S[i, j2 * B + b]
+            else:
+                y0, y1, y2 = Y[q, 0, b], Y[q, j1, b], Y[q, j2, b]
+            w = _w(mode, m, i, y0, y1, y2, V[i, b], U[i, b])
         if code != _D_NONE:
             if not reuse:
                 R[b] = _rho(code, c, P, i, b, times[tq, b], trig[tq, 0, b], trig[tq, 1, b])
             w = w + R[b]
-        out[b] = w
+        W[q, b] = w
 
 
 def _loop(S, rows, B, n, V, U, P, t0, k, dt, substeps, integ, mode, models, code, c, Phi, Gamma, work):  # noqa: ANN001, ANN202
     """The substep loop of BatchSim.step, substep by substep and agent by agent, each over all environments
-    at once (the contiguous axis of ``S``, so the arithmetic vectorizes); agents are uncoupled within a step.
+    at once (the contiguous axis of ``S``: x_{i,j} of environment b is ``S[i, j * B + b]``, so the arithmetic
+    vectorizes); agents are uncoupled within a control step.
 
     RK4 keeps each stage's state (stage 0: the state itself) and last derivative ``W[q]``: the other derivatives
     are the stage state shifted (x_j' = x_{j+1}), so the update below is BatchSim._rk4's, value for value. Every
@@ -310,41 +317,43 @@ def _loop(S, rows, B, n, V, U, P, t0, k, dt, substeps, integ, mode, models, code
     times, trig = work[: 3 * B].reshape((3, B)), work[3 * B : 9 * B].reshape((3, 2, B))
     R, W = work[9 * B : 10 * B], work[10 * B : 14 * B].reshape((4, B))
     Y = work[14 * B : (14 + 4 * n) * B].reshape((4, n, B))
-    last = n - 1
+    last, o_last = n - 1, (n - 1) * B
     for s in range(substeps):
         if code != _D_NONE:  # the times only feed rho
             _times(code, c, t0, k, dt, s, substeps, times, trig)
         for i in range(rows):
-            x, m = S[i, : n * B].reshape((n, B)), models[i]
-            _input(W[0], x, i, V, U, P, mode, m, code, c, 0, times, trig, R, False)
+            _input(W, 0, S, Y, i, B, n, V, U, P, mode, models, code, c, 0, times, trig, R, False)
             if integ == 0:  # forward Euler
                 for j in range(last):
                     for b in range(B):
-                        x[j, b] = x[j, b] + x[j + 1, b] * h
+                        S[i, j * B + b] = S[i, j * B + b] + S[i, (j + 1) * B + b] * h
                 for b in range(B):
-                    x[last, b] = x[last, b] + W[0, b] * h
+                    S[i, o_last + b] = S[i, o_last + b] + W[0, b] * h
                 continue
             if integ == 2:  # the exact ZOH transition
                 for j in range(n):
                     for q in range(j + 1, n):
                         for b in range(B):
-                            x[j, b] = x[j, b] + Phi[j, q] * x[q, b]
+                            S[i, j * B + b] = S[i, j * B + b] + Phi[j, q] * S[i, q * B + b]
                     for b in range(B):
-                        x[j, b] = x[j, b] + Gamma[j] * W[0, b]
+                        S[i, j * B + b] = S[i, j * B + b] + Gamma[j] * W[0, b]
                 continue
             for q in range(1, 4):  # classical RK4, as BatchSim._rk4
                 cq = h if q == 3 else half
-                prev = x if q == 1 else Y[q - 1]
                 for j in range(last):
-                    for b in range(B):
-                        Y[q, j, b] = x[j, b] + cq * prev[j + 1, b]
+                    if q == 1:
+                        for b in range(B):
+                            Y[1, j, b] = S[i, j * B + b] + cq * S[i, (j + 1) * B + b]
+                    else:
+                        for b in range(B):
+                            Y[q, j, b] = S[i, j * B + b] + cq * Y[q - 1, j + 1, b]
                 for b in range(B):
-                    Y[q, last, b] = x[last, b] + cq * W[q - 1, b]
+                    Y[q, last, b] = S[i, o_last + b] + cq * W[q - 1, b]
                 tq = 2 if q == 3 else 1  # t + h/2 (twice: the same rho), t + h
-                _input(W[q], Y[q], i, V, U, P, mode, m, code, c, tq, times, trig, R, q == 2)
+                _input(W, q, S, Y, i, B, n, V, U, P, mode, models, code, c, tq, times, trig, R, q == 2)
             for j in range(last):
                 for b in range(B):
-                    d = ((x[j + 1, b] + 2.0 * Y[1, j + 1, b]) + 2.0 * Y[2, j + 1, b]) + Y[3, j + 1, b]
-                    x[j, b] = x[j, b] + sixth * d
+                    d = ((S[i, (j + 1) * B + b] + 2.0 * Y[1, j + 1, b]) + 2.0 * Y[2, j + 1, b]) + Y[3, j + 1, b]
+                    S[i, j * B + b] = S[i, j * B + b] + sixth * d
             for b in range(B):
-                x[last, b] = x[last, b] + sixth * (((W[0, b] + 2.0 * W[1, b]) + 2.0 * W[2, b]) + W[3, b])
+                S[i, o_last + b] = S[i, o_last + b] + sixth * (((W[0, b] + 2.0 * W[1, b]) + 2.0 * W[2, b]) + W[3, b])
