@@ -1,4 +1,8 @@
-"""The batched simulator core: B copies of the leader-follower system stepped together in numpy.
+"""The batched simulator core: B copies of the leader-follower system stepped together.
+
+The arrays and the coupling are numpy's; the physics substeps of the built-in models and disturbances run
+compiled (:mod:`ptc_env.kernel`; ``BatchSim.backend`` says which path a configuration takes), the numpy
+loop below being the reference.
 
 Knows nothing about PettingZoo or policies. Public arrays put the batch axis first
 (``x`` is ``(B, N, n)``); internally the batch axis is innermost, ``(N, n, B)``, so that every
