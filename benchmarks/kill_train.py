@@ -16,11 +16,12 @@ folder and stops it one of four ways:
 Then it checks the exit status (130 / 143 for the signals, the fault's code, -9), that the newest
 checkpoint loads (with statistics of the same step count; for the signals also model.zip, and no
 temporary file), and that ``--resume`` continues the run: num_timesteps grows, the earlier complete rows
-of progress.csv and evaluations.csv are kept, and the log has no silent hole: every row follows the one
-before by one rollout, unless a ``resume/*`` marker row between them says where the run continued from
-(a gap of steps trained but not logged, or steps redone from an older checkpoint). No temporary file and
-no lock is left after the resume. Prints one line per try and the totals, and writes them as JSON with
-``--json``. ``tests/test_train_interrupt.py`` runs three tries.
+of progress.csv are kept, and the log has no silent hole: every row follows the one before by one rollout,
+unless a ``resume/*`` marker row between them says where the run continued from (a gap of steps trained
+but not logged, or steps redone from an older checkpoint); evaluations.csv keeps its rows before that
+step, has the later ones set aside in evaluations.discarded.csv, and evaluates no step count twice. No
+temporary file and no lock is left after the resume. Prints one line per try and the totals, and writes
+them as JSON with ``--json``. ``tests/test_train_interrupt.py`` runs three tries.
 """
 
 from __future__ import annotations
@@ -142,16 +143,16 @@ def interrupt(out: Path, kind: str, delay: float, sig: str, log: Path) -> dict[s
     return {"rc": rc, "wall_s": round(time.time() - t0, 2)}
 
 
-def log_problems(out: Path) -> tuple[list[str], Counter, set[int]]:
+def log_problems(out: Path) -> tuple[list[str], Counter, list[int]]:
     """The rows of logs/progress.csv that follow the one before by anything but one rollout without a
     ``resume/*`` marker row saying why (a missing or a repeated row), the markers by what they say, and the
-    steps the resumed runs started from (where evaluations.csv may go back: a resumed run evaluates first)."""
+    steps the resumed runs started from, in order."""
     from baselines.rl.runs import read_csv
 
     rows = read_csv(out / "logs" / "progress.csv", "the training log", columns=("time/total_timesteps",))
     problems: list[str] = []
     marks: Counter = Counter()
-    starts: set[int] = set()
+    starts: list[int] = []
     prev = 0
     for line, r in enumerate(rows, start=2):
         t = int(float(r["time/total_timesteps"]))
@@ -163,7 +164,7 @@ def log_problems(out: Path) -> tuple[list[str], Counter, set[int]]:
             frm = int(float(r["resume/from_timesteps"]))
             marks["continued" if frm == logged else "gap marked" if frm > logged else "redo marked"] += 1
             prev = frm
-            starts.add(frm)
+            starts.append(frm)
             continue
         if t != prev + ROLLOUT:
             problems.append(f"line {line}: {t} after {prev}, unmarked ({'repeated' if t <= prev else 'missing'} row)")
@@ -190,16 +191,24 @@ def resume(out: Path, steps: int, log: Path, more: int = 300, via: str = "cli") 
     n = algo_class("ppo").load(out / "model.zip", device="cpu").num_timesteps
     assert n >= steps + more > steps, (n, steps)
     p2, e2 = _rows(out / "logs" / "progress.csv"), _rows(out / "evaluations.csv")
-    assert len(p2) > len(progress) and len(e2) > len(evals), "no rows appended"
+    assert len(p2) > len(progress), "no rows appended to progress.csv"
     # The header may have widened (new keys at its end, earlier rows padded): the earlier cells are unchanged.
     assert all(new[: len(old)] == old for new, old in zip(p2, progress)), "progress.csv lost or changed rows"
     assert all(len(r) == len(p2[0]) for r in p2), "ragged progress.csv"
-    assert e2[: len(evals)] == evals and all(len(r) == len(e2[0]) for r in e2), "evaluations.csv lost or tore rows"
     problems, marks, resumed_at = log_problems(out)
     assert not problems, f"progress.csv: {problems}"
+    # The rows at or after the step this resume started from moved to evaluations.discarded.csv (those steps
+    # were redone); the earlier ones are kept as they were, and no step count is evaluated twice.
+    start = resumed_at[-1]
+    kept = [r for r in evals[1:] if int(float(r[0])) < start]
+    aside = [r for r in evals[1:] if int(float(r[0])) >= start]
+    assert e2[1 : 1 + len(kept)] == kept and all(len(r) == len(e2[0]) for r in e2), "evaluations.csv lost rows"
+    discarded = _rows(out / "evaluations.discarded.csv")[1:] if aside else []
+    assert all(r in discarded for r in aside), "evaluation rows of redone steps were not set aside"
     steps_evaluated = [int(float(r[0])) for r in e2[1:]]
-    back = [b for a, b in zip(steps_evaluated, steps_evaluated[1:]) if b <= a and b not in resumed_at]
-    assert not back, f"evaluations.csv goes back to {back} where no resumed run starts"
+    assert steps_evaluated and steps_evaluated[-1] >= start, "the resumed run appended no evaluation"
+    back = [b for a, b in zip(steps_evaluated, steps_evaluated[1:]) if b <= a]
+    assert not back, f"evaluations.csv repeats or goes back to step counts {back}"
     assert int(float(p2[-1][p2[0].index("time/total_timesteps")])) == n, "the last row is not the final step"
     assert not list(out.rglob("*.tmp")) and not (out / LOCK_NAME).exists(), "a temporary file or the lock is left"
     return {"resumed_to": n, "resumed_via": via, "resumable": True, "log_rows": len(p2) - 1, **marks}

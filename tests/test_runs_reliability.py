@@ -468,3 +468,22 @@ def test_a_resume_of_a_config_with_wrong_sections_names_the_file(done, tmp_path)
         with pytest.raises(RunFileError, match=f"^{run / 'config.yaml'}: ") as exc:
             train(resume=run, progress=False, verbose=0)
         assert expected in str(exc.value), str(exc.value)
+
+
+def test_a_resume_sets_the_evaluations_of_redone_steps_aside(tmp_path):
+    from baselines.rl.train import set_aside_evaluations
+
+    header = "timesteps,wall_s,mean_return\n"
+    rows = ["0,0.1,-5.0\n", "288,1.5,-4.0\n", "576,3.0,-3.5\n", "864,4.4,-3.0\n"]
+    (tmp_path / "evaluations.csv").write_text(header + "".join(rows))
+    assert set_aside_evaluations(tmp_path, 576) == 2  # resumed from the checkpoint of step 576
+    assert (tmp_path / "evaluations.csv").read_text() == header + "".join(rows[:2])
+    assert (tmp_path / "evaluations.discarded.csv").read_text() == header + "".join(rows[2:])
+    assert set_aside_evaluations(tmp_path, 576) == 0  # nothing left at or after it
+    (tmp_path / "evaluations.csv").write_text(header + "".join(rows[:2]) + "576,9.9,-2.0\n")
+    assert set_aside_evaluations(tmp_path, 288) == 2  # a second resume appends to the discarded rows
+    discarded = (tmp_path / "evaluations.discarded.csv").read_text().splitlines()
+    assert discarded == [header.strip(), *(r.strip() for r in rows[2:]), "288,1.5,-4.0", "576,9.9,-2.0"]
+    (tmp_path / "evaluations.csv").write_text(header + "0,0.1\n")  # a torn file is named, not rewritten
+    with pytest.raises(ValueError, match="evaluations.csv"):
+        set_aside_evaluations(tmp_path, 0)

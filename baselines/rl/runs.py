@@ -16,7 +16,9 @@ A run folder (``RUN_FILES`` and ``RUN_DIRS`` name what training writes there)::
                                 the previous final model, kept when a resumed run finishes
     best_model.zip, best_vecnormalize.json
                                 the best periodic evaluation of this run folder's runs
-    evaluations.csv             the periodic evaluations (appended on resume)
+    evaluations.csv             the periodic evaluations (appended on resume; a resume sets the rows
+                                at or after its checkpoint's step count aside, in evaluations.discarded.csv,
+                                and evaluates again from there)
     logs/progress.csv           SB3's log (appended on resume, each resume marked by a ``resume/*`` row);
                                 TensorBoard event files if requested
     .ptc-env.lock               present only while a command writes the folder (baselines.outlock)
@@ -97,6 +99,7 @@ RUN_FILES = (
     "best_model.zip",
     "best_vecnormalize.json",
     "evaluations.csv",
+    "evaluations.discarded.csv",
     "vecnormalize.pkl",  # older run folders
     "best_vecnormalize.pkl",
 )

@@ -242,6 +242,31 @@ def mark_resume(csv_format: Any, progress_csv: Path, steps: int, checkpoint: Pat
     csv_format.write(row, {k: None for k in row})
 
 
+def set_aside_evaluations(out: Path, steps: int) -> int:
+    """Move the rows of evaluations.csv at ``steps`` or later to evaluations.discarded.csv, returning how many.
+
+    A run resumed from an older checkpoint redoes those steps and evaluates again at ``steps``: the old rows
+    describe models this run no longer continues from, and kept in place they would repeat step counts
+    (a resume from the newest checkpoint moves at most the row of ``steps`` itself, which is evaluated again).
+    """
+    path = out / "evaluations.csv"
+    if not path.exists() or path.stat().st_size == 0:
+        return 0
+    rows = read_csv(path, "the periodic evaluations of ptc-env train", columns=("timesteps",), numbers=("timesteps",))
+    lines = path.read_text(encoding="utf-8").splitlines(keepends=True)  # rows as written: 1 header + rows
+    later = {k for k, r in enumerate(rows) if r["timesteps"] >= steps}
+    if not later:
+        return 0
+    aside = out / "evaluations.discarded.csv"
+    header, body = lines[0], lines[1:]
+    with atomic_open(aside) as fh:
+        previous = aside.read_text(encoding="utf-8") if aside.exists() else header
+        fh.write(previous + "".join(body[k] for k in sorted(later)))
+    with atomic_open(path) as fh:
+        fh.write(header + "".join(line for k, line in enumerate(body) if k not in later))
+    return len(later)
+
+
 def check_training_size(algo: str, hp: Mapping[str, Any], n_envs: int, cfg: Any, timesteps: int) -> limits.Estimate:
     """What a run of ``timesteps`` slot-steps on ``n_envs`` x N slots costs, before anything is built: its
     control steps and the bytes of the learner's buffer plus the env's observation arrays
@@ -609,6 +634,7 @@ def train(
         model.set_logger(Logger(str(out / "logs"), formats))
         if resume_files is not None:
             mark_resume(formats[0], out / "logs" / "progress.csv", int(model.num_timesteps), resume_files[0])
+            set_aside_evaluations(out, int(model.num_timesteps))
 
         planned, timesteps_note = planned_timesteps(model, timesteps)
         if verbose:
