@@ -190,7 +190,9 @@ def test_resume_from_a_checkpoint_continues_num_timesteps(tmp_path):
     assert (out / "model.prev.zip").read_bytes() == final_model and (out / "eval.prev.json").read_text() == final_eval
     assert json.loads((out / "eval.json").read_text())["num_timesteps"] == 2304
     rows = list(csv.DictReader(open(out / "evaluations.csv")))
-    assert [int(r["timesteps"]) for r in rows] == [0, 576, 576]  # each resumed run evaluates at its start
+    assert [int(r["timesteps"]) for r in rows] == [0, 576]  # each resumed run evaluates at its start ...
+    aside = list(csv.DictReader(open(out / "evaluations.discarded.csv")))
+    assert [int(r["timesteps"]) for r in aside] == [576]  # ... and the row it redoes is set aside
     progress3 = _csv_rows(out / "logs" / "progress.csv")
     assert [r[: len(progress2[0])] for r in progress3[: len(progress2)]] == progress2 and len(progress3) == len(
         progress2
