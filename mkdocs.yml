@@ -115,6 +115,7 @@ nav:
       - Configuration: api/config.md
       - Tasks: api/tasks.md
       - Rollouts: api/rollout.md
+      - Simulator core: api/core.md
       - Metrics: api/metrics.md
       - Rendering: api/render.md
       - Policies: api/policy.md
