@@ -19,6 +19,7 @@ from typing import Any
 
 import ptc_env
 from ptc_env import metrics
+from ptc_env.disturbances import DISTURBANCE_NAMES
 from ptc_env.tasks import list_tasks
 from ptc_env.validation import INTEGRATORS
 
@@ -26,7 +27,7 @@ from .extras import missing_dependency
 from .registry import list_policies, parse_policy_spec
 from .rl.learned import FEATURES
 
-DISTURBANCES = ["none", "paper", "constant", "sinusoid", "bounded_random"]
+DISTURBANCES = list(DISTURBANCE_NAMES)
 _SCENARIO_OPTIONS = ("dt", "integrator", "t_f", "n_followers", "order", "comm_delay", "comm_dropout", "substeps")
 
 

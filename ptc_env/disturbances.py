@@ -25,6 +25,7 @@ __all__ = [
     "BoundedRandom",
     "FunctionDisturbance",
     "make_disturbance",
+    "DISTURBANCE_NAMES",
 ]
 
 Params = dict[str, np.ndarray]
@@ -181,6 +182,10 @@ _NAMED: dict[str, Callable[[], Disturbance]] = {
     "sinusoid": Sinusoid,
     "bounded_random": BoundedRandom,
 }
+
+
+#: The names :func:`make_disturbance` accepts.
+DISTURBANCE_NAMES: tuple[str, ...] = tuple(_NAMED)
 
 
 def make_disturbance(spec: str | Disturbance | Callable[[np.ndarray], np.ndarray] | None) -> Disturbance:

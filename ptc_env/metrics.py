@@ -47,6 +47,7 @@ __all__ = [
     "input_energy",
     "input_l1",
     "total_variation",
+    "saturation",
     "episode_return",
     "consensus_reached",
     "disagreement",
@@ -262,6 +263,14 @@ def total_variation(traj: Trajectory, per_agent: bool = False, signal: str = "v"
     v, _ = _inputs_and_steps(traj, signal)
     per = np.sum(np.abs(np.diff(v, axis=0)), axis=0)
     return per if per_agent else float(per.sum())
+
+
+def saturation(traj: Trajectory, bound: float) -> float:
+    """The fraction of (step, agent) inputs v at the actuator bound ``|v| >= bound`` (to 1e-12 relative:
+    where the core clipped); 0 without a finite bound or without steps."""
+    if not math.isfinite(bound) or traj.v.size == 0:
+        return 0.0
+    return float(np.mean(np.abs(traj.v) >= bound * (1 - 1e-12)))
 
 
 # --------------------------------------------------------------------------- rewards

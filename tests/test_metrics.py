@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -521,3 +522,10 @@ def test_disagreement_matches_the_leaderless_sum_dense_and_sparse():
     agree = M.as_agreement(tr, A)
     np.testing.assert_allclose(agree.e, expected, atol=1e-12)
     assert agree.x is tr.x
+
+
+def test_saturation_is_the_fraction_of_inputs_at_the_bound():
+    v = np.array([[3.0, -3.0], [1.0, 2.999999999999999], [0.0, -1.0]])  # 3, -3 and 3 - 1e-15 count
+    assert M.saturation(SimpleNamespace(v=v), 3.0) == pytest.approx(3 / 6)
+    assert M.saturation(SimpleNamespace(v=v), np.inf) == 0.0
+    assert M.saturation(SimpleNamespace(v=np.zeros((0, 2))), 3.0) == 0.0

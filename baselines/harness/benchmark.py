@@ -309,13 +309,6 @@ def _summary_json(result: BenchmarkResult) -> str:
     return json.dumps(data, indent=2, default=json_default)
 
 
-def _saturation(traj: Trajectory, bound: float) -> float:
-    """The fraction of (step, agent) inputs at the actuator bound: where the core clipped."""
-    if not math.isfinite(bound) or traj.v.size == 0:
-        return 0.0
-    return float(np.mean(np.abs(traj.v) >= bound * (1 - 1e-12)))
-
-
 def _run_episodes(
     task: Task, spec: PolicyLike, label: str, allow_pickle: bool, split: str = "test"
 ) -> tuple[list[dict], np.ndarray, np.ndarray, Any]:
@@ -333,7 +326,7 @@ def _run_episodes(
     def reduce(traj: Trajectory) -> None:
         judged = objective_error(traj, scripted[0], adjacency) if scripted is not None else traj
         m = metrics.summarize(judged)
-        m["saturation"] = _saturation(traj, bound)
+        m["saturation"] = metrics.saturation(traj, bound)
         rows.append(m)
         norms = metrics.overall_error_norm(judged)
         curve = np.full(env.config.max_steps + 1, np.inf)

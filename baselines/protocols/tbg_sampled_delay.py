@@ -40,10 +40,12 @@ from typing import Any
 
 import numpy as np
 
+from ptc_env.validation import check_int
+
 from ..gains import flag, real_gains
 from ..registry import register
 from .tbg_sampled import window_plan
-from .tbg_sampled_robust import TBGSampledRobust, _check_int, disturbance_gains
+from .tbg_sampled_robust import TBGSampledRobust, disturbance_gains
 
 __all__ = ["TBGSampledDelay", "MIN_HORIZON"]
 
@@ -89,7 +91,7 @@ class TBGSampledDelay(TBGSampledRobust):
         super().__init__(spec, gain_adaptation=gain_adaptation, onset=onset, **gains)
         if comm_delay is None:
             comm_delay = 1 if self.spec.comm_delay is None else self.spec.comm_delay
-        self.comm_delay = _check_int("comm_delay", comm_delay, 0, 10_000)
+        self.comm_delay = check_int("comm_delay", comm_delay, 0, 10_000)
         self.basis = flag("basis", basis)
         self.max_condition = _above("max_condition", max_condition, 1.0, "a condition number")
         self.memory = 0.2 * self.spec.t_f if memory is None else _above("memory", memory, 0.0, "a time [s]; inf: none")
@@ -102,7 +104,7 @@ class TBGSampledDelay(TBGSampledRobust):
         self._dKb = np.vstack([zero, self._Kb[1:] - self._Kb[:-1], zero])
         if min_horizon is None:
             min_horizon = min(MIN_HORIZON, self.K_f)
-        self.min_horizon = _check_int("min_horizon", min_horizon, 1, self.K_f)
+        self.min_horizon = check_int("min_horizon", min_horizon, 1, self.K_f)
         if self.min_horizon > 1:
             self._soften_end()
 

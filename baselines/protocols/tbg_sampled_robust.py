@@ -62,6 +62,7 @@ import numpy as np
 
 from ptc_env.chain import zoh, zoh_residual
 from ptc_env.grid import sample_index
+from ptc_env.validation import check_int
 
 from ..gains import flag
 from ..policy import Policy, PolicySpec
@@ -192,8 +193,8 @@ class TBGSampledRobust(Policy):
         n = self.n
         self.discretization, self.substeps = model, substeps
         # The first moment needs the period's inside: n = 1 has none, an Euler-integrated plant shows none.
-        self.slopes = _check_int("slopes", slopes, 0, 8) if n > 1 and model == "zoh" else 0
-        self.means = _check_int("means", means, 1, 8)
+        self.slopes = check_int("slopes", slopes, 0, 8) if n > 1 and model == "zoh" else 0
+        self.means = check_int("means", means, 1, 8)
         self.estimator = flag("estimator", estimator)
         if gain_adaptation is None:  # through a buffer the neighbours' inputs would be read as a gain
             gain_adaptation = (self.spec.comm_delay or 0) == 0
@@ -203,12 +204,12 @@ class TBGSampledRobust(Policy):
         self.gain_bound = float(gain_bound)
         if not 0.0 <= self.gain_bound < 1.0:
             raise ValueError(f"gain_bound must be in [0, 1); got {gain_bound!r}")
-        self.preview = _check_int("preview", n if preview is None else preview, 1, 1_000)
+        self.preview = check_int("preview", n if preview is None else preview, 1, 1_000)
         self.tail = flag("tail", tail)
         self.h = h = float(self.spec.dt)
         if hold_steps is None:  # the window of the hold law: one prescribed time
             hold_steps = max(n, sample_index(self.spec.t_f, h))
-        self.hold_steps = _check_int("hold_steps", hold_steps, n, 10**8)
+        self.hold_steps = check_int("hold_steps", hold_steps, n, 10**8)
         if isinstance(onset, bool) or not isinstance(onset, (int, float, np.floating, np.integer)):
             raise ValueError(f"onset must be a number in [0, 1) (a share of t_f); got {onset!r}")
         if not 0.0 <= float(onset) < 1.0:
@@ -416,9 +417,3 @@ def _plant_model(spec: PolicySpec, discretization: str) -> tuple[str, int]:
     if discretization == "euler":
         return "euler", substeps if integrator == "euler" else 1
     raise ValueError(f"discretization must be 'auto', 'zoh' or 'euler'; got {discretization!r}")
-
-
-def _check_int(name: str, value: Any, lo: int, hi: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not lo <= int(value) <= hi:
-        raise ValueError(f"{name} must be an integer in [{lo}, {hi}]; got {value!r}")
-    return int(value)
