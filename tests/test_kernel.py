@@ -177,3 +177,23 @@ def test_the_compiled_loop_solve_is_lapacks_and_lets_inf_through():
     rhs[3, 2] = np.inf
     kernel.lu_solve(np.ascontiguousarray(lu), piv.astype(np.int32), rhs, out, 5)
     assert not np.all(np.isfinite(out[:, 2])) and np.all(np.isfinite(out[:, [0, 1, 3, 4]]))
+
+
+@compiled
+@pytest.mark.parametrize("order", [1, 2, 4])
+@pytest.mark.parametrize("n_envs", [1, 5])
+def test_low_and_high_orders_and_a_single_environment_match_numpy(order, n_envs):
+    runs = {}
+    for backend in ("numpy", "numba"):
+        plant = with_mismatch(integrator_chain(5), g_scale=0.7, f_offset=0.2)
+        sim = BatchSim(graph=graphs.ring(5), order=order, dt=0.05, substeps=3, integrator="rk4", n_envs=n_envs,
+                       disturbance=Sinusoid(), plant=plant, agents=integrator_chain(5), backend=backend,
+                       initial_state=lambda rng, order=order: rng.normal(size=(5, order)))  # fmt: skip
+        sim.seed(2)
+        sim.reset()
+        xs = []
+        for _ in range(40):
+            sim.step(np.clip(sim.neighbour_input + sim.e[..., 0], -5, 5) / sim.beta)
+            xs.append(sim.x.copy())
+        runs[backend] = np.array(xs)
+    assert relative_gap(runs["numpy"], runs["numba"]) <= TOL
