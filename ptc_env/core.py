@@ -32,7 +32,8 @@ value it received on the link, h_ij, which is 0 until a first message arrives (a
 reset). The draws come from a generator of each environment seeded from that environment's episode
 generator at reset (after its initial-state and disturbance draws), so a batch of environments with
 seeds s_b equals separate environments with those seeds, bit for bit. ``p = 0`` is exactly the
-simulator without dropouts: nothing is drawn and nothing is added to the step.
+simulator without dropouts: nothing is drawn and nothing is added to the step. The per-link state, the
+draws and the loop solve with losses live in :class:`ptc_env.links.LinkChannel`.
 
 Below v_j(m) is the input applied over [t_m, t_{m+1}) and delta_ij(k) the draw of the step that ends at
 t_k (comm_delay >= 1) or starts at t_k (comm_delay = 0); one draw per link and step either way.
@@ -82,7 +83,8 @@ from .dynamics import (
     default_leader,
     integrator_chain,
 )
-from .graphs import Graph, disagreement
+from .graphs import Graph, disagreement, product
+from .links import LinkChannel, link_matrix
 from .validation import (
     ACTION_MODES,
     INTEGRATORS,
@@ -98,37 +100,7 @@ from .validation import (
     check_substeps,
 )
 
-try:  # scipy's CSR kernel Y += A X; the public ``A @ X`` allocates a result that would then be copied
-    from scipy.sparse._sparsetools import csr_matvecs as _csr_matvecs
-except ImportError:  # pragma: no cover - a scipy without the private module falls back to A @ X
-    _csr_matvecs = None
-
-# The lost-message draws are made ahead, in blocks of at most this many booleans (and 1024 steps): one
-# generator call per environment and block, and a block small enough to travel with a copy.
-_DROP_BLOCK_BOOLS = 1 << 22
-# A batched dense loop solve with losses factorizes at most this many matrix entries at once.
-_SOLVE_GROUP_ENTRIES = 1 << 22
-
 __all__ = ["BatchSim", "INTEGRATORS", "ACTION_MODES"]
-
-
-def _product(M: np.ndarray | sp.csr_array, X: np.ndarray, out: np.ndarray) -> None:
-    """out = M X into a preallocated buffer; sparse products accumulate row by row in a fixed order."""
-    if isinstance(M, np.ndarray):
-        np.matmul(M, X, out=out)
-    elif _csr_matvecs is not None:  # no temporary, no copy
-        out.fill(0.0)
-        _csr_matvecs(M.shape[0], M.shape[1], X.shape[1], M.indptr, M.indices, M.data, X.reshape(-1), out.reshape(-1))
-    else:
-        out[...] = M @ X
-
-
-def _link_matrix(graph: Graph) -> sp.csr_array:
-    """The adjacency as a canonical CSR copy (sorted, no stored zeros): its entries are the links j -> i."""
-    A = sp.csr_array(graph.adjacency, dtype=float, copy=True)
-    A.eliminate_zeros()
-    A.sort_indices()
-    return A
 
 
 InitialState = Callable[[np.random.Generator], np.ndarray]
@@ -274,7 +246,9 @@ class BatchSim:
         self._params = {key: np.zeros((N, B)) for key in self.disturbance.sample(np.random.default_rng(0), N)}
         self._rngs = [np.random.default_rng() for _ in range(B)]
         self.comm_dropout = comm_dropout
-        self._init_dropout()
+        lossy = comm_dropout > 0.0 and link_matrix(graph).nnz > 0  # p = 0 or no links: nothing at all
+        self._links = LinkChannel(graph, comm_dropout, B, self.comm_delay) if lossy else None
+        self._dropout = self._links is not None
 
     # Views into the buffers. A copy (deepcopy, pickle) would turn every view into an array of its own
     # and the simulator would silently step arrays its read-outs never see, so views are never copied:
@@ -303,8 +277,6 @@ class BatchSim:
         state = {k: v for k, v in self.__dict__.items() if k not in self._VIEWS}
         if self._lu is not None and not isinstance(self._lu, tuple):  # scipy's SuperLU does not pickle
             state["_lu"] = "sparse"
-        if state.get("_loop_mats") is not None:  # scratch of the loop solve with losses: rebuilt when needed
-            state["_loop_mats"] = None
         return state
 
     def __setstate__(self, state: dict) -> None:
@@ -326,123 +298,11 @@ class BatchSim:
             out = self._lu.solve(self._rhs_buf)
         return out[:, :B]
 
-    # ------------------------------------------------------------ dropouts
-    def _init_dropout(self) -> None:
-        """Per-link state of the lost messages (module docstring); nothing at all when p = 0 or no links."""
-        N, B = self.n_followers, self.n_envs
-        A = _link_matrix(self.graph)
-        n_links = int(A.nnz)
-        self._dropout = self.comm_dropout > 0.0 and n_links > 0
-        if not self._dropout:
-            return
-        indptr = A.indptr
-        # Link l (CSR order: by receiver, then sender) is senders[l] -> receivers[l] with weight a_l.
-        self._link_ptr = np.asarray(indptr, dtype=np.intp)
-        self._link_send = np.asarray(A.indices, dtype=np.intp)
-        self._link_recv = np.repeat(np.arange(N, dtype=np.intp), np.diff(self._link_ptr))
-        self._link_rows = np.flatnonzero(np.diff(self._link_ptr))
-        # (R h)_i = sum over the links into i of a_l h_l, accumulated in the order of A's row i.
-        self._link_R = sp.csr_array(
-            (A.data.copy(), np.arange(n_links, dtype=indptr.dtype), indptr.copy()), shape=(N, n_links)
-        )
-        cols = max(B, 2)  # padded like the neighbours' buffer; the padding column stays 0
-        self._held = np.zeros((n_links, cols))  # h_l: the last value received on link l
-        self._held_new = np.zeros((n_links, cols))
-        self._drop_count = np.zeros((n_links, B), dtype=np.int64)  # messages lost on link l this episode
-        self._last_dropped = np.zeros((n_links, B), dtype=bool)
-        chunk = int(min(1024, max(1, _DROP_BLOCK_BOOLS // (n_links * B))))
-        self._drop_block = np.zeros((chunk, n_links, B), dtype=bool)  # True: lost; row = step
-        self._drop_pos = chunk  # the row the next step uses; chunk: refill first
-        self._drop_rngs = [np.random.default_rng() for _ in range(B)]
-        if self.comm_delay == 0:
-            self._drop_w = np.zeros((n_links, cols))
-            self._drop_c = np.zeros((N, cols))
-            if self.graph.is_sparse:  # diag(beta) - A in CSC, and where each link's entry sits in its data
-                M0 = sp.csc_matrix(self.graph.pinned_laplacian, dtype=float)
-                M0.sort_indices()
-                col_of = np.repeat(np.arange(N, dtype=np.int64), np.diff(M0.indptr))
-                keys = col_of * N + M0.indices.astype(np.int64)
-                self._loop_csc = M0
-                self._link_csc_pos = np.searchsorted(keys, self._link_send.astype(np.int64) * N + self._link_recv)
-            else:
-                self._loop_dense = np.ascontiguousarray(self.graph.pinned_laplacian, dtype=float)
-                self._loop_mats = None  # allocated at the first solve
-
-    def _refill_drops(self, ids: Sequence[int] | np.ndarray, start: int) -> None:
-        """Rows ``start:`` of the draw block for environments ``ids``, each from its own generator in order."""
-        block = self._drop_block
-        rows, n_links = block.shape[0] - start, block.shape[1]
-        if rows <= 0:
-            return
-        u = np.empty((rows, n_links))
-        for b in ids:
-            self._drop_rngs[b].random(out=u)
-            np.less(u, self.comm_dropout, out=block[start:, :, b])
-
-    def _next_drops(self) -> np.ndarray:
-        """This step's losses ``(links, B)`` bool (True: lost), counted per link."""
-        if self._drop_pos == self._drop_block.shape[0]:
-            self._refill_drops(range(self.n_envs), 0)
-            self._drop_pos = 0
-        dropped = self._drop_block[self._drop_pos]
-        self._drop_pos += 1
-        np.add(self._drop_count, dropped, out=self._drop_count)
-        np.copyto(self._last_dropped, dropped)
-        return dropped
-
-    def _deliver(self, values: np.ndarray, dropped: np.ndarray) -> None:
-        """h_l <- values[sender(l)] on the delivered links; ``values`` ``(N, cols)`` or ``(N, B)``."""
-        B = self.n_envs
-        new = self._held_new
-        np.take(values, self._link_send, axis=0, out=new[:, : values.shape[1]], mode="clip")
-        np.copyto(new[:, :B], self._held[:, :B], where=dropped)
-        self._held, self._held_new = new, self._held
-
-    def _solve_loop_dropped(self, dropped: np.ndarray) -> np.ndarray:
-        """v of (diag(beta) - A_delta) v = diag(beta) a + c (module docstring), one factorization per environment."""
-        B, N = self.n_envs, self.n_followers
-        W = self._drop_w
-        W.fill(0.0)
-        np.copyto(W[:, :B], self._held[:, :B], where=dropped)
-        _product(self._link_R, W, self._drop_c)  # c_i = sum over lost links into i of a_l h_l
-        rhs = self._beta[:, None] * self._U + self._drop_c[:, :B]
-        out = np.empty((N, B))
-        if self.graph.is_sparse:
-            M0 = self._loop_csc
-            for b in range(B):
-                data = M0.data.copy()
-                data[self._link_csc_pos[dropped[:, b]]] = 0.0
-                lu = spla.splu(sp.csc_matrix((data, M0.indices, M0.indptr), shape=(N, N)))
-                out[:, b] = lu.solve(np.ascontiguousarray(rhs[:, b]))
-            return out
-        lost, env = np.nonzero(dropped)
-        if self._loop_mats is None:  # scratch: copies of diag(beta) - A, one per environment of a group
-            group = min(B, max(1, _SOLVE_GROUP_ENTRIES // (N * N)))
-            self._loop_mats = np.repeat(self._loop_dense[None], group, axis=0)
-        mats = self._loop_mats
-        group = mats.shape[0]
-        rows, cols = self._link_recv[lost], self._link_send[lost]
-        rhs = np.ascontiguousarray(rhs.T)[:, :, None]  # (B, N, 1): one right-hand side per matrix
-        for start in range(0, B, group):
-            stop = min(B, start + group)
-            if group >= B:
-                at = (env, rows, cols)
-            else:
-                sel = (env >= start) & (env < stop)
-                at = (env[sel] - start, rows[sel], cols[sel])
-            mats[at] = 0.0  # the lost links' entries of A_delta
-            try:
-                sol = np.linalg.solve(mats[: stop - start], rhs[start:stop])
-            finally:
-                mats[at] = self._loop_dense[at[1:]]  # back to diag(beta) - A for the next step
-            out[:, start:stop] = sol[:, :, 0].T
-        return out
-
     @property
     def links(self) -> tuple[np.ndarray, np.ndarray]:
         """``(receivers, senders)`` of the links j -> i (a_ij != 0) that ``comm_dropout`` acts on, ``(L,)``
         each, in the order of :attr:`received` and :attr:`dropped` (by receiver, then sender)."""
-        A = _link_matrix(self.graph)
+        A = link_matrix(self.graph)
         return np.repeat(np.arange(self.n_followers), np.diff(A.indptr)), np.asarray(A.indices, dtype=np.intp)
 
     @property
@@ -450,24 +310,21 @@ class BatchSim:
         """h_ij, the last value received on each link, ``(B, L)`` (zeros without dropouts: nothing is held)."""
         if not self._dropout:
             return np.zeros((self.n_envs, self.links[0].size))
-        return self._held[:, : self.n_envs].T.copy()
+        return self._links.held[:, : self.n_envs].T.copy()
 
     @property
     def dropped(self) -> np.ndarray:
         """Which links lost their message at the last step, ``(B, L)`` bool (all False after a reset)."""
         if not self._dropout:
             return np.zeros((self.n_envs, self.links[0].size), dtype=bool)
-        return self._last_dropped.T.copy()
+        return self._links.last.T.copy()
 
     @property
     def dropped_messages(self) -> np.ndarray:
         """Messages lost on each follower's incoming links since its episode began, ``(B, N)`` int."""
         if not self._dropout:
             return np.zeros((self.n_envs, self.n_followers), dtype=np.int64)
-        out = np.zeros((self.n_followers, self.n_envs), dtype=np.int64)
-        rows = self._link_rows  # followers with incoming links: reduceat needs non-empty segments
-        out[rows] = np.add.reduceat(self._drop_count, self._link_ptr[rows], axis=0)
-        return out.T
+        return self._links.messages_lost().T
 
     # ------------------------------------------------------------------ setup
     def _check_initial_state(self, init: np.ndarray | InitialState | None) -> InitialState:
@@ -518,7 +375,7 @@ class BatchSim:
             for key, val in self.disturbance.sample(rng, N).items():
                 self._params[key][:, b] = val
             if self._dropout:  # this episode's losses: a generator of their own, seeded from the episode's
-                self._drop_rngs[b] = np.random.default_rng(int(rng.integers(2**63)))
+                self._links.seed(b, rng)
         self._XL[:, ids] = self.leader.x0[:, None]
         self._k[ids] = 0
         self._k_max = int(self._k.max())
@@ -529,10 +386,7 @@ class BatchSim:
         self._V[:, ids] = 0.0
         self._U[:, ids] = 0.0
         if self._dropout:
-            self._held[:, ids] = 0.0
-            self._drop_count[:, ids] = 0
-            self._last_dropped[:, ids] = False
-            self._refill_drops(ids, self._drop_pos)
+            self._links.reset(ids)
         self._clipped[:, ids] = False
         self._any_clipped = self._clipped_dirty = bool(self._clipped.any())
         self._leader_moves = self.leader.u_l is not None or bool(self.order > 1 and self._XL[1:].any())
@@ -544,11 +398,11 @@ class BatchSim:
     # --------------------------------------------------------------- physics
     def _update_coupling(self) -> None:
         """Consensus errors e_i^f (eq. follower_error) and neighbour input sums: M_e S and A V."""
-        _product(self._M, self._S_buf, self._E_buf)
+        product(self._M, self._S_buf, self._E_buf)
         if self._dropout and self.comm_delay:  # what was received: sum_j a_ij h_ij
-            _product(self._link_R, self._held, self._nbr_buf)
+            self._links.received_sum(self._nbr_buf)
         else:
-            _product(self._A, self._slot_buf, self._nbr_buf)
+            product(self._A, self._slot_buf, self._nbr_buf)
 
     def _disturbance_at(self, t: np.ndarray) -> np.ndarray:
         if self.disturbance.is_zero:
@@ -690,8 +544,8 @@ class BatchSim:
             np.add(fn, gn * self._U, out=self._V)
         elif self.comm_delay == 0:  # (L + M) v = diag(beta) a: the loop of Remark 3, solved exactly
             if self._dropout:  # ... with what was delivered (module docstring)
-                dropped = self._next_drops()
-                self._V[...] = self._solve_loop_dropped(dropped)
+                dropped = self._links.next_drops()
+                self._V[...] = self._links.solve_loop(dropped, self._beta[:, None] * self._U)
             else:
                 self._V[...] = self._solve_loop(self._beta[:, None] * self._U)
             if self.action_bound < np.inf and float(np.abs(self._V).max()) > self.action_bound:
@@ -699,7 +553,7 @@ class BatchSim:
                 self._any_clipped = self._clipped_dirty = True
                 np.clip(self._V, -self.action_bound, self.action_bound, out=self._V)
             if self._dropout:
-                self._deliver(self._V, dropped)
+                self._links.deliver(self._V, dropped)
         if not self.disturbance.is_zero:
             self._rho[...] = self._disturbance_at(self._t)
 
@@ -723,7 +577,7 @@ class BatchSim:
         elif self.comm_delay == 1 and not self._v_is_slot:
             self._slot[...] = self._V
         if self._dropout and self.comm_delay:  # the buffered values reach the links that did not lose them
-            self._deliver(self._slot_buf, self._next_drops())
+            self._links.deliver(self._slot_buf, self._links.next_drops())
         self._update_coupling()
 
     # ------------------------------------------------------------ read-outs

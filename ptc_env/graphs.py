@@ -30,6 +30,11 @@ from scipy.sparse.csgraph import breadth_first_order
 if TYPE_CHECKING:  # networkx is optional: imported lazily where it is needed.
     import networkx
 
+try:  # scipy's CSR kernel Y += A X; the public ``A @ X`` allocates a result that would then be copied
+    from scipy.sparse._sparsetools import csr_matvecs as _csr_matvecs
+except ImportError:  # pragma: no cover - a scipy without the private module falls back to A @ X
+    _csr_matvecs = None
+
 __all__ = [
     "Graph",
     "MAX_WEIGHT",
@@ -38,6 +43,7 @@ __all__ = [
     "paper_g1",
     "paper_g2",
     "path",
+    "product",
     "random_spanning_tree",
     "ring",
     "star",
@@ -618,6 +624,18 @@ def make_graph(name: str, **kwargs: Any) -> Graph:
     except KeyError:
         raise ValueError(f"unknown graph preset {name!r}; known presets: {sorted(PRESETS)}") from None
     return factory(**kwargs)
+
+
+def product(M: np.ndarray | sp.csr_array, X: np.ndarray, out: np.ndarray) -> None:
+    """out = M X into a preallocated buffer (a graph matrix times stacked states or inputs); sparse products
+    accumulate row by row in a fixed order."""
+    if isinstance(M, np.ndarray):
+        np.matmul(M, X, out=out)
+    elif _csr_matvecs is not None:  # no temporary, no copy
+        out.fill(0.0)
+        _csr_matvecs(M.shape[0], M.shape[1], X.shape[1], M.indptr, M.indices, M.data, X.reshape(-1), out.reshape(-1))
+    else:
+        out[...] = M @ X
 
 
 def disagreement(adjacency: np.ndarray | sp.csr_array, x: np.ndarray) -> np.ndarray:

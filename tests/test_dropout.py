@@ -12,7 +12,7 @@ import pytest
 import scipy.sparse as sp
 
 import ptc_env
-from ptc_env import core, graphs
+from ptc_env import graphs, links
 from ptc_env.batch_env import BatchEnv
 from ptc_env.core import BatchSim
 from ptc_env.scenarios import make_config
@@ -59,7 +59,7 @@ def test_zero_dropout_is_bit_equal_to_no_dropout(scenario, kw, p):
     for a, b in zip(ref, got, strict=True):
         np.testing.assert_array_equal(a, b)
     assert not env_zero.sim._dropout  # nothing drawn, nothing held, nothing on the hot path
-    assert not hasattr(env_zero.sim, "_held") and not hasattr(env_zero.sim, "_drop_rngs")
+    assert env_zero.sim._links is None
     assert "n_dropped" not in env_zero.agent_infos(0)[0]
     # the generators after the episode are where they would be without the field: the next unseeded
     # reset draws the same initial states
@@ -398,15 +398,15 @@ def test_batch_equals_separate_sims_through_partial_resets_and_block_boundaries(
 
     default = run(Batched)
     separate = run(Separate)
-    assert BatchSim(**kw, n_envs=3)._drop_block.shape[0] == 1024
-    monkeypatch.setattr(core, "_DROP_BLOCK_BOOLS", 7 * 3 * graph.adjacency.astype(bool).sum())
-    monkeypatch.setattr(core, "_SOLVE_GROUP_ENTRIES", 2 * 8 * 8)
+    assert BatchSim(**kw, n_envs=3)._links._block.shape[0] == 1024
+    monkeypatch.setattr(links, "_DROP_BLOCK_BOOLS", 7 * 3 * graph.adjacency.astype(bool).sum())
+    monkeypatch.setattr(links, "_SOLVE_GROUP_ENTRIES", 2 * 8 * 8)
     small = BatchSim(**kw, n_envs=3)
-    assert small._drop_block.shape[0] == 7
+    assert small._links._block.shape[0] == 7
     if delay == 0:
         small.reset(seeds=[0, 1, 2])
         small.step(actions[0])
-        assert small._loop_mats.shape == (2, 8, 8)
+        assert small._links._loop_mats.shape == (2, 8, 8)
     small_blocks = run(Batched)
     for rows in (separate, small_blocks):
         for ref, got in zip(default, rows, strict=True):
@@ -433,7 +433,7 @@ def test_copies_mid_episode_continue_bit_for_bit(delay, scenario, kw, how):
         "pickle": lambda e: pickle.loads(pickle.dumps(e)),
         "cloudpickle": lambda e: cloudpickle.loads(cloudpickle.dumps(e)),
     }[how](env)
-    assert twin.sim._held is not env.sim._held and twin.sim._drop_rngs[0] is not env.sim._drop_rngs[0]
+    assert twin.sim._links.held is not env.sim._links.held and twin.sim._links._rngs[0] is not env.sim._links._rngs[0]
     for _ in range(60):
         actions = {a: rng.uniform(-1, 1, 1) for a in env.agents}
         o1, r1, _, _, i1 = env.step(actions)
@@ -458,10 +458,10 @@ def test_a_copy_continues_across_a_block_boundary(monkeypatch):
     continues exactly, through the refill."""
     graph = graphs.paper_g2()
     L = int(np.count_nonzero(graph.adjacency))
-    monkeypatch.setattr(core, "_DROP_BLOCK_BOOLS", 5 * L)  # 5 steps per block
+    monkeypatch.setattr(links, "_DROP_BLOCK_BOOLS", 5 * L)  # 5 steps per block
     sim = BatchSim(graph=graph, order=3, dt=1e-3, comm_dropout=0.3)
     sim.reset(seeds=[1])
-    assert sim._drop_block.shape == (5, L, 1)
+    assert sim._links._block.shape == (5, L, 1)
     actions = _random_actions(2, 30, 1, 8)
     for a in actions[:13]:
         sim.step(a)
