@@ -26,10 +26,6 @@ comparison puts every policy on the same task at the cost of one simulator.
 
 from __future__ import annotations
 
-import ctypes
-import mmap
-import sys
-import threading
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, TypeVar
 
@@ -37,6 +33,7 @@ import numpy as np
 
 from .batch_env import BatchEnv
 from .env import PrescribedTimeConsensusEnv
+from .records import check_record, prefault, record
 from .scenarios import EnvConfig
 from .trajectory import BLOCK_ENTRIES, Trajectory
 
@@ -44,73 +41,6 @@ __all__ = ["rollout", "rollouts", "Policy"]
 
 Policy = Callable[[Mapping[str, np.ndarray]], Mapping[str, Any]]
 R = TypeVar("R")
-
-#: The most memory one batch's record may take; a larger request fails before allocating, with its size.
-MAX_RECORD_BYTES = 8 * 2**30
-
-
-def _record(*shape: int, zeros: bool = False) -> np.ndarray:
-    """A float64 record of ``shape``, uninitialised (or ``zeros``); a large one in its own anonymous mapping,
-    whose pages read as zero until written.
-
-    Not ``np.empty`` for a large one: numpy advises the kernel to back every allocation of ``_HUGE_ADVICE``
-    bytes or more with huge pages, and where transparent huge pages are set to ``defrag=madvise`` (a common
-    default) a first touch may then stall on memory compaction. A record is written once, in order, and read
-    a few times: huge pages buy it little, and ordinary pages never wait for compaction (the README's
-    Performance section has the measurement). Smaller records stay on the heap, as numpy gives no advice there."""
-    count = int(np.prod(shape))
-    if 8 * count < _HUGE_ADVICE:
-        return np.zeros(shape) if zeros else np.empty(shape)
-    return np.frombuffer(mmap.mmap(-1, 8 * count), dtype=np.float64, count=count).reshape(shape)
-
-
-#: The allocation size from which numpy advises huge pages (its ``NUMPY_MADVISE_HUGEPAGE`` behaviour).
-_HUGE_ADVICE = 1 << 22
-
-#: Linux's madvise advice that faults a range in, writable, in one call (kernel 5.14 and later).
-_MADV_POPULATE_WRITE = 23
-
-
-def _find_madvise() -> Callable[[int, int, int], int] | None:
-    """libc's ``madvise`` through ctypes (which releases the GIL during the call), on Linux only."""
-    if not sys.platform.startswith("linux"):
-        return None
-    try:
-        fn = ctypes.CDLL(None, use_errno=True).madvise
-    except (OSError, AttributeError):  # pragma: no cover - a libc without madvise
-        return None
-    fn.argtypes = [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_int]
-    fn.restype = ctypes.c_int
-    return fn
-
-
-_MADVISE = _find_madvise()
-
-
-def _prefault(records: Sequence[np.ndarray]) -> threading.Thread | None:
-    """Fault the records' mapped pages in from another thread while the episodes run.
-
-    A record's first write to each page costs a page fault (a zeroed page from the kernel, and on a virtual
-    machine often from its host too), and a batch of B episodes writes its record B times faster than one
-    episode does, so the faults weigh B times more on its control loop. One ``madvise(MADV_POPULATE_WRITE)``
-    per record, on a thread: the call releases the GIL, so the kernel populates the pages on another core
-    while the loop runs, and the loop mostly writes into pages already there. Populating does not change a
-    page's contents, so it may overlap the loop's own writes. Where the call is unavailable (not Linux, a
-    kernel before 5.14) it fails at once and the loop faults its pages in itself, as without it. Returns the
-    thread (None if there was nothing to do), which the caller joins before it returns: no thread outlives a
-    rollout (a process that forks afterwards forks with one thread)."""
-    big = [r for r in records if r.nbytes >= _HUGE_ADVICE]  # the mapped ones (see _record)
-    if _MADVISE is None or not big:
-        return None
-
-    def populate() -> None:
-        for r in big:  # the list keeps each mapping alive until its call returns
-            if _MADVISE(r.ctypes.data, r.nbytes, _MADV_POPULATE_WRITE) != 0:
-                return
-
-    thread = threading.Thread(target=populate, name="ptc_env-prefault", daemon=True)
-    thread.start()
-    return thread
 
 
 def _is_array_policy(policy: Any) -> bool:
@@ -256,16 +186,16 @@ def _run(
             p.seed_episodes([seeds[b] for b in ids])
     single = groups[0][0] if len(groups) == 1 else None
     T = cfg.max_steps if max_steps is None else min(int(max_steps), cfg.max_steps)
-    _check_record(B, T, N, n)
-    t = _record(B, T + 1)
-    x = _record(B, T + 1, N, n)
-    xl = _record(B, T + 1, n)
-    e = _record(B, T + 1, N, n)
-    v = _record(B, T, N)
-    rho = _record(B, T, N, zeros=sim.disturbance.is_zero)  # a zero disturbance's is never written
-    rewards = _record(B, T, N)
-    u = _record(B, T, N)  # written after the loop (_physical_input)
-    populating = _prefault([x, e, v, rewards, u, xl, t] + ([] if sim.disturbance.is_zero else [rho]))
+    check_record(B, T, N, n)
+    t = record(B, T + 1)
+    x = record(B, T + 1, N, n)
+    xl = record(B, T + 1, n)
+    e = record(B, T + 1, N, n)
+    v = record(B, T, N)
+    rho = record(B, T, N, zeros=sim.disturbance.is_zero)  # a zero disturbance's is never written
+    rewards = record(B, T, N)
+    u = record(B, T, N)  # written after the loop (_physical_input)
+    populating = prefault([x, e, v, rewards, u, xl, t] + ([] if sim.disturbance.is_zero else [rho]))
     x[:, 0], xl[:, 0], e[:, 0] = sim.x, sim.x_leader, sim.e
     # What cannot change needs no copy per step: the clock is k dt (a product, as the simulator's), a zero
     # disturbance stays zero (the record above), a leader without input or velocity stays where it is.
@@ -370,7 +300,7 @@ def _physical_input(sim: Any, x: np.ndarray, v: np.ndarray, out: np.ndarray | No
     model (``sim.agents``), the one that turns v into the u the plant receives; into ``out`` ``(B, T', N)``,
     T' >= T, if given (its first T steps)."""
     B, T, N, n = x.shape
-    u = _record(B, T, N) if out is None else out[:, :T]
+    u = record(B, T, N) if out is None else out[:, :T]
     if B * T == 0 or sim.agents.is_integrator:  # f = 0, g = 1: u is v
         u[...] = v
         return u
@@ -383,16 +313,6 @@ def _physical_input(sim: Any, x: np.ndarray, v: np.ndarray, out: np.ndarray | No
                 xk = np.ascontiguousarray(x[b, k : k + rows].transpose(1, 2, 0))
                 u[b, k : k + rows] = sim.agents.physical_input(xk, v[b, k : k + rows].T).T
     return u
-
-
-def _check_record(B: int, T: int, N: int, n: int) -> None:
-    need = 8 * B * ((T + 1) * (2 * N * n + n + 1) + 4 * T * N)
-    if need > MAX_RECORD_BYTES:
-        raise ValueError(
-            f"recording {B} episode(s) of {T} steps x {N} agents needs {need / 2**30:.1f} GiB, more than the "
-            f"{MAX_RECORD_BYTES / 2**30:.0f} GiB allowed; shorten the horizon (max_steps, horizon / dt), or pass "
-            "reduce= with a smaller max_batch to rollouts()"
-        )
 
 
 def _reset(batch: BatchEnv, seeds: Sequence[int] | None, x0s: Sequence[np.ndarray | None] | None) -> np.ndarray:
@@ -421,9 +341,9 @@ def _dict_rollout(
     sim = env.sim
     T = env.config.max_steps if max_steps is None else min(max_steps, env.config.max_steps)
     N, n = env.config.n_followers, env.config.order
-    _check_record(1, T, N, n)
-    t, x, xl, e = _record(T + 1), _record(T + 1, N, n), _record(T + 1, n), _record(T + 1, N, n)
-    v, rho, rewards = _record(T, N), _record(T, N), _record(T, N)
+    check_record(1, T, N, n)
+    t, x, xl, e = record(T + 1), record(T + 1, N, n), record(T + 1, n), record(T + 1, N, n)
+    v, rho, rewards = record(T, N), record(T, N), record(T, N)
     t[0], x[0], xl[0], e[0] = sim.t[0], sim.x[0], sim.x_leader[0], sim.e[0]
     agents = env.possible_agents
     k = 0

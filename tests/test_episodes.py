@@ -257,10 +257,10 @@ def test_records_small_and_large(size):
     and zeros=True (a zero disturbance's record, never written) reads as zeros either way."""
     import mmap
 
-    from ptc_env.rollout import _record
+    from ptc_env.records import record
 
     for zeros in (False, True):
-        r = _record(2, size, zeros=zeros)
+        r = record(2, size, zeros=zeros)
         assert r.shape == (2, size) and r.dtype == np.float64 and r.flags.writeable and r.flags.c_contiguous
         owner = r
         while isinstance(owner, (np.ndarray, memoryview)):
@@ -283,7 +283,7 @@ def test_no_prefault_thread_outlives_a_rollout(monkeypatch):
     import threading
     import time
 
-    module = importlib.import_module("ptc_env.rollout")
+    module = importlib.import_module("ptc_env.records")
     sizes = []
 
     def slow_madvise(addr: int, size: int, advice: int) -> int:
@@ -305,14 +305,14 @@ def test_prefault_keeps_contents_and_skips_small_records():
     import re
     import sys
 
-    from ptc_env.rollout import _HUGE_ADVICE, _MADV_POPULATE_WRITE, _MADVISE, _prefault, _record
+    from ptc_env.records import _HUGE_ADVICE, _MADV_POPULATE_WRITE, _MADVISE, prefault, record
 
-    big = _record(4, _HUGE_ADVICE // 8)  # 16 MiB, mapped
-    small = _record(3, 10)
+    big = record(4, _HUGE_ADVICE // 8)  # 16 MiB, mapped
+    small = record(3, 10)
     big[0] = np.arange(big.shape[1])
     small[...] = 2.0
-    assert _prefault([small]) is None  # nothing to populate: no thread
-    thread = _prefault([big, small])
+    assert prefault([small]) is None  # nothing to populate: no thread
+    thread = prefault([big, small])
     big[1] = -1.0  # while the thread may be populating
     if thread is not None:
         thread.join(10)
@@ -320,6 +320,6 @@ def test_prefault_keeps_contents_and_skips_small_records():
     assert (big[1] == -1.0).all() and not big[2:].any() and (small == 2.0).all()
     kernel = tuple(int(p) for p in re.findall(r"\d+", platform.release())[:2])
     if sys.platform.startswith("linux") and kernel >= (5, 14):  # the advice exists: the call must succeed
-        other = _record(1, _HUGE_ADVICE // 8)
+        other = record(1, _HUGE_ADVICE // 8)
         assert _MADVISE(other.ctypes.data, other.nbytes, _MADV_POPULATE_WRITE) == 0
         assert not other.any()
