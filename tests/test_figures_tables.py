@@ -4,12 +4,12 @@ figures that say nothing where a value is inf, and shipped files that the code w
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import re
 from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import load_script
 
 pytest.importorskip("matplotlib")
 
@@ -243,10 +243,7 @@ def test_every_markdown_table_the_harness_writes_is_valid(every_protocol, thirte
 
 
 def _example():
-    spec = importlib.util.spec_from_file_location("train_and_compare", ROOT / "examples" / "train_and_compare.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("examples/train_and_compare.py")
 
 
 def test_the_shipped_headline_is_what_the_code_writes_from_its_files(tmp_path):

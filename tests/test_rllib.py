@@ -9,12 +9,11 @@ with PYTHONHASHSEED); the test asserts it is at least 40% better.
 
 from __future__ import annotations
 
-import importlib.util
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import load_script
 
 ray = pytest.importorskip("ray")
 pytest.importorskip("ray.rllib")
@@ -35,10 +34,7 @@ from baselines.rl.rllib import (  # noqa: E402
 )
 
 # The examples' quick task, so that the test exercises what the example runs.
-_PATH = Path(__file__).resolve().parents[1] / "examples" / "rllib_ppo.py"
-_spec = importlib.util.spec_from_file_location("rllib_ppo", _PATH)
-example = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(example)
+example = load_script("examples/rllib_ppo.py")
 TINY = example.QUICK_ENV
 
 

@@ -9,11 +9,9 @@ asserts it is at least 40% better.
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
+from conftest import load_script
 
 torch = pytest.importorskip("torch")
 pytest.importorskip("torchrl")
@@ -22,10 +20,7 @@ from torchrl.envs.utils import check_env_specs  # noqa: E402
 
 pytestmark = pytest.mark.filterwarnings("ignore:PettingZoo in TorchRL is tested:UserWarning")
 
-_PATH = Path(__file__).resolve().parents[1] / "examples" / "torchrl_ppo.py"
-_spec = importlib.util.spec_from_file_location("torchrl_ppo", _PATH)
-example = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(example)
+example = load_script("examples/torchrl_ppo.py")
 
 
 def test_the_wrapped_env_passes_torchrl_spec_checks():

@@ -11,19 +11,14 @@ printed on failure. The first run resumes through ``--resume``, the other two th
 
 from __future__ import annotations
 
-import importlib.util
 import random
-from pathlib import Path
 
 import pytest
+from conftest import load_script
 
 pytest.importorskip("stable_baselines3")
 
-_spec = importlib.util.spec_from_file_location(
-    "kill_train", Path(__file__).resolve().parents[1] / "benchmarks" / "kill_train.py"
-)
-kill_train = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(kill_train)
+kill_train = load_script("benchmarks/kill_train.py")
 
 
 def test_interrupted_training_leaves_loadable_resumable_runs(tmp_path):

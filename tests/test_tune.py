@@ -4,11 +4,11 @@ ray[tune] (its own CI step)."""
 from __future__ import annotations
 
 import csv
-import importlib.util
 import json
 from pathlib import Path
 
 import pytest
+from conftest import load_script
 
 ray = pytest.importorskip("ray")
 tune = pytest.importorskip("ray.tune")
@@ -25,10 +25,7 @@ from baselines.rl.tune import (  # noqa: E402
 )
 
 # The examples' quick task, so that the test exercises what the example runs.
-_PATH = Path(__file__).resolve().parents[1] / "examples" / "tune_ppo.py"
-_spec = importlib.util.spec_from_file_location("tune_ppo", _PATH)
-example = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(example)
+example = load_script("examples/tune_ppo.py")
 TINY = example.QUICK_ENV
 HP = {"n_envs": 2, "n_steps": 12, "batch_size": 72, "n_epochs": 2, "eval.every": 10**6, "eval.episodes": 4}
 

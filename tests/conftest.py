@@ -1,0 +1,19 @@
+"""Shared helpers of the test suite."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+from types import ModuleType
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def load_script(relative: str) -> ModuleType:
+    """A script of the project that is not part of the package (``examples/…``, ``benchmarks/…``), imported as a
+    module from its file, so that a test exercises exactly what the script runs."""
+    path = ROOT / relative
+    spec = importlib.util.spec_from_file_location(path.stem, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
