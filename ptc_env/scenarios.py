@@ -165,11 +165,8 @@ class EnvConfig:
         scenario: the preset the defaults came from (informational once built).
         n_followers: N, an integer in [1, 1_000_000] (a cap far above the paper's 200 and the tests' 10,000
             that keeps a typo such as ``10**12`` from becoming a MemoryError).
-        order: n, the chain length of every agent, an integer in [1, 20]. The exact ZOH overflows at
-            n = 171 (171! exceeds a float) and its input gain h^n underflows to 0 long before (n ~ 100 at
-            dt = 1e-3); the TBG references of order 2n+1 are solved in exact arithmetic, 0.8 s at n = 20
-            and 3.5 s at n = 30, with derivatives of 1e15 at n = 20 and 1e32 at n = 30. 20 is well inside
-            what every part handles.
+        order: n, the chain length of every agent, an integer in [1, 20]: well inside what the exact ZOH
+            and the TBG references of order 2n+1 handle (docs/measurements.md, "Configuration caps").
         graph: a :class:`Graph` or a preset name (``paper_g1``, ``paper_g2``, ``ring``, ``path``, ``star``,
             ``random_spanning_tree``) built with ``n_followers`` (and ``graph_seed``). Arrays and edge lists
             are rejected, not guessed at: an adjacency matrix says nothing about which followers hear the
@@ -182,8 +179,8 @@ class EnvConfig:
         t_f: the prescribed time [s], finite and > 0; at least the smallest normal float (2.2e-308), so
             that the observation's 1 / t_f is finite.
         dt: control period [s], finite, > 0 and <= t_f.
-        substeps: physics steps per control step, an integer in [1, 10_000] (10_000 substeps of the
-            smallest graph already take ~0.1 s per control step).
+        substeps: physics steps per control step, an integer in [1, 10_000] (docs/measurements.md,
+            "Configuration caps").
         integrator: ``"euler"`` (the paper's), ``"rk4"`` or ``"exact"`` (zero-order hold).
         horizon: episode length [s], finite and >= dt; None means 1.2 t_f.
         max_cycles: if set, truncate after this many control steps instead of horizon / dt; an integer in

@@ -1,8 +1,7 @@
 """Training, saving, loading, resuming and the residual mode on a tiny, easy configuration.
 
-The tiny task: a ring of 3 single integrators (n = 1), dt = 0.1, t_f = 1, 12 steps per episode. Measured
-with the hyperparameters below (seed 0): the deterministic evaluation return on 16 fixed episodes goes
-from -21.0 untrained to -3.6 after 3,000 slot-steps and -1.7 after 6,000; the test trains 4,000.
+The tiny task: a ring of 3 single integrators (n = 1), dt = 0.1, t_f = 1, 12 steps per episode; the learning
+thresholds and the returns they were set against are in docs/measurements.md ("The learning tests").
 """
 
 from __future__ import annotations

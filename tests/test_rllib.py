@@ -1,10 +1,9 @@
 """RLlib: multi-agent PPO with one shared policy, the env from a plain config dict through Ray's registry,
 seeded creation, and render() through RLlib's wrapper. Skipped without ray[rllib] (its own CI step).
 
-The tiny task of tests/test_rl.py (a ring of 3 single integrators, 12 steps per episode). Measured with the
-configuration below (seed 0): the deterministic evaluation return on 16 fixed episodes goes from -41.2
-untrained to between -6.5 and -8.4 after 2 iterations (RLlib orders agents by string hash, so runs differ
-with PYTHONHASHSEED); the test asserts it is at least 40% better.
+The tiny task of tests/test_rl.py (a ring of 3 single integrators, 12 steps per episode); the test asserts
+the return at least 40% better than untrained (the measured returns: docs/measurements.md, "The learning
+tests").
 """
 
 from __future__ import annotations
