@@ -277,12 +277,14 @@ class BatchSim:
         state = {k: v for k, v in self.__dict__.items() if k not in self._VIEWS}
         if self._lu is not None and not isinstance(self._lu, tuple):  # scipy's SuperLU does not pickle
             state["_lu"] = "sparse"
+        state["_work"] = self._work.size  # the compiled loop's scratch: no state, made again on arrival
         return state
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
         if isinstance(self._lu, str):
             self._lu = spla.splu(sp.csc_matrix(self.graph.pinned_laplacian))
+        self._work = np.empty(self._work)
         self._make_views()
 
     def _solve_loop(self, rhs: np.ndarray) -> np.ndarray:
