@@ -468,14 +468,10 @@ class BatchSim:
     def _substeps_numpy(self) -> None:
         """The control step's physics in numpy (the reference the compiled loop reproduces)."""
         X = self._X
-        leader_moves = self._leader_moves
-        XL = self._XL[None] if leader_moves else None
         for s in range(self.substeps):
             t = self._t if s == 0 else (self._k + s / self.substeps) * self.dt
             if self.integrator == "rk4":
                 self._rk4(X, t, self._w)
-                if leader_moves:
-                    self._rk4(XL, t, lambda Y, tt: self.leader.input(tt)[None])
                 continue
             if not self._linear:
                 w = self._w(X, t)
@@ -484,7 +480,17 @@ class BatchSim:
             else:
                 w = self._V + (self._rho if s == 0 else self._disturbance_at(t))
             self._advance_chain(X, w, self._tmp)
-            if leader_moves:
+        if self._leader_moves:  # uncoupled from the followers within a step: its own loop, the same values
+            self._leader_substeps_numpy()
+
+    def _leader_substeps_numpy(self) -> None:
+        """The leader's substeps under its input u_l(t) (eq. dyn_leader), in numpy."""
+        XL = self._XL[None]
+        for s in range(self.substeps):
+            t = self._t if s == 0 else (self._k + s / self.substeps) * self.dt
+            if self.integrator == "rk4":
+                self._rk4(XL, t, lambda Y, tt: self.leader.input(tt)[None])
+            else:
                 self._advance_chain(XL, self.leader.input(t)[None])
 
     def _substeps_compiled(self) -> None:
@@ -505,14 +511,8 @@ class BatchSim:
             zero = np.zeros((1, max(B, 2)))
             kernel.advance(kernel.free_chain(plan), self._S_buf[N:], 1, B, n, zero, zero, self._P, self._t,
                            self._k, self.dt, self.substeps, self._Phi, self._Gamma, self._work)  # fmt: skip
-            return
-        XL = self._XL[None]
-        for s in range(self.substeps):
-            t = self._t if s == 0 else (self._k + s / self.substeps) * self.dt
-            if self.integrator == "rk4":
-                self._rk4(XL, t, lambda Y, tt: self.leader.input(tt)[None])
-            else:
-                self._advance_chain(XL, self.leader.input(t)[None])
+        else:
+            self._leader_substeps_numpy()
 
     def step(self, action: np.ndarray) -> None:
         """Advance every environment by one control period under ``action`` ``(B, N)``."""
