@@ -68,7 +68,7 @@ TRAIN_PLAN: dict[str, dict[str, dict]] = {
         # protocol; its settings: the tasks section of recurrent_ppo.yaml
         "rppo_residual_tbg_sampled_delay": dict(algo="recurrent_ppo", residual="tbg_sampled_delay"),
         # the same on the protocol with its end-game horizon tuned on this task's training seeds
-        # (benchmarks/delay_horizon.py), with a quarter of the reach: the exploration noise in v shrinks with it
+        # (research/delay_horizon.py), with a quarter of the reach: the exploration noise in v shrinks with it
         "rppo_residual_tbg_sampled_delay_mh50": dict(
             algo="recurrent_ppo",
             residual="tbg_sampled_delay",
@@ -91,7 +91,7 @@ TRAIN_PLAN: dict[str, dict[str, dict]] = {
 #: scripted protocols with gains tuned on a training task's tuning episodes (not its evaluation seeds), shown
 #: on that task and on the tasks that reuse its models: the strongest scripted baseline there
 TUNED: dict[str, tuple[str, ...]] = {
-    "consensus_delayed_v0": ("tbg_sampled_delay:min_horizon=50",),  # python benchmarks/delay_horizon.py
+    "consensus_delayed_v0": ("tbg_sampled_delay:min_horizon=50",),  # python research/delay_horizon.py
 }
 #: explicit cross-task evaluations: models of another training task, labelled with it in the table
 ALSO_FROM: dict[str, tuple[str, ...]] = {"consensus_nominal_v0": ("consensus_disturbed_v0",)}

@@ -10,7 +10,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def load_script(relative: str) -> ModuleType:
-    """A script of the project that is not part of the package (``examples/…``, ``benchmarks/…``), imported as a
+    """A script of the project that is not part of the package (``examples/…``, ``tools/…``), imported as a
     module from its file, so that a test exercises exactly what the script runs."""
     path = ROOT / relative
     spec = importlib.util.spec_from_file_location(path.stem, path)

@@ -1,6 +1,6 @@
 """Property-based fuzzing of what ptc-env accepts (deterministic: derandomized, no database).
 
-Corpora, each run through one classifier that ``benchmarks/fuzz_report.py`` shares:
+Corpora, each run through one classifier that ``tools/fuzz_report.py`` shares:
 
 * configurations: every field drawn valid or invalid (wrong types, NaN, inf, huge, negative, numpy
   scalars, wrong shapes). A configuration either builds an env whose reset and zero-action steps give

@@ -7,7 +7,7 @@ e_tf 4.5e-5 / 3.8e-2, hold 4.5e-4 / 0.63, total variation 105 / 148; Delta = 0.0
 hold 9.9e-6 / 0.61; constant disturbance (0.05): 1.5e-15 / 2.5e-2, hold 1.5e-15 / 0.24; g x 0.9 (0.05):
 4.4e-6 / 1.7e-2, hold 6.5e-6; none (0.05): 3.7e-15 / 1.5e-15. Each bound below is the issue's target
 (the sketch's number) or, where that is far away, about 3x the measured value, so that a regression fails.
-The 100-episode statistics are in benchmarks/sampled_robust.py and docs/sampled_robust.md.
+The 100-episode statistics are in research/sampled_robust.py and docs/sampled_robust.md.
 """
 
 from __future__ import annotations
@@ -168,7 +168,7 @@ def test_estimator_is_what_rejects() -> None:
 
 def test_error_falls_with_the_predictor_order() -> None:
     """e_tf ~ h (h omega)^(slopes+1) (docs): at Delta = 0.05 (h omega = 1/4) three first moments instead of
-    none gain about (1/4)^-3; the Delta-orders themselves are measured in benchmarks/sampled_robust.py."""
+    none gain about (1/4)^-3; the Delta-orders themselves are measured in research/sampled_robust.py."""
     env = make_env(0.05, "paper")
     policies = [make_policy("tbg_sampled_robust", env, slopes=j) for j in (0, 1, 3)]
     e = [metrics.error_at(t)[1] for t in ptc_env.rollouts(env, policies, [3, 3, 3])]

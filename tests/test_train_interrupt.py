@@ -1,8 +1,8 @@
 """Stopping ``python -m baselines.cli train``: the newest checkpoint loads and ``--resume`` continues the run
-with a log that has no silent hole (three tries in parallel; ``benchmarks/kill_train.py --tries 10`` runs
+with a log that has no silent hole (three tries in parallel; ``tools/kill_train.py --tries 10`` runs
 more, SIGKILL included).
 
-The tries are those of the benchmark script: SIGINT during the imports and set-up, SIGINT at a random
+The tries are those of ``tools/kill_train.py``: SIGINT during the imports and set-up, SIGINT at a random
 delay while learning, and a hard exit between a checkpoint and its progress.csv row (the fault the
 script injects through ``PTC_ENV_FAULT``); the random delay is drawn from a fresh seed per test run,
 printed on failure. The first run resumes through ``--resume``, the other two through
@@ -18,7 +18,7 @@ from conftest import load_script
 
 pytest.importorskip("stable_baselines3")
 
-kill_train = load_script("benchmarks/kill_train.py")
+kill_train = load_script("tools/kill_train.py")
 
 
 def test_interrupted_training_leaves_loadable_resumable_runs(tmp_path):

@@ -71,7 +71,7 @@ class TBGSampledDelay(TBGSampledRobust):
     only as the plan converges, not exactly, which through a buffer no protocol achieves anyway.
     ``min_horizon=n`` restores ``tbg_sampled``'s end-game (better at some steps, unstable at others; docs).
     The best value depends on the control period and the graph: tune it on episodes of the task at hand
-    (``benchmarks/delay_horizon.py``; the headline's delay tasks show the tuned protocol beside the default).
+    (``research/delay_horizon.py``; the headline's delay tasks show the tuned protocol beside the default).
     """
 
     required_fields = ("e", "e0", "t", "neighbour_input", "leader_feedforward", "beta")

@@ -159,7 +159,7 @@ class PTCEval(BaseCallback):
         return True
 
 
-#: Fault injection for the kill tests (benchmarks/kill_train.py): ``PTC_ENV_FAULT=exit_after_checkpoint:K``
+#: Fault injection for the kill tests (tools/kill_train.py): ``PTC_ENV_FAULT=exit_after_checkpoint:K``
 #: makes the K-th periodic checkpoint of the process (K = 1 if omitted) end it with ``os._exit(FAULT_EXIT)``
 #: right after the checkpoint is saved, before the rollout's row reaches progress.csv: a hard kill at the
 #: one moment a checkpoint is newer than the log. Read once when the callback is made; unset, it costs nothing.

@@ -1,7 +1,7 @@
 """Measurements behind docs/sampled_robust.md: tbg_sampled_robust and tbg_sampled_delay against tbg_sampled.
 
-    python benchmarks/sampled_robust.py --out results/sampled_robust            # everything (~25 min, 2 cores)
-    python benchmarks/sampled_robust.py --out results/sr --episodes 20 --parts cells,scaling
+    python research/sampled_robust.py --out research/results/sampled_robust   # everything (~25 min, 2 cores)
+    python research/sampled_robust.py --out /tmp/sr --episodes 20 --parts cells,scaling
 
 Parts (``--parts``, comma-separated; default all):
 
@@ -304,7 +304,7 @@ def report(summary: dict[str, Any]) -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument(
-        "--out", type=Path, default=Path("results/sampled_robust"), help="folder for the CSV/JSON files"
+        "--out", type=Path, default=Path("research/results/sampled_robust"), help="folder for the CSV/JSON files"
     )
     parser.add_argument("--episodes", type=int, default=100, help="seeded episodes per cell (default 100)")
     parser.add_argument("--parts", default="cells,episodes,scaling,delay", help="comma-separated parts to run")

@@ -1,6 +1,6 @@
 """Is the recurrent residual's gain on the delay tasks real? Paired, fresh-episode and open-loop checks.
 
-    python benchmarks/delay_learned.py [--method RUNS] [--fresh 300] [--out results/delay_learned]
+    python research/delay_learned.py [--method RUNS] [--fresh 300] [--out research/results/delay_learned]
 
 ``--method``: a folder of run folders (default: the shipped
 ``benchmarks/results/runs/consensus_delayed_v0/rppo_residual_tbg_sampled_delay_mh50``).
@@ -117,7 +117,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--method", default=str(METHOD), help="a folder of run folders (default: %(default)s)")
     ap.add_argument("--fresh", type=int, default=300, help="episodes of the fresh check, >= 1 (default 300)")
-    ap.add_argument("--out", type=Path, default=Path("results/delay_learned"))
+    ap.add_argument("--out", type=Path, default=Path("research/results/delay_learned"))
     args = ap.parse_args()
     if args.fresh < 1:
         ap.error(f"--fresh must be an integer >= 1; got {args.fresh}")

@@ -1,7 +1,7 @@
 """Can a gain on the received neighbour inputs' change compensate the buffer? A probe on the delayed task.
 
-    python benchmarks/delay_compensation.py [--episodes 100] [--gains -0.25 0.1 0.25 0.5] [--tau0 0 0.6 0.9]
-        [--out results/delay_compensation]
+    python research/delay_compensation.py [--episodes 100] [--gains -0.25 0.1 0.25 0.5] [--tau0 0 0.6 0.9]
+        [--out research/results/delay_compensation]
 
 Through ``comm_delay=1`` agent i receives s_i(k-1) = sum_j a_ij v_j(k-1) where its chain needs s_i(k).
 The simplest learned compensator a residual network could represent is a gain schedule on the change it
@@ -70,7 +70,7 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=100, help="the task's first episodes (default: its 100)")
     ap.add_argument("--gains", type=float, nargs="+", default=[-0.25, 0.1, 0.25, 0.5])
     ap.add_argument("--tau0", type=float, nargs="+", default=[0.0, 0.6, 0.9])
-    ap.add_argument("--out", type=Path, default=Path("results/delay_compensation"))
+    ap.add_argument("--out", type=Path, default=Path("research/results/delay_compensation"))
     args = ap.parse_args()
     task = get_task("consensus_delayed_v0")
     if not 1 <= args.episodes <= task.episodes:

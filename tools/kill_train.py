@@ -1,6 +1,6 @@
 """Stop ``python -m baselines.cli train`` at random moments, resume it, and check what is left.
 
-    python benchmarks/kill_train.py --tries 10 [--seed 0] [--parallel 2] [--keep DIR] [--json PATH]
+    python tools/kill_train.py --tries 10 [--seed 0] [--parallel 2] [--keep DIR] [--json PATH]
 
 Each try trains a tiny PPO run (a ring of 3 single integrators, dt = 0.1, B = 2, 12-step rollouts of 72
 slot-steps, a checkpoint every 288 slot-steps, that is at the end of every fourth rollout) into a fresh

@@ -1,7 +1,7 @@
 """The robustness table: every TBG protocol under disturbances, model mismatch, delays and packet dropouts.
 
-    python benchmarks/robustness.py --out benchmarks/results/robustness     # about 5 min on 2 cores
-    python benchmarks/robustness.py --episodes 4 --out /tmp/rob              # a quick look
+    python research/robustness.py --out research/results/robustness     # about 5 min on 2 cores
+    python research/robustness.py --episodes 4 --out /tmp/rob             # a quick look
 
 paper_g2 with the paper's agents, x(0) ~ U(-2, 2) (episodes seeded 0, 1, ...), t_f = 5 s, horizon 1.2 t_f,
 RK4 physics at h = 1 ms, at control periods 0.05 and 0.01 s; each protocol is run as `ptc_env.rollouts` of
@@ -69,7 +69,7 @@ def make_env(dt: float, setting: str) -> Any:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--episodes", type=int, default=20, help="episodes per cell (default 20)")
-    ap.add_argument("--out", default="results/robustness", help="output folder")
+    ap.add_argument("--out", default="research/results/robustness", help="output folder")
     args = ap.parse_args()
     if args.episodes < 1:
         ap.error(f"--episodes must be >= 1; got {args.episodes}")

@@ -1,6 +1,7 @@
 """Tune ``tbg_sampled_delay``'s end-game horizon on the delayed task's tuning episodes, then evaluate it.
 
-    python benchmarks/delay_horizon.py [--horizons 30 40 44 ... 70] [--tuning-seed 0] [--out results/delay_horizon]
+    python research/delay_horizon.py [--horizons 30 40 44 ... 70] [--tuning-seed 0]
+        [--out research/results/delay_horizon]
 
 Through the buffer the protocol never plans over fewer than ``min_horizon`` periods (its default, 40,
 was chosen for stability at three control periods, docs/sampled_robust.md section 6). Too few and the
@@ -54,7 +55,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--horizons", type=int, nargs="+", default=[30, 36, 40, 44, 46, 48, 50, 52, 54, 56, 60, 70])
     ap.add_argument("--tuning-seed", type=int, default=0, help="the tuning episodes' first seed (default 0)")
-    ap.add_argument("--out", type=Path, default=Path("results/delay_horizon"))
+    ap.add_argument("--out", type=Path, default=Path("research/results/delay_horizon"))
     args = ap.parse_args()
     task = get_task(TUNE_TASK)
     K_f = int(round(task.config["t_f"] / task.config["dt"]))

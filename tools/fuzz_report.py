@@ -1,6 +1,6 @@
 """Outcome counts of the fuzz corpora of ``tests/test_fuzz.py``, run with the test's examples or more.
 
-    python benchmarks/fuzz_report.py [--scale 1] [--only CORPUS ...] [--json PATH]
+    python tools/fuzz_report.py [--scale 1] [--only CORPUS ...] [--json PATH]
 
 Prints one table: per corpus (``tests/test_fuzz.CORPORA``: configurations, actions, policy and scenario
 specs, run folders, resume and locks, sweeps, model callables), how many cases were tried and how many
