@@ -28,7 +28,10 @@ from .registry import list_policies, parse_policy_spec
 from .rl.learned import FEATURES
 
 DISTURBANCES = list(DISTURBANCE_NAMES)
-_SCENARIO_OPTIONS = ("dt", "integrator", "t_f", "n_followers", "order", "comm_delay", "comm_dropout", "substeps")
+_SCENARIO_OPTIONS = (
+    "dt", "integrator", "t_f", "n_followers", "order", "comm_delay", "comm_dropout", "comm_recovery", "substeps",
+    "measurement_noise", "input_hold",
+)  # fmt: skip
 
 
 # ------------------------------------------------------------------ errors and option types
@@ -168,10 +171,20 @@ def add_scenario_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--n-followers", type=int, help="N (the scenario's by default)")
     p.add_argument("--order", type=int, help="n, the chain length (the scenario's by default)")
     p.add_argument("--comm-delay", type=int, help="control steps of delay: 1 = the paper's buffer, 0 = instantaneous")
-    p.add_argument("--comm-dropout", type=float, help="probability in [0, 1) that a link loses its message at a step")
+    _add_imperfection_args(p)
     p.add_argument("--substeps", type=int, help="physics steps per control step (default 1)")
     p.add_argument("--seed", type=_SEED, default=0, help="episode seed, an integer >= 0 (default 0)")
     p.add_argument("--tol", type=_POSITIVE, default=1e-4, help="consensus tolerance on ||e^f||, > 0 (default 1e-4)")
+
+
+def _add_imperfection_args(p: argparse.ArgumentParser) -> None:
+    """Link losses, sensor noise and the actuator's hold: the options of the EnvConfig fields of the same names."""
+    p.add_argument("--comm-dropout", type=float, help="probability in [0, 1) that a link loses its message at a step")
+    p.add_argument(
+        "--comm-recovery", type=float, help="persistent outages: probability in (0, 1] that a failed link recovers"
+    )
+    p.add_argument("--measurement-noise", type=float, help="std >= 0 of the noise on every measured channel")
+    p.add_argument("--input-hold", choices=["v", "u"], help="what the actuator holds over a period (default v)")
 
 
 def _parse_hp(items: list[str] | None) -> dict[str, Any]:
@@ -373,6 +386,14 @@ def cmd_tune(args: argparse.Namespace) -> int:
     return 0
 
 
+def _links_cell(c: Any) -> str:
+    """A task's link losses in a few characters: none, i.i.d. p, or outages (fail p, recover r)."""
+    p, r = c.get("comm_dropout", 0.0), c.get("comm_recovery")
+    if not p:
+        return "-"
+    return f"drop {p:g}" if r is None else f"outage {p:g}/{r:g}"
+
+
 def cmd_tasks(args: argparse.Namespace) -> int:
     from ptc_env.tasks import get_task
 
@@ -392,6 +413,9 @@ def cmd_tasks(args: argparse.Namespace) -> int:
             "dt": f"{c['dt']:g}",
             "physics": f"{c['integrator']}" + (f" x{c['substeps']}" if c.get("substeps", 1) > 1 else ""),
             "comm_delay": str(c["comm_delay"]),
+            "links": _links_cell(c),
+            "noise": f"{c.get('measurement_noise', 0.0):g}",
+            "hold": c.get("input_hold", "v"),
             "disturbance": str(c["disturbance"]),
             "|v| bound": f"{c['action_bound']:g}",
             "description": t.description,
@@ -687,7 +711,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--n-followers", type=int, help="N (the scenario's by default)")
     p.add_argument("--order", type=int, help="n, the chain length (the scenario's by default)")
     p.add_argument("--comm-delay", type=int, help="control steps of delay: 1 = the paper's buffer, 0 = instantaneous")
-    p.add_argument("--comm-dropout", type=float, help="probability in [0, 1) that a link loses its message at a step")
+    _add_imperfection_args(p)
     p.add_argument("--substeps", type=int, help="physics steps per control step (default 1)")
     p.add_argument("--action-bound", type=_POSITIVE, help="actuator bound |v| <= b for every policy, > 0")
     p.add_argument("--no-figures", action="store_true", help="no figures (tables and episode metrics only)")

@@ -4,7 +4,8 @@
 world: it owns what turns a simulator into a benchmark task, for all B environments at once, on
 ``(B, N, ...)`` arrays:
 
-* observations (:mod:`ptc_env.observations`): a fresh ``(B, N, d)`` array of ``obs_dtype`` per call;
+* observations (:mod:`ptc_env.observations`): a fresh ``(B, N, d)`` array of ``obs_dtype`` per call, with
+  the measurement noise of :mod:`ptc_env.sensors` added where ``measurement_noise > 0``;
 * actions: scaled by ``action_bound`` when ``normalize_actions`` (the core clips at the bound, i.e. at
   [-1, 1] before scaling) and the clipped ones counted per agent and episode (``n_clipped``);
 * reward (:mod:`ptc_env.reward`), per agent;
@@ -33,6 +34,7 @@ from .core import BatchSim
 from .observations import ObservationLayout, ObservationWriter
 from .reward import compute_reward, squared_norms
 from .scenarios import EnvConfig, build_sim
+from .sensors import MeasurementNoise
 
 __all__ = ["BatchEnv"]
 
@@ -55,6 +57,9 @@ class BatchEnv:
         self.n_followers = N = config.n_followers
         self.layout = ObservationLayout(config.observation_fields, config.order, config.t_f)
         self._writer = ObservationWriter(self.layout, self.sim)
+        self.noise = None
+        if config.measurement_noise > 0.0:
+            self.noise = MeasurementNoise(config.measurement_noise, B, N, config.order, config.comm_delay >= 1)
         self.obs_dim = self.layout.size
         self.obs_dtype = np.dtype(config.obs_dtype)
         info = np.finfo(self.obs_dtype)  # kept as numbers: an finfo object does not copy
@@ -104,10 +109,10 @@ class BatchEnv:
         sim = self.sim
         sim.reset(env_ids, seeds=seeds, x0=x0)
         self._writer.refresh(sim)
-        if env_ids is None:
-            self.n_clipped[...] = 0
-        else:
-            self.n_clipped[np.asarray(env_ids, dtype=int)] = 0
+        ids = np.arange(self.n_envs) if env_ids is None else np.asarray(env_ids, dtype=int).reshape(-1)
+        self.n_clipped[ids] = 0
+        if self.noise is not None:  # drawn after the simulator's own draws of the episode
+            self.noise.reset(ids, [sim.episode_generator(b) for b in ids], sim.e0)
         self.err2 = squared_norms(sim.e)
         obs = self.observe()
         if not math.isfinite(float(obs.sum())):  # an initial error that overflows: saturated, as a step's are
@@ -117,7 +122,8 @@ class BatchEnv:
 
     def observe(self) -> np.ndarray:
         """Every agent's observation, ``(B, N, d)``: a fresh array (callers may keep it)."""
-        return self._writer.write(self.sim, self.obs_dtype)
+        obs = self._writer.write(self.sim, self.obs_dtype)
+        return obs if self.noise is None else self.noise.apply(obs, self.layout)
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Advance every environment one control step under ``actions`` ``(B, N)`` (the env's convention:
@@ -141,6 +147,8 @@ class BatchEnv:
                 sim.step(np.where(np.isinf(a), a, np.clip(a, -self._max_action, self._max_action)) * self.action_scale)
         if sim.any_clipped:
             self.n_clipped += sim.clipped
+        if self.noise is not None:
+            self.noise.advance()
         bad_state = sim.any_diverged(cfg.divergence_bound)
         if bad_state:  # already flagged: the arithmetic on inf / NaN below need not warn
             with np.errstate(all="ignore"):

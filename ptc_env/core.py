@@ -16,6 +16,12 @@ exact zero-order-hold transition of the integrator chain. The input transformati
 u_i = (-f_i + v_i)/g_i (eq. CLtransformation) runs at the physics rate; when the plant is the
 nominal model it cancels exactly and f, g are never evaluated.
 
+With ``input_hold="u"`` the actuator holds the physical input instead: u_i(k) = (v_i(k) - f_i(x_i(t_k))) /
+g_i(x_i(t_k)) is computed at the sample and held over the period, so the plant runs x_in' = f_i(x_i) +
+g_i(x_i) u_i(k) + rho_i and f_i, g_i drift away from their sampled values within the period: the chain
+no longer sees v_i exactly (unless f_i, g_i are constant). ``"v"`` (the default) is the ideal
+transformation, applied continuously.
+
 Neighbours' inputs reach an agent through a buffer of ``comm_delay`` control steps (the paper's
 "inputs from the previous time instant", Remark 3): at step k agent i observes
 sum_j a_ij v_j(k - comm_delay). ``comm_delay=0`` is instantaneous communication: the loop of
@@ -93,6 +99,8 @@ from .validation import (
     check_action_mode,
     check_comm_delay,
     check_comm_dropout,
+    check_comm_recovery,
+    check_input_hold,
     check_int,
     check_integrator,
     check_order,
@@ -129,6 +137,10 @@ class BatchSim:
         n_envs: B.
         backend: ``"auto"`` runs the substeps compiled where :func:`ptc_env.kernel.plan` supports the
             configuration and numba is installed, else in numpy; ``"numpy"`` always numpy (the reference).
+        comm_recovery: None (losses independent over steps) or the probability in (0, 1] that a link that
+            lost the last message delivers this one: persistent outages (:mod:`ptc_env.links`).
+        input_hold: what the actuator holds over a control step with v actions: ``"v"`` (the transformation
+            runs at the physics rate) or ``"u"`` (u computed from v at the sample, held; module docstring).
     """
 
     def __init__(
@@ -150,6 +162,8 @@ class BatchSim:
         n_envs: int = 1,
         comm_dropout: float = 0.0,
         backend: Literal["auto", "numpy", "numba"] = "auto",
+        comm_recovery: float | None = None,
+        input_hold: Literal["v", "u"] = "v",
     ) -> None:
         N = graph.n_followers
         order, substeps = check_order(order), check_substeps(substeps)
@@ -157,6 +171,7 @@ class BatchSim:
         integrator, action_mode = check_integrator(integrator), check_action_mode(action_mode)
         comm_delay, action_bound = check_comm_delay(comm_delay), check_action_bound(action_bound)
         comm_dropout = check_comm_dropout(comm_dropout)
+        comm_recovery, input_hold = check_comm_recovery(comm_recovery), check_input_hold(input_hold)
         n_envs = check_int("n_envs", n_envs, 1, MAX_ENVS)
         if comm_delay == 0 and action_mode != "v":
             raise ValueError("comm_delay=0 (the loop solved exactly) needs action_mode='v'")
@@ -180,13 +195,17 @@ class BatchSim:
             raise ValueError(f"leader_state must have length n = {n}; got {self.leader.x0.shape[0]}")
         self.comm_delay = int(comm_delay)
         self.action_mode = action_mode
+        self.input_hold = input_hold
+        # What the physics holds over a control step: u itself (raw actions, or u computed from v at the
+        # sample by the nominal model) or v, the transformation then running at the physics rate.
+        self._holds_u = action_mode == "u" or input_hold == "u"
         self.action_bound = float(action_bound)
         self._initial_state = self._check_initial_state(initial_state)
         # The transformation cancels f, g exactly when plant == nominal: skip them on the hot path.
-        self._linear = self.action_mode == "v" and self.plant is self.agents
+        self._linear = not self._holds_u and self.plant is self.agents
         self._Phi, self._Gamma = zoh(n, self.h)
         self._plan, self.backend_reason = kernel.plan(
-            integrator=integrator, action_mode=action_mode, agents=self.agents, plant=self.plant,
+            integrator=integrator, action_mode="u" if self._holds_u else "v", agents=self.agents, plant=self.plant,
             disturbance=self.disturbance, order=n, backend=backend,
         )  # fmt: skip
         self._P: np.ndarray | None = None  # the disturbance's parameters stacked for the kernel
@@ -221,6 +240,7 @@ class BatchSim:
         self._v_is_slot = action_mode == "v" and comm_delay == 1
         self._U_own = None if self._v_is_slot else np.zeros((N, B))
         self._V_own = None if (action_mode == "v" and comm_delay != 0) else np.zeros((N, B))
+        self._U_held = np.zeros((N, B)) if (action_mode == "v" and input_hold == "u") else None
         self._make_views()
         self._rho = np.zeros((N, B))
         self._clipped = np.zeros((N, B), dtype=bool)
@@ -247,7 +267,8 @@ class BatchSim:
         self._rngs = [np.random.default_rng() for _ in range(B)]
         self.comm_dropout = comm_dropout
         lossy = comm_dropout > 0.0 and link_matrix(graph).nnz > 0  # p = 0 or no links: nothing at all
-        self._links = LinkChannel(graph, comm_dropout, B, self.comm_delay) if lossy else None
+        self.comm_recovery = comm_recovery
+        self._links = LinkChannel(graph, comm_dropout, B, self.comm_delay, comm_recovery) if lossy else None
         self._dropout = self._links is not None
 
     # Views into the buffers. A copy (deepcopy, pickle) would turn every view into an array of its own
@@ -387,6 +408,8 @@ class BatchSim:
             self._vbuf[:, :, ids] = 0.0
         self._V[:, ids] = 0.0
         self._U[:, ids] = 0.0
+        if self._U_held is not None:
+            self._U_held[:, ids] = 0.0
         if self._dropout:
             self._links.reset(ids)
         self._clipped[:, ids] = False
@@ -396,6 +419,11 @@ class BatchSim:
         self._E0[:, :, ids] = self._E[:, :, ids]
         self._rho[:, ids] = self._disturbance_at(self._t)[:, ids]
         self._P = None
+
+    def episode_generator(self, b: int) -> np.random.Generator:
+        """A generator of environment b's own, seeded from its episode generator: for what a layer above the
+        physics draws per episode (measurement noise), so that the episode's seed reproduces it too."""
+        return np.random.default_rng(int(self._rngs[b].integers(2**63)))
 
     # --------------------------------------------------------------- physics
     def _update_coupling(self) -> None:
@@ -417,11 +445,11 @@ class BatchSim:
         if self._linear:
             return self._V if rho is None else self._V + rho
         fp, gp = self.plant.f_g(X)
-        if self.action_mode == "v":
+        if not self._holds_u:
             fn, gn = self.agents.f_g(X) if self.plant is not self.agents else (fp, gp)
             u = (self._V - fn) / gn  # eq. CLtransformation
         else:
-            u = self._U
+            u = self._u_phys
         w = fp + gp * u
         return w if rho is None else w + rho
 
@@ -502,7 +530,8 @@ class BatchSim:
             self._P = np.stack([self._params[key] for key in keys]) if keys else np.zeros((1, 1, 1))
         # The kernel indexes [i, b] of whole buffers: the slot's padded buffer rather than its view.
         V = self._slot_buf if self._V is self._slot else self._V
-        U = self._slot_buf if self._U is self._slot else self._U
+        U = self._u_phys
+        U = self._slot_buf if U is self._slot else U
         kernel.advance(plan, self._S_buf, N, B, n, V, U, self._P, self._t, self._k, self.dt, self.substeps,
                        self._Phi, self._Gamma, self._work)  # fmt: skip
         if not self._leader_moves:
@@ -556,6 +585,8 @@ class BatchSim:
                 np.clip(self._V, -self.action_bound, self.action_bound, out=self._V)
             if self._dropout:
                 self._links.deliver(self._V, dropped)
+        if self._U_held is not None:  # u from v at the sample, held by the actuator (eq. CLtransformation)
+            self._U_held[...] = self.agents.physical_input(self._X, self._V)
         if not self.disturbance.is_zero:
             self._rho[...] = self._disturbance_at(self._t)
 
@@ -677,10 +708,16 @@ class BatchSim:
         """The disturbance's parameters of environment ``env_id`` for this episode, each ``(N,)`` (a copy)."""
         return {key: val[:, env_id].copy() for key, val in self._params.items()}
 
+    @property
+    def _u_phys(self) -> np.ndarray:
+        """The u a held-input step applies: the raw action, or the one computed from v at the sample."""
+        return self._U if self._U_held is None else self._U_held
+
     def physical_input(self) -> np.ndarray:
-        """u_i applied to the plant over the last step (eq. CLtransformation at the step's end state), ``(B, N)``."""
-        if self.action_mode == "u":
-            return self._U.T.copy()
+        """u_i applied to the plant over the last step (eq. CLtransformation at the step's end state; the held
+        u itself when the actuator holds u), ``(B, N)``."""
+        if self._holds_u:
+            return self._u_phys.T.copy()
         return self.agents.physical_input(self._X, self._V).T
 
     def any_diverged(self, bound: float) -> bool:

@@ -1,6 +1,12 @@
 """Packet dropouts on the communication links: what each link last delivered, which messages are lost, and
 the loop of Remark 3 solved with what arrived (the model is in :mod:`ptc_env.core`'s docstring).
 
+Losses are independent over steps (each message lost with probability p), or, with a recovery probability
+r, persistent outages: a two-state (Gilbert) chain per link, a working link failing with probability p at a
+step and a failed one coming back with probability r, so an outage lasts 1/r steps on average and a link is
+down a share p / (p + r) of the time. Every link starts an episode working. ``r = 1 - p`` is the
+independent model in distribution, not in its draws.
+
 A link is an ordered pair j -> i with a_ij != 0, in CSR order (by receiver, then sender); a sparse graph has
 O(nnz) links and O(nnz) per-link state. :class:`LinkChannel` holds that state for B environments, with the
 batch axis innermost as in the simulator; :class:`ptc_env.core.BatchSim` makes one only when
@@ -39,16 +45,20 @@ class LinkChannel:
 
     Args:
         graph: the communication graph; its links are its nonzero a_ij.
-        p: the probability that a link loses its message at a control step, in (0, 1).
+        p: the probability that a link loses its message at a control step, in (0, 1) (with ``recovery``: that a
+            working link fails).
         n_envs: B.
         comm_delay: 0 prepares the loop solve with losses (:meth:`solve_loop`).
+        recovery: None (losses independent over steps) or the probability r in (0, 1] that a failed link
+            delivers again at the next step (module docstring).
     """
 
-    def __init__(self, graph: Graph, p: float, n_envs: int, comm_delay: int) -> None:
+    def __init__(self, graph: Graph, p: float, n_envs: int, comm_delay: int, recovery: float | None = None) -> None:
         N, B = graph.n_followers, n_envs
         A = link_matrix(graph)
         n_links = int(A.nnz)
         self.graph, self.p, self.n_envs = graph, float(p), B
+        self.recovery = None if recovery is None else float(recovery)
         indptr = A.indptr
         # Link l is senders[l] -> receivers[l] with weight a_l.
         self.ptr = np.asarray(indptr, dtype=np.intp)
@@ -67,6 +77,7 @@ class LinkChannel:
         self._block = np.zeros((chunk, n_links, B), dtype=bool)  # True: lost; row = step
         self._pos = chunk  # the row the next step uses; chunk: refill first
         self._rngs = [np.random.default_rng() for _ in range(B)]
+        self._down = np.zeros((n_links, B), dtype=bool)  # the outage chain after the last row drawn
         if comm_delay == 0:
             self._w = np.zeros((n_links, cols))
             self._c = np.zeros((N, cols))
@@ -96,10 +107,11 @@ class LinkChannel:
         self.held[:, ids] = 0.0
         self.count[:, ids] = 0
         self.last[:, ids] = False
-        self._refill(ids, self._pos)
+        self._refill(ids, self._pos, fresh=True)
 
-    def _refill(self, ids: Sequence[int] | np.ndarray, start: int) -> None:
-        """Rows ``start:`` of the draw block for environments ``ids``, each from its own generator in order."""
+    def _refill(self, ids: Sequence[int] | np.ndarray, start: int, fresh: bool = False) -> None:
+        """Rows ``start:`` of the draw block for environments ``ids``, each from its own generator in order
+        (``fresh``: at an episode's start, where an outage chain begins with every link working)."""
         block = self._block
         rows, n_links = block.shape[0] - start, block.shape[1]
         if rows <= 0:
@@ -107,7 +119,20 @@ class LinkChannel:
         u = np.empty((rows, n_links))
         for b in ids:
             self._rngs[b].random(out=u)
-            np.less(u, self.p, out=block[start:, :, b])
+            if self.recovery is None:
+                np.less(u, self.p, out=block[start:, :, b])
+            else:
+                self._outages(u, block[start:, :, b], b, fresh)
+
+    def _outages(self, u: np.ndarray, lost: np.ndarray, b: int, fresh: bool) -> None:
+        """Environment b's losses as the two-state chain: a working link fails if u < p, a failed one stays down
+        unless u < r. The chain goes on from the last row drawn for b, or from every link working (``fresh``)."""
+        p, r = self.p, self.recovery
+        prev = np.zeros(lost.shape[1], dtype=bool) if fresh else self._down[:, b].copy()
+        for m in range(u.shape[0]):
+            prev = np.where(prev, u[m] >= r, u[m] < p)
+            lost[m] = prev
+        self._down[:, b] = prev
 
     def next_drops(self) -> np.ndarray:
         """This step's losses ``(links, B)`` bool (True: lost), counted per link."""

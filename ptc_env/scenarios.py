@@ -52,8 +52,11 @@ from .validation import (
     check_choice,
     check_comm_delay,
     check_comm_dropout,
+    check_comm_recovery,
+    check_input_hold,
     check_int,
     check_integrator,
+    check_measurement_noise,
     check_names,
     check_order,
     check_output,
@@ -200,6 +203,10 @@ class EnvConfig:
             v_j(k - comm_delay) where delivered), and with comm_delay = 0 the loop is solved with the
             delivered same-step v_j and the held values of the lost links, the observation staying 0
             (equations in :mod:`ptc_env.core`). 0 (the default) is the env without dropouts, bit for bit.
+        comm_recovery: None (the default: losses independent over steps) or persistent outages, the
+            probability r in (0, 1] that a link which lost the last message delivers the next; a working link
+            then fails with probability ``comm_dropout`` per step, an outage lasts 1/r steps on average and a
+            link is down a share p / (p + r) of the time (:mod:`ptc_env.links`). Needs ``comm_dropout > 0``.
         initial_state: ``"paper"`` (Table 1), ``"uniform"`` (U(initial_range) per episode), a finite
             ``(N, n)`` array, or a callable ``rng -> (N, n)`` (probed once with a seeded generator).
         initial_range: the range of ``"uniform"``: a pair of finite numbers low < high whose width is
@@ -208,6 +215,14 @@ class EnvConfig:
         leader_input: u_l(t) as a callable of times ``(B,)`` (probed once at t = 0: finite, broadcastable
             to ``(B,)``), or None for u_l = 0.
         action_mode: ``"v"`` (auxiliary input, eq. CLtransformation applied by the env) or ``"u"`` (raw input).
+        input_hold: what the actuator holds over a control period with v actions: ``"v"`` (the default: the
+            transformation runs at the physics rate, the ideal the paper assumes) or ``"u"`` (u_i computed from
+            v_i and the nominal f_i, g_i at the sample and held, so f_i, g_i drift within the period; see
+            :mod:`ptc_env.core`). With ``action_mode="u"`` the raw input is held either way.
+        measurement_noise: sigma >= 0, the standard deviation of the Gaussian noise on every measured channel
+            of an agent (its error e_i, the e_i(0) it read, the received neighbour inputs), drawn per sample
+            from the episode's seed (:mod:`ptc_env.sensors`); at most 1e6. The physics, reward and metrics use
+            the true errors. 0 (the default) is the env without noise, bit for bit.
         action_bound: actions are clipped to [-action_bound, action_bound]: a number > 0, inf (the default)
             meaning no actuator saturation, as in the paper.
         normalize_actions: action space [-1, 1], scaled by action_bound (for RL); True or False only.
@@ -233,6 +248,9 @@ class EnvConfig:
     disturbance: Disturbance = field(default_factory=lambda: make_disturbance("none"))
     comm_delay: int = 1
     comm_dropout: float = 0.0
+    comm_recovery: float | None = None
+    input_hold: str = "v"
+    measurement_noise: float = 0.0
     initial_state: Any = "uniform"
     initial_range: tuple[float, float] = (-2.0, 2.0)
     leader_state: np.ndarray | None = None
@@ -463,6 +481,9 @@ FIELD_RULES: dict[str, Callable[[EnvConfig, Any], Any]] = {
     "max_cycles": lambda cfg, v: check_int("max_cycles", v, 1, MAX_STEPS, allow_none=True),
     "comm_delay": lambda cfg, v: check_comm_delay(v),
     "comm_dropout": lambda cfg, v: check_comm_dropout(v),
+    "comm_recovery": lambda cfg, v: check_comm_recovery(v),
+    "input_hold": lambda cfg, v: check_input_hold(v),
+    "measurement_noise": lambda cfg, v: check_measurement_noise(v),
     "action_mode": lambda cfg, v: check_action_mode(v),
     "action_bound": lambda cfg, v: check_action_bound(v),
     "normalize_actions": lambda cfg, v: check_bool("normalize_actions", v),
@@ -491,6 +512,10 @@ def _check_together(cfg: EnvConfig) -> None:
         )
     if cfg.comm_delay == 0 and cfg.action_mode != "v":
         raise ValueError("comm_delay=0 (the loop solved exactly) needs action_mode='v'")
+    if cfg.comm_recovery is not None and cfg.comm_dropout == 0.0:
+        raise ValueError(
+            f"comm_recovery={cfg.comm_recovery!r} needs comm_dropout > 0 (the probability that a working link fails)"
+        )
     if cfg.max_cycles is None:
         horizon = 1.2 * cfg.t_f if cfg.horizon is None else cfg.horizon
         steps = horizon / cfg.dt
@@ -570,4 +595,6 @@ def build_sim(config: EnvConfig, n_envs: int = 1) -> BatchSim:
         action_bound=config.action_bound,
         n_envs=n_envs,
         comm_dropout=config.comm_dropout,
+        comm_recovery=config.comm_recovery,
+        input_hold=config.input_hold,  # type: ignore[arg-type]
     )

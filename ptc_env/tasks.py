@@ -36,6 +36,21 @@ broken, still with the disturbed task's models: a plant that differs from the mo
 trained for (a random multisine, four components per agent at frequencies up to 10 rad/s, |rho_i| <= 1);
 and, for the delayed task's models, two steps of delay and packet dropouts (each link loses its message
 with probability 0.3 at each step, the receiver keeping the last value it got; ``comm_dropout``).
+
+Four more headline tasks break an assumption every planned protocol is built on (exact measurements, an
+actuator that delivers any input, an input transformation applied continuously, links that work), each
+hard enough that the strongest protocol fails a share of the episodes (the reasons for each number are in
+docs/tasks/index.md):
+
+* ``consensus_noisy_v0``: the nominal task with every measured channel noisy (``measurement_noise`` 0.01,
+  :mod:`ptc_env.sensors`);
+* ``consensus_saturated_v0``: the nominal task with the actuator bound |v| <= 3, below what the TBG plans
+  ask for on the upper part of the initial-state range;
+* ``consensus_held_input_v0``: the disturbed task with the physical input u_i computed at the sample and
+  held (``input_hold="u"``) at a control period of 0.1 s;
+* ``consensus_outage_v0``: the nominal task with persistent link outages (a working link fails with
+  probability 0.05 per step, a failed one recovers with probability 0.1: outages of 0.5 s on average, each
+  link down a third of the time; ``comm_recovery``).
 """
 
 from __future__ import annotations
@@ -244,4 +259,20 @@ register_task(
 register_task(
     Task("consensus_dropout_v0", "as nominal, each link losing its message with probability 0.3 per step",
          dict(_BASE, comm_dropout=0.3), train_task="consensus_delayed_v0")
+)  # fmt: skip
+register_task(
+    Task("consensus_noisy_v0", "as nominal, every measured channel with Gaussian noise of std 0.01 (sensors)",
+         dict(_BASE, measurement_noise=0.01))
+)  # fmt: skip
+register_task(
+    Task("consensus_saturated_v0", "as nominal, the actuator bound |v| <= 3 (the TBG plans ask up to ~3.6)",
+         dict(_BASE, action_bound=3.0))
+)  # fmt: skip
+register_task(
+    Task("consensus_held_input_v0", "as disturbed, u computed at the sample and held, control period 0.1 s",
+         dict(_DISTURBED, input_hold="u", dt=0.1, substeps=100))
+)  # fmt: skip
+register_task(
+    Task("consensus_outage_v0", "as nominal, links failing (p 0.05/step) and recovering (p 0.1/step): outages",
+         dict(_BASE, comm_dropout=0.05, comm_recovery=0.1))
 )  # fmt: skip

@@ -65,6 +65,9 @@ MAX_COMM_DELAY = 10_000
 MAX_ENVS = 10_000_000
 INTEGRATORS = ("euler", "rk4", "exact")
 ACTION_MODES = ("v", "u")
+INPUT_HOLDS = ("v", "u")
+# A measurement noise beyond 1e6 (the default divergence bound) measures nothing.
+MAX_MEASUREMENT_NOISE = 1e6
 
 
 class ConfigTypeError(TypeError, ValueError):
@@ -309,6 +312,27 @@ def check_comm_dropout(value: Any) -> float:
         "comm_dropout", value, 0.0, 1.0, hi_open=True, allowed="a probability in [0, 1) (a number >= 0 and < 1)"
     )
     return p + 0.0  # -0.0 is 0.0
+
+
+def check_comm_recovery(value: Any) -> float | None:
+    """The probability that a link that lost the last message delivers the next: None or a number in (0, 1]."""
+    return check_real(
+        "comm_recovery", value, 0.0, 1.0, lo_open=True, allow_none=True,
+        allowed="None (independent losses) or a probability in (0, 1] (a number > 0 and <= 1)",
+    )  # fmt: skip
+
+
+def check_input_hold(value: Any) -> str:
+    return check_choice("input_hold", value, INPUT_HOLDS)
+
+
+def check_measurement_noise(value: Any) -> float:
+    """The standard deviation of the measurement noise: a finite number in [0, MAX_MEASUREMENT_NOISE]."""
+    sigma = check_real(
+        "measurement_noise", value, 0.0, MAX_MEASUREMENT_NOISE,
+        allowed=f"a standard deviation in [0, {MAX_MEASUREMENT_NOISE:g}] (0: exact measurements)",
+    )  # fmt: skip
+    return sigma + 0.0
 
 
 def check_integrator(value: Any) -> str:

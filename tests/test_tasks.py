@@ -71,6 +71,32 @@ def test_broken_assumption_tasks():
     assert 0.2 < np.abs(rho).max() <= 1.0
 
 
+def test_the_tasks_that_break_the_planners_assumptions_hard():
+    """Each is the nominal (or disturbed) task with one assumption broken, trained on itself."""
+    nominal = get_task("consensus_nominal_v0").make_config()
+    expected = {
+        "consensus_noisy_v0": dict(measurement_noise=0.01),
+        "consensus_saturated_v0": dict(action_bound=3.0),
+        "consensus_outage_v0": dict(comm_dropout=0.05, comm_recovery=0.1),
+    }
+    for name, changed in expected.items():
+        t = get_task(name)
+        cfg = t.make_config()
+        assert t.headline and t.version == 0
+        for field in ("graph", "agents", "t_f", "dt", "horizon", "integrator", "comm_delay", "initial_range"):
+            if field not in changed:
+                assert getattr(cfg, field) == getattr(nominal, field) or field in ("graph", "agents"), (name, field)
+        for field, value in changed.items():
+            assert getattr(cfg, field) == value, (name, field)
+        others = {"measurement_noise": 0.0, "comm_recovery": None, "input_hold": "v", "action_bound": 50.0}
+        for field, value in others.items():
+            if field not in changed:
+                assert getattr(cfg, field) == value, (name, field)
+    held = get_task("consensus_held_input_v0").make_config()
+    assert (held.input_hold, held.dt, held.dt / held.substeps, held.disturbance.name) == ("u", 0.1, 1e-3, "paper")
+    assert get_task("consensus_held_input_v0").headline
+
+
 def test_a_task_is_frozen():
     t = get_task("consensus_nominal_v0")
     with pytest.raises(ValueError, match=r"frozen: \['dt'\]"):

@@ -135,6 +135,36 @@ TASK_NOTES: dict[str, str] = {
         "receiver keeps the last value it got; communication is otherwise instantaneous. The delayed "
         "task's models and its tuned scripted row are evaluated unchanged."
     ),
+    "consensus_noisy_v0": (
+        "A broken assumption: exact measurements. Every channel an agent measures (its error, every "
+        "component of the chain, and so its reading of e_i(0)) carries Gaussian noise, drawn per sample "
+        "from the episode's seed; the physics, the reward and the metrics use the true errors. The noise "
+        "is a two-hundredth of the initial-state range, and the tolerance of success(1e-2) is about 1.6 "
+        "times the norm of one sample's noise over the eight agents: a protocol that acts on raw samples "
+        "sits at the noise floor, one that averages them can go below it. Protocols whose gains grow as "
+        "t → t_f amplify the noise, near t_f into inputs beyond the actuator bound; the textbook remedy is a "
+        "filter on the agent's own error model."
+    ),
+    "consensus_saturated_v0": (
+        "A broken assumption: an actuator that delivers any input. |v_i| is bounded below what the TBG "
+        "plans ask for on the upper part of the initial-state range, so in some episodes the prescribed "
+        "time is out of reach and a clipped plan, whose end-game gains grow as t → t_f, ends farther from "
+        "consensus than it started. It tests planning within the bound: what a protocol does with inputs "
+        "it cannot apply."
+    ),
+    "consensus_held_input_v0": (
+        "A broken assumption: the input transformation u_i = (v_i − f_i) / g_i applied continuously. Here "
+        "the actuator computes u_i at the sample and holds it over a control period twice as long as the "
+        "disturbed task's, so f_i(x_i) and g_i(x_i) drift away from their sampled values within the "
+        "period, on top of the paper's disturbance: the chain no longer sees v_i exactly."
+    ),
+    "consensus_outage_v0": (
+        "A broken assumption: links that work. Each link j → i fails and recovers as a two-state chain, "
+        "so a lost message is followed by more (an outage of several periods), and the receiver keeps "
+        "the last value it got. With instantaneous communication the loop of Remark 3 is solved with "
+        "the held values of the failed links: an agent's input reaches its neighbours' errors as "
+        "something they did not plan for, for as long as the outage lasts."
+    ),
 }
 
 _FIELD_MEANING = {
@@ -332,12 +362,44 @@ def _comm_text(cfg: Any) -> str:
     else:
         steps = f"{d} control step{'s' if d > 1 else ''}"
         text = f"the neighbours' inputs {steps} ({_num(d * cfg.dt)} s) late (`comm_delay={d}`)"
-    if cfg.comm_dropout:
+    if cfg.comm_dropout and cfg.comm_recovery is not None:
+        p, r = cfg.comm_dropout, cfg.comm_recovery
+        text += (
+            f"; persistent outages: a working link j → i fails with probability {_num(p)} at each control step "
+            f"and a failed one delivers again with probability {_num(r)} (`comm_dropout={_num(p)}`, "
+            f"`comm_recovery={_num(r)}`: outages of {_num(1 / r)} steps on average, each link down a share "
+            f"{_num(round(p / (p + r), 3))} of the time), the receiver keeping the last value it got"
+        )
+    elif cfg.comm_dropout:
         text += (
             f"; each link j → i loses its message with probability {_num(cfg.comm_dropout)} at each control "
             f"step (`comm_dropout={_num(cfg.comm_dropout)}`), the receiver keeping the last value it got"
         )
     return text
+
+
+def _sensing_text(cfg: Any) -> str:
+    if not cfg.measurement_noise:
+        return "exact"
+    sigma = _num(cfg.measurement_noise)
+    channels = "e_i (every component) and so e_i(0)"
+    if cfg.comm_delay >= 1:
+        channels += ", and the received Σ_j a_ij v_j"
+    return (
+        f"Gaussian noise of standard deviation {sigma} on {channels}, drawn per sample from the episode's "
+        f"seed (`measurement_noise={sigma}`, `ptc_env.sensors`); physics, reward and metrics use the true errors"
+    )
+
+
+def _action_text(cfg: Any) -> str:
+    if cfg.input_hold == "u":
+        law = (
+            "v_i, turned into u_i = (−f_i + v_i) / g_i (eq. CLtransformation) at the sample and held over the "
+            'period (`input_hold="u"`)'
+        )
+    else:
+        law = "v_i, applied as u_i = (−f_i + v_i) / g_i (eq. CLtransformation)"
+    return f"{law}; |v_i| ≤ {_num(cfg.action_bound)} (clipped, counted as `sat`)"
 
 
 def _initial_text(cfg: Any) -> str:
@@ -367,13 +429,10 @@ def _episode_table(task: Task, cfg: Any) -> str:
         ("control period Δ", f"{_num(cfg.dt)} s, the action held over the period"),
         ("physics", _physics_text(cfg)),
         ("communication", _comm_text(cfg)),
+        ("measurements", _sensing_text(cfg)),
         ("disturbance", _disturbance_text(cfg)),
         ("initial states", _initial_text(cfg)),
-        (
-            "action",
-            "v_i, applied as u_i = (−f_i + v_i) / g_i (eq. CLtransformation); "
-            f"|v_i| ≤ {_num(cfg.action_bound)} (clipped, counted as `sat`)",
-        ),
+        ("action", _action_text(cfg)),
         ("divergence", f"|x| > {_num(cfg.divergence_bound)} or a non-finite value ends the episode for every agent"),
     ]
     return "| property | value |\n|---|---|\n" + "\n".join(f"| {k} | {_cell_text(v)} |" for k, v in rows)
