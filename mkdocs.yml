@@ -79,6 +79,7 @@ extra_javascript:
 nav:
   - Home: index.md
   - Getting started: getting-started.md
+  - The simulator core: simulator.md
   - Benchmark tasks:
       - tasks/index.md
       - consensus_nominal_v0: tasks/consensus_nominal_v0.md

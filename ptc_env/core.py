@@ -1,77 +1,25 @@
 """The batched simulator core: B copies of the leader-follower system stepped together.
 
-The arrays and the coupling are numpy's; the physics substeps of the built-in models and disturbances run
-compiled (:mod:`ptc_env.kernel`; ``BatchSim.backend`` says which path a configuration takes), the numpy
-loop below being the reference.
+:class:`BatchSim` advances the follower chains x_in' = f_i + g_i u_i + rho_i under the input transformation
+u_i = (-f_i + v_i)/g_i (eq. CLtransformation), ``substeps`` physics steps (euler, rk4 or exact ZOH) per
+control step, and reads out the consensus errors e^f = M_e S (eq. follower_error) and the neighbours'
+inputs sum_j a_ij v_j(k - comm_delay) through a buffer, or, with ``comm_delay=0``, the loop of Remark 3
+solved exactly, v = (L + M)^{-1} diag(beta) a; ``comm_dropout`` and ``comm_recovery`` lose messages on
+the links. The substeps run compiled where the configuration allows (:mod:`ptc_env.kernel`), the numpy
+loop being the reference. It knows nothing about PettingZoo or policies.
 
-Knows nothing about PettingZoo or policies. Public arrays put the batch axis first
-(``x`` is ``(B, N, n)``); internally the batch axis is innermost, ``(N, n, B)``, so that every
-elementwise update runs over contiguous memory and the graph coupling of all environments is two
-products: ``M_e @ S`` (consensus errors, S the ``(N+1, n B)`` stack of follower and leader states)
-and ``A @ V`` (neighbours' buffered inputs).
+Public arrays put the batch axis first (``x``, ``e``: ``(B, N, n)``; ``v``, ``neighbour_input``:
+``(B, N)``; ``x_leader``: ``(B, n)``) and are views of the internal buffers, whose batch axis is innermost
+(``(N, n, B)``).
 
-One control step of length ``dt`` holds the action and splits into ``substeps`` physics steps of
-``h = dt / substeps``, each advanced by forward Euler (the paper's scheme), classical RK4, or the
-exact zero-order-hold transition of the integrator chain. The input transformation
-u_i = (-f_i + v_i)/g_i (eq. CLtransformation) runs at the physics rate; when the plant is the
-nominal model it cancels exactly and f, g are never evaluated.
-
-With ``input_hold="u"`` the actuator holds the physical input instead: u_i(k) = (v_i(k) - f_i(x_i(t_k))) /
-g_i(x_i(t_k)) is computed at the sample and held over the period, so the plant runs x_in' = f_i(x_i) +
-g_i(x_i) u_i(k) + rho_i and f_i, g_i drift away from their sampled values within the period: the chain
-no longer sees v_i exactly (unless f_i, g_i are constant). ``"v"`` (the default) is the ideal
-transformation, applied continuously.
-
-Neighbours' inputs reach an agent through a buffer of ``comm_delay`` control steps (the paper's
-"inputs from the previous time instant", Remark 3): at step k agent i observes
-sum_j a_ij v_j(k - comm_delay). ``comm_delay=0`` is instantaneous communication: the loop of
-Remark 3 is solved exactly. Agent i then observes no neighbour inputs and its action a_i is the
-part of v_i it computes locally, v_i = a_i + beta_i^{-1} sum_j a_ij v_j with the same-step v_j,
-i.e. v = (L + M)^{-1} diag(beta) a; a protocol of the form v_i = beta_i^{-1}(sum_j a_ij v_j + r_i)
-runs unchanged in both settings.
-
-Packet dropouts (``comm_dropout = p``, 0 <= p < 1). A link is an ordered pair j -> i with a_ij != 0 (the
-graph's stored entries: a sparse graph has O(nnz) links and O(nnz) per-link state). At every control step
-k each link loses its message with probability p, independently over links, steps and environments:
-delta_ij(k) = 1 (delivered) with probability 1 - p, 0 (lost) otherwise. The receiver keeps the last
-value it received on the link, h_ij, which is 0 until a first message arrives (as the buffer is 0 after a
-reset). The draws come from a generator of each environment seeded from that environment's episode
-generator at reset (after its initial-state and disturbance draws), so a batch of environments with
-seeds s_b equals separate environments with those seeds, bit for bit. ``p = 0`` is exactly the
-simulator without dropouts: nothing is drawn and nothing is added to the step. The per-link state, the
-draws and the loop solve with losses live in :class:`ptc_env.links.LinkChannel`.
-
-Below v_j(m) is the input applied over [t_m, t_{m+1}) and delta_ij(k) the draw of the step that ends at
-t_k (comm_delay >= 1) or starts at t_k (comm_delay = 0); one draw per link and step either way.
-
-* ``comm_delay = d >= 1``: at t_k the link j -> i carries the buffered s_j(k) = v_j(k - d) (0 for k < d),
-
-      h_ij(k) = delta_ij(k) s_j(k) + (1 - delta_ij(k)) h_ij(k - 1),   h_ij(0) = 0,
-
-  and agent i observes sum_j a_ij h_ij(k) as ``neighbour_input`` at t_k. With p = 0, h_ij(k) = s_j(k).
-* ``comm_delay = 0``: the loop of Remark 3 is solved with what was delivered: a lost link uses the last
-  value received instead of the same-step v_j(k),
-
-      v_i(k) = a_i(k) + beta_i^{-1} ( sum_j delta_ij(k) a_ij v_j(k) + sum_j (1 - delta_ij(k)) a_ij h_ij(k - 1) ),
-
-  i.e. (diag(beta) - A_delta(k)) v(k) = diag(beta) a(k) + c(k) with A_delta(k) = [delta_ij(k) a_ij] and
-  c_i(k) = sum_j (1 - delta_ij(k)) a_ij h_ij(k - 1); then h_ij(k) = v_j(k) on delivered links and
-  h_ij(k - 1) on lost ones (h_ij(-1) = 0: nothing received before the first step).
-  diag(beta) - A_delta is nonsingular for every pattern of losses: it is diagonally dominant
-  (beta_i >= sum_j delta_ij a_ij), and following the leader's spanning tree from any follower reaches
-  either a follower pinned to the leader or one with a lost link, a strictly dominant row. It changes
-  with every step's losses, so each step factorizes it once per environment (a batched dense solve for
-  dense graphs, a sparse LU for sparse ones). Agent i still observes ``neighbour_input`` = 0: the
-  coupling (delivered same-step values and held ones) is added inside the env, so its action stays the
-  local part a_i and a protocol v_i = beta_i^{-1}(sum_j a_ij v_j + r_i) runs unchanged. With an
-  ``action_bound`` the solution is clipped as without losses, and the links hold the clipped (applied) v_j.
+The model and its derivation: docs/simulator.md.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 import scipy.linalg as sla
@@ -114,6 +62,42 @@ __all__ = ["BatchSim", "INTEGRATORS", "ACTION_MODES"]
 InitialState = Callable[[np.random.Generator], np.ndarray]
 
 
+class _Settings(NamedTuple):
+    """:class:`BatchSim`'s scalar arguments, checked and normalized."""
+
+    order: int
+    substeps: int
+    dt: float
+    integrator: str
+    action_mode: str
+    comm_delay: int
+    action_bound: float
+    comm_dropout: float
+    comm_recovery: float | None
+    input_hold: str
+    n_envs: int
+
+
+def _checked_settings(**kw: object) -> _Settings:
+    """The scalar arguments, each checked in this order (a ValueError names the first bad one), and together."""
+    s = _Settings(
+        order=check_order(kw["order"]),
+        substeps=check_substeps(kw["substeps"]),
+        dt=check_real("dt", kw["dt"], 0.0, lo_open=True),
+        integrator=check_integrator(kw["integrator"]),
+        action_mode=check_action_mode(kw["action_mode"]),
+        comm_delay=check_comm_delay(kw["comm_delay"]),
+        action_bound=check_action_bound(kw["action_bound"]),
+        comm_dropout=check_comm_dropout(kw["comm_dropout"]),
+        comm_recovery=check_comm_recovery(kw["comm_recovery"]),
+        input_hold=check_input_hold(kw["input_hold"]),
+        n_envs=check_int("n_envs", kw["n_envs"], 1, MAX_ENVS),
+    )
+    if s.comm_delay == 0 and s.action_mode != "v":
+        raise ValueError("comm_delay=0 (the loop solved exactly) needs action_mode='v'")
+    return s
+
+
 class BatchSim:
     """``n_envs`` independent copies of one scenario, stepped in lockstep.
 
@@ -130,8 +114,8 @@ class BatchSim:
         initial_state: ``(N, n)`` array, or a callable ``rng -> (N, n)`` sampled at each reset.
         comm_delay: control steps between an input being applied and its neighbours seeing it (>= 1),
             or 0 for instantaneous communication (the algebraic loop solved exactly).
-        comm_dropout: probability p in [0, 1) that a link loses its message at a control step (module
-            docstring); 0 disables the mechanism entirely.
+        comm_dropout: probability p in [0, 1) that a link loses its message at a control step
+            (docs/simulator.md); 0 disables the mechanism entirely.
         action_mode: ``"v"`` (auxiliary input, default) or ``"u"`` (raw plant input u_i).
         action_bound: actions are clipped to [-action_bound, action_bound]; ``inf`` disables.
         n_envs: B.
@@ -140,10 +124,10 @@ class BatchSim:
         comm_recovery: None (losses independent over steps) or the probability in (0, 1] that a link that
             lost the last message delivers this one: persistent outages (:mod:`ptc_env.links`).
         input_hold: what the actuator holds over a control step with v actions: ``"v"`` (the transformation
-            runs at the physics rate) or ``"u"`` (u computed from v at the sample, held; module docstring).
+            runs at the physics rate) or ``"u"`` (u computed from v at the sample, held; docs/simulator.md).
     """
 
-    def __init__(
+    def __init__(  # long by design: each keyword is one physical or numerical property, mirroring EnvConfig
         self,
         *,
         graph: Graph,
@@ -165,24 +149,39 @@ class BatchSim:
         comm_recovery: float | None = None,
         input_hold: Literal["v", "u"] = "v",
     ) -> None:
+        settings = _checked_settings(
+            order=order, substeps=substeps, dt=dt, integrator=integrator, action_mode=action_mode,
+            comm_delay=comm_delay, action_bound=action_bound, comm_dropout=comm_dropout,
+            comm_recovery=comm_recovery, input_hold=input_hold, n_envs=n_envs,
+        )  # fmt: skip
+        self._set_system(graph, settings, agents, plant, disturbance, leader, initial_state)
+        self._plan_physics(backend)
+        self._build_coupling()
+        self._build_inputs()
+        self._build_loop_solve()
+        self._build_episode_state()
+        self._build_links(settings.comm_dropout, settings.comm_recovery)
+
+    def _set_system(
+        self,
+        graph: Graph,
+        s: _Settings,
+        agents: AgentModels | None,
+        plant: AgentModels | None,
+        disturbance: Disturbance | None,
+        leader: Leader | None,
+        initial_state: np.ndarray | InitialState | None,
+    ) -> None:
+        """The system's description: sizes, time steps, models (checked against the graph), leader, settings."""
         N = graph.n_followers
-        order, substeps = check_order(order), check_substeps(substeps)
-        dt = check_real("dt", dt, 0.0, lo_open=True)
-        integrator, action_mode = check_integrator(integrator), check_action_mode(action_mode)
-        comm_delay, action_bound = check_comm_delay(comm_delay), check_action_bound(action_bound)
-        comm_dropout = check_comm_dropout(comm_dropout)
-        comm_recovery, input_hold = check_comm_recovery(comm_recovery), check_input_hold(input_hold)
-        n_envs = check_int("n_envs", n_envs, 1, MAX_ENVS)
-        if comm_delay == 0 and action_mode != "v":
-            raise ValueError("comm_delay=0 (the loop solved exactly) needs action_mode='v'")
         self.graph = graph
-        self.order = n = int(order)
+        self.order = n = int(s.order)
         self.n_followers = N
-        self.n_envs = B = int(n_envs)
-        self.dt = float(dt)
-        self.substeps = int(substeps)
+        self.n_envs = int(s.n_envs)
+        self.dt = float(s.dt)
+        self.substeps = int(s.substeps)
         self.h = self.dt / self.substeps
-        self.integrator = integrator
+        self.integrator = s.integrator
         self.agents = agents if agents is not None else integrator_chain(N)
         self.plant = plant if plant is not None else self.agents
         for name, models in (("agents", self.agents), ("plant", self.plant)):
@@ -193,24 +192,31 @@ class BatchSim:
         self.leader = leader if leader is not None else default_leader(n)
         if self.leader.x0.shape != (n,):
             raise ValueError(f"leader_state must have length n = {n}; got {self.leader.x0.shape[0]}")
-        self.comm_delay = int(comm_delay)
-        self.action_mode = action_mode
-        self.input_hold = input_hold
+        self.comm_delay = int(s.comm_delay)
+        self.action_mode = s.action_mode
+        self.input_hold = s.input_hold
         # What the physics holds over a control step: u itself (raw actions, or u computed from v at the
         # sample by the nominal model) or v, the transformation then running at the physics rate.
-        self._holds_u = action_mode == "u" or input_hold == "u"
-        self.action_bound = float(action_bound)
+        self._holds_u = s.action_mode == "u" or s.input_hold == "u"
+        self.action_bound = float(s.action_bound)
         self._initial_state = self._check_initial_state(initial_state)
+
+    def _plan_physics(self, backend: str) -> None:
+        """How the substeps run: the one-step transition, the compiled plan (or None: numpy) and its scratch."""
+        n, B = self.order, self.n_envs
         # The transformation cancels f, g exactly when plant == nominal: skip them on the hot path.
         self._linear = not self._holds_u and self.plant is self.agents
         self._Phi, self._Gamma = zoh(n, self.h)
         self._plan, self.backend_reason = kernel.plan(
-            integrator=integrator, action_mode="u" if self._holds_u else "v", agents=self.agents, plant=self.plant,
-            disturbance=self.disturbance, order=n, backend=backend,
+            integrator=self.integrator, action_mode="u" if self._holds_u else "v", agents=self.agents,
+            plant=self.plant, disturbance=self.disturbance, order=n, backend=backend,
         )  # fmt: skip
         self._P: np.ndarray | None = None  # the disturbance's parameters stacked for the kernel
         self._work = np.empty(kernel.work_size(n, B) if self._plan is not None else 0)
 
+    def _build_coupling(self) -> None:
+        """The coupling matrices M_e, A and the padded state, error and neighbour-input buffers."""
+        graph, N, n, B = self.graph, self.n_followers, self.order, self.n_envs
         # Two sparse-or-dense products give the coupling of every environment at once. S stacks the
         # follower states and the leader's (row N), so e^f = -((L + M_b) (x) I_n) x + (b (x) I_n) x_l
         # (eq. eq-aux) is M_e S with M_e = [-(L + M_b), b] (N x (N+1)); the inputs the neighbours read
@@ -235,17 +241,26 @@ class BatchSim:
         self._nbr_buf = np.zeros((N, max(B, 2)))
         self._leader_moves = False
         self._E0 = np.zeros((N, n, B))
+
+    def _build_inputs(self) -> None:
+        """The action and input buffers (aliased where they coincide), their views, the delay ring buffer."""
+        N, B = self.n_followers, self.n_envs
+        action_mode, comm_delay = self.action_mode, self.comm_delay
         # The action as given (v or u, after clipping) and the auxiliary input v it amounts to. With the
         # default v actions and a one-step buffer all three are one array: the buffer slot of S.
         self._v_is_slot = action_mode == "v" and comm_delay == 1
         self._U_own = None if self._v_is_slot else np.zeros((N, B))
         self._V_own = None if (action_mode == "v" and comm_delay != 0) else np.zeros((N, B))
-        self._U_held = np.zeros((N, B)) if (action_mode == "v" and input_hold == "u") else None
+        self._U_held = np.zeros((N, B)) if (action_mode == "v" and self.input_hold == "u") else None
         self._make_views()
         self._rho = np.zeros((N, B))
         self._clipped = np.zeros((N, B), dtype=bool)
         self._any_clipped = self._clipped_dirty = False
-        self._vbuf = np.zeros((self.comm_delay, N, B)) if self.comm_delay > 1 else None
+        self._vbuf = np.zeros((comm_delay, N, B)) if comm_delay > 1 else None
+
+    def _build_loop_solve(self) -> None:
+        """With ``comm_delay=0``: the factorization of L + M that solves the loop of Remark 3, and its buffers."""
+        graph, N, B = self.graph, self.n_followers, self.n_envs
         self._lu = None
         if self.comm_delay == 0:
             # The right-hand side is padded to >= 2 columns, as the products are: a one-column solve takes
@@ -257,6 +272,10 @@ class BatchSim:
             else:
                 lu, piv = sla.lu_factor(np.asarray(graph.pinned_laplacian, dtype=float))
                 self._lu = (np.ascontiguousarray(lu), piv.astype(np.int32))  # the compiled solve reads it too
+
+    def _build_episode_state(self) -> None:
+        """Step counters and clocks, scratch, the disturbance's parameters and the per-environment generators."""
+        N, n, B = self.n_followers, self.order, self.n_envs
         self._vpos = 0
         self._k = np.zeros(B, dtype=np.int64)
         self._k_max = 0  # the largest entry of _k: whether any environment can be at its time limit
@@ -265,10 +284,15 @@ class BatchSim:
         self._tmp_w = np.empty((N, B))
         self._params = {key: np.zeros((N, B)) for key in self.disturbance.sample(np.random.default_rng(0), N)}
         self._rngs = [np.random.default_rng() for _ in range(B)]
+
+    def _build_links(self, comm_dropout: float, comm_recovery: float | None) -> None:
+        """The links' packet-dropout channel (:class:`ptc_env.links.LinkChannel`), or None without losses."""
         self.comm_dropout = comm_dropout
-        lossy = comm_dropout > 0.0 and link_matrix(graph).nnz > 0  # p = 0 or no links: nothing at all
+        lossy = comm_dropout > 0.0 and link_matrix(self.graph).nnz > 0  # p = 0 or no links: nothing at all
         self.comm_recovery = comm_recovery
-        self._links = LinkChannel(graph, comm_dropout, B, self.comm_delay, comm_recovery) if lossy else None
+        self._links = (
+            LinkChannel(self.graph, comm_dropout, self.n_envs, self.comm_delay, comm_recovery) if lossy else None
+        )
         self._dropout = self._links is not None
 
     # Views into the buffers. A copy (deepcopy, pickle) would turn every view into an array of its own
@@ -574,7 +598,7 @@ class BatchSim:
             fn, gn = self.agents.f_g(self._X)
             np.add(fn, gn * self._U, out=self._V)
         elif self.comm_delay == 0:  # (L + M) v = diag(beta) a: the loop of Remark 3, solved exactly
-            if self._dropout:  # ... with what was delivered (module docstring)
+            if self._dropout:  # ... with what was delivered (docs/simulator.md, "Packet dropouts")
                 dropped = self._links.next_drops()
                 self._V[...] = self._links.solve_loop(dropped, self._beta[:, None] * self._U)
             else:

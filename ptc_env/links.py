@@ -1,5 +1,5 @@
 """Packet dropouts on the communication links: what each link last delivered, which messages are lost, and
-the loop of Remark 3 solved with what arrived (the model is in :mod:`ptc_env.core`'s docstring).
+the loop of Remark 3 solved with what arrived (the model: docs/simulator.md).
 
 Losses are independent over steps (each message lost with probability p), or, with a recovery probability
 r, persistent outages: a two-state (Gilbert) chain per link, a working link failing with probability p at a

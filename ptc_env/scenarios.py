@@ -193,7 +193,7 @@ class EnvConfig:
             :class:`~ptc_env.disturbances.Disturbance`, or a callable rho(t). Probed once at t = 0 for two
             environments: it must give finite values broadcastable to ``(N, B)``.
         comm_delay: control steps before a neighbour sees an input (1 = the paper's buffer; 0 =
-            instantaneous, the algebraic loop solved exactly, see :mod:`ptc_env.core`); an integer in
+            instantaneous, the algebraic loop solved exactly, see docs/simulator.md); an integer in
             [0, 10_000], and the delay buffer of one environment, ``comm_delay * N`` float64 values, must
             fit in 1 GiB.
         comm_dropout: packet dropouts, the probability p in [0, 1) that a link j -> i (a_ij != 0) loses its
@@ -202,7 +202,7 @@ class EnvConfig:
             observes sum_j a_ij of those values as ``neighbour_input`` (comm_delay >= 1: the buffered
             v_j(k - comm_delay) where delivered), and with comm_delay = 0 the loop is solved with the
             delivered same-step v_j and the held values of the lost links, the observation staying 0
-            (equations in :mod:`ptc_env.core`). 0 (the default) is the env without dropouts, bit for bit.
+            (equations in docs/simulator.md). 0 (the default) is the env without dropouts, bit for bit.
         comm_recovery: None (the default: losses independent over steps) or persistent outages, the
             probability r in (0, 1] that a link which lost the last message delivers the next; a working link
             then fails with probability ``comm_dropout`` per step, an outage lasts 1/r steps on average and a
@@ -218,7 +218,7 @@ class EnvConfig:
         input_hold: what the actuator holds over a control period with v actions: ``"v"`` (the default: the
             transformation runs at the physics rate, the ideal the paper assumes) or ``"u"`` (u_i computed from
             v_i and the nominal f_i, g_i at the sample and held, so f_i, g_i drift within the period; see
-            :mod:`ptc_env.core`). With ``action_mode="u"`` the raw input is held either way.
+            docs/simulator.md). With ``action_mode="u"`` the raw input is held either way.
         measurement_noise: sigma >= 0, the standard deviation of the Gaussian noise on every measured channel
             of an agent (its error e_i, the e_i(0) it read, the received neighbour inputs), drawn per sample
             from the episode's seed (:mod:`ptc_env.sensors`); at most 1e6. The physics, reward and metrics use

@@ -1,56 +1,21 @@
 """A disturbance-rejecting sampled-data TBG protocol: ``tbg_sampled``'s plan with a one-step residual estimator.
 
-The derivation, the assumptions, the error orders and the measurements are in docs/sampled_robust.md;
-the equations are summarized here.
+With the known input u_i = b_i u_l - beta_i a_i held over a period, the local error obeys exactly
+e_i(k+1) = Phi e_i(k) + Gamma u_i(k) + r_i(k), the residual r_i carrying the lumped local disturbance
+delta_i. The residual of the last period is local; its period average and first moment are extrapolated
+one period ahead (a Hermite-Birkhoff predictor, :func:`moment_predictor`) and ``tbg_sampled``'s least-norm
+plan cancels the predicted average and keeps the terminal condition with the predicted intra-period shapes
+(:func:`disturbance_gains`); an unmodelled input gain is estimated and solved for. After t_f a receding-horizon
+law over ``hold_steps`` periods holds consensus. Without a disturbance the input is ``tbg_sampled``'s
+to rounding.
 
-Error dynamics. Under the protocol form the local error of agent i is the integrator chain
-e_i' = A e_i + B (u_i + delta_i): u_i = b_i u_l - beta_i a_i is the part of the input the agent knows
-(a_i its action; with ``comm_delay=0`` the env solves the loop of Remark 3, so the neighbours' inputs
-are inside u_i) and delta_i(t) is the rest: the lumped local disturbance d_i = sum_j a_ij rho_j -
-beta_i rho_i, what an unmodelled plant adds (f, g mismatch), u_l's variation within a period and,
-through a buffer (``comm_delay >= 1``), the neighbours' inputs. Over one control period h with u_i
-held, exactly (variation of constants)
+The action is a_i = (b_i u_l - u_i)/beta_i. The agent uses only its own observation row (e, e0, t, b_i u_l,
+beta_i), its own past inputs and errors and public constants, and no neighbour input, so it runs with any
+``comm_delay``. Public: :class:`TBGSampledRobust` (registered as ``tbg_sampled_robust``), :func:`moment_predictor`,
+:func:`disturbance_gains`.
 
-    e_i(k+1) = Phi e_i(k) + Gamma u_i(k) + r_i(k),   r_i(k) = int_0^h e^{A(h-s)} B delta_i(t_k + s) ds.   (R1)
-
-The residual is local: at step k the agent knows e_i(k), e_i(k-1) and u_i(k-1), hence r_i(k-1). Its
-last two components give the period average and the normalized first moment of delta_i,
-
-    abar_i(k) = r_n(k) / h = (1/h) int_0^h delta_i,
-    mu_i(k) = (h r_n/2 - r_{n-1}) / h^2 = (1/h^2) int_0^h (s - h/2) delta_i.                              (R2)
-
-Prediction. The next period's abar and its intra-period shape q(k) = r(k) - Gamma abar(k) (last
-component 0: what a held input cannot cancel) are those of the polynomial in t that matches the last
-``means`` averages and ``slopes`` first moments (a Hermite-Birkhoff extrapolation, :func:`moment_predictor`).
-With ``means = 1`` the last average enters with weight 1 and everything else through first moments:
-the one-step prediction error is O(h^(slopes+1) max|delta^(slopes+1)|), and a piecewise-constant part
-of delta_i (an input through a wrong gain, the neighbours' buffered inputs), which has no first moment,
-is held, not extrapolated, so the estimator adds no loop gain on input jumps.
-
-Input coupling. An unmodelled input gain makes delta_i depend on u_i itself: delta_i = theta u_i + ...
-over a period and mu_i = phi u_i + ... for its first moment (phi: an input that acts earlier in the
-period than the model says). (theta, phi) are estimated by least squares from the innovations of the
-full-order predictions against the known input's own innovations, shrunk by the share of the
-innovations they explain (so rounding and a smooth disturbance's prediction error are not read as a
-gain), removed from the data before extrapolating and put back for u_i(k), which is then solved for.
-
-Plan. Before t_f the input is ``tbg_sampled``'s least-norm plan with the prediction in it: with R =
-K_f - k periods to go and L_k the first row of G_R^+,
-
-    u_i(k) = P_k e_i(0) - M_k e_i(k) - abar^(k) - L_k sum_{l<preview} Phi^{R-1-l} q^(k+l),   (R3)
-
-the TBG reference minus the predicted average, and the terminal condition e(K_f) = 0 kept with the
-predicted shapes. With no disturbance every residual is zero to rounding and (R3) is ``tbg_sampled``'s
-input. After t_f the same construction holds consensus: the least-norm plan to e = 0 over a sliding
-window of ``hold_steps`` periods (receding horizon with a terminal equality: stabilizing for N >= n;
-N = n is the dead-beat law), zero reference, the same prediction; every error component is fed back.
-The default window is one t_f: a slow hold lets e_{n-1} absorb the part of delta_i's variation that a
-held input cannot cancel, where a fast one would turn it into an offset of e_n (docs).
-
-Action: a_i = (b_i u_l - u_i)/beta_i. The agent uses only its own row (e, e0, t, b_i u_l, beta_i), its
-own past inputs and errors, and public constants (dt, t_f, n, and the plant model: ``discretization``).
-It needs no neighbour input, so it runs unchanged with any ``comm_delay`` (the buffered neighbours'
-inputs are then part of delta_i; :mod:`baselines.protocols.tbg_sampled_delay` predicts them).
+The model and its derivation (the residual, the predictor, the plan, the hold law, the error orders):
+docs/sampled_robust.md.
 """
 
 from __future__ import annotations
@@ -147,7 +112,7 @@ def disturbance_gains(L: np.ndarray, powers: np.ndarray, R: np.ndarray, preview:
 
 @register("tbg_sampled_robust")
 class TBGSampledRobust(Policy):
-    """Sampled-data TBG tracking with the one-step residual disturbance estimator (module docstring).
+    """Sampled-data TBG tracking with the one-step residual disturbance estimator (docs/sampled_robust.md).
 
     Gains: ``slopes`` (first moments in the extrapolation, 0..8; the default 3 gives a predictor of
     degree 3), ``means`` (period averages in it; 1, the default, keeps the estimator free of input
@@ -169,7 +134,7 @@ class TBGSampledRobust(Policy):
     from the first estimate on is a jump of the input by the whole disturbance at k = 1. The prediction
     is instead weighted by min(1, t / (onset t_f)): what is not cancelled yet is error that the plan,
     which replans from e_i(k), removes by t_f, spread over the remaining periods (docs/sampled_robust.md,
-    section 6). With no disturbance the estimates are rounding, so the weight changes nothing there.
+    section 3). With no disturbance the estimates are rounding, so the weight changes nothing there.
     """
 
     required_fields = ("e", "e0", "t", "leader_feedforward", "beta")
@@ -308,8 +273,8 @@ class TBGSampledRobust(Policy):
         self._count[idx] = np.minimum(self._count[idx] + 1, self.A.shape[0] - 1)
 
     def _accumulate(self, idx: Any, data: np.ndarray, U: np.ndarray, abar: np.ndarray, mu: np.ndarray | None) -> None:
-        """Add the last period's equations for (theta, phi) (module docstring): the full-order prediction's
-        innovations, whose input-driven part is theta and phi times the known input's own innovation."""
+        """Add the last period's equations for (theta, phi) (docs/sampled_robust.md, section 2): the full-order
+        prediction's innovations, whose input-driven part is theta and phi times the known input's own innovation."""
         m, s, c = self.means, self.slopes, self.A.shape[0] - 1
         full = self._count[idx] >= c  # only a full-order prediction's error is the coupling's, not its order's
         if not full.any():
@@ -368,7 +333,7 @@ class TBGSampledRobust(Policy):
         return np.zeros(obs.shape[0])
 
     def control_input(self, obs: np.ndarray) -> np.ndarray:
-        """u_i(k) for every row ``(M,)`` (module docstring); updates the residual history."""
+        """u_i(k) for every row ``(M,)`` (eq. (3) of docs/sampled_robust.md); updates the residual history."""
         if obs.shape[0] != self._rows:
             self._alloc(obs.shape[0])
         e, e0 = obs[:, self._e], obs[:, self._e0]
