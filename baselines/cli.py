@@ -326,6 +326,12 @@ def cmd_train(args: argparse.Namespace) -> int:
         if args.horizon is not None:
             env["horizon"] = args.horizon
         hp = _parse_hp(args.hp)
+        residual, residual_gains = args.residual, None
+        if residual is not None and ":" in residual:  # a spec with gains: tbg_sampled_delay:min_horizon=50
+            parsed = parse_policy_spec(residual)
+            if parsed is None:
+                raise _OptionError(f"--residual {residual}: {residual.partition(':')[0]!r} is not a registered policy")
+            residual, residual_gains = parsed[0], parsed[1] or None
         try:
             train(
                 args.algo,
@@ -334,7 +340,8 @@ def cmd_train(args: argparse.Namespace) -> int:
                 n_envs=args.n_envs,
                 seed=args.seed,
                 out=args.out,
-                residual=args.residual,
+                residual=residual,
+                residual_gains=residual_gains,
                 hyperparams=hp,
                 resume=args.resume,
                 overwrite=args.overwrite,
@@ -618,7 +625,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(seed=None)  # 0 for a new run; with --resume, the run's own (a different one is refused)
     p.add_argument("--n-envs", type=_COUNT, help="B simultaneous environments, >= 1 (num_envs = B * N slots)")
     p.add_argument("--out", help="run folder (default runs/<algo>_<scenario>)")
-    p.add_argument("--residual", help="learn a correction to this scripted policy (e.g. tbg_robust, tbg_linear)")
+    p.add_argument(
+        "--residual",
+        help="learn a correction to this scripted policy, with gains if any (tbg_sampled_delay:min_horizon=50)",
+    )
     p.add_argument(
         "--action-bound",
         type=_POSITIVE,

@@ -88,6 +88,11 @@ class Policy:
         """Auxiliary inputs v ``(M,)`` for local observations ``obs`` ``(M, obs_dim)``, one row per agent."""
         raise NotImplementedError
 
+    def applied(self, obs: np.ndarray, v: np.ndarray) -> None:
+        """The inputs ``v`` ``(M,)`` the rows of ``obs`` applied at this step, where they differ from what
+        :meth:`act` returned for ``obs`` (a learned residual adds to them). A policy whose memory models its
+        own past inputs updates it here; the default keeps nothing."""
+
     # ---------------------------------------------------------------- helpers
     def field(self, obs: np.ndarray, name: str) -> np.ndarray:
         """A field of every row: ``(M, size)`` for vector fields, ``(M,)`` for scalars."""

@@ -115,8 +115,8 @@ def test_the_compare_overlay_gives_every_protocol_its_own_colour(every_protocol)
     ax_e, ax_v = fig.axes
     errors = [ln for ln in ax_e.get_lines() if ln.get_gid().startswith("error:")]
     inputs = {ln.get_gid().split(":", 1)[1]: ln for ln in ax_v.get_lines() if ln.get_gid().startswith("max_v:")}
-    assert len(errors) == len(POLICIES) == 11
-    assert len({ln.get_color() for ln in errors}) == 11
+    assert len(errors) == len(POLICIES) >= 13
+    assert len({ln.get_color() for ln in errors}) == len(POLICIES)
     for ln in errors:  # a protocol looks the same in both panels
         assert _looks([ln]) == _looks([inputs[ln.get_gid().split(":", 1)[1]]])
     (legend,) = fig.legends

@@ -5,7 +5,8 @@ Importing this package registers: ``tbg_linear`` (Theorem 1, eq. controller_lin)
 ``tbg_sampled`` (TBG tracking planned on the exact zero-order-hold error dynamics),
 ``tbg_sampled_robust`` (the same plan with the one-step residual disturbance estimator),
 ``tbg_sampled_delay`` (that protocol through a communication delay, the neighbours' inputs predicted on
-the TBG basis) and
+the TBG basis), ``tbg_sampled_sat`` (the sampled plan re-planned inside the actuator bound),
+``tbg_sampled_kf`` (the sampled plan on a Kalman-filtered error, for noisy measurements) and
 ``linear_consensus`` (asymptotic, no prescribed time: the practitioner's baseline).
 """
 
@@ -17,7 +18,9 @@ from .tbg_linear import TBGLinear
 from .tbg_robust import TBGRobust
 from .tbg_sampled import TBGSampled
 from .tbg_sampled_delay import TBGSampledDelay
+from .tbg_sampled_kf import TBGSampledKF
 from .tbg_sampled_robust import TBGSampledRobust
+from .tbg_sampled_sat import TBGSampledSat
 
 __all__ = [
     "TBGLinear",
@@ -26,5 +29,7 @@ __all__ = [
     "TBGSampled",
     "TBGSampledRobust",
     "TBGSampledDelay",
+    "TBGSampledKF",
+    "TBGSampledSat",
     "LinearConsensus",
 ]
