@@ -25,7 +25,7 @@ from ptc_env.validation import INTEGRATORS
 
 from .extras import missing_dependency
 from .registry import list_policies, parse_policy_spec
-from .rl.learned import FEATURES
+from .rl.residual import FEATURES
 
 DISTURBANCES = list(DISTURBANCE_NAMES)
 _SCENARIO_OPTIONS = (

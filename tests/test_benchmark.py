@@ -15,7 +15,7 @@ from baselines.harness.benchmark import reaggregate, resolve_policy, run_benchma
 from baselines.harness.stats import iqm
 from baselines.policy import PolicySpec
 from baselines.registry import fields_for, make_policy
-from baselines.rl.learned import DisturbanceEstimate, ResidualAction
+from baselines.rl.residual import DisturbanceEstimate, ResidualAction
 from ptc_env import metrics
 from ptc_env.disturbances import Constant
 from ptc_env.tasks import get_task

@@ -12,7 +12,7 @@ import pytest
 
 import ptc_env
 from baselines.policy import Policy, PolicySpec
-from baselines.rl.learned import ResidualAction
+from baselines.rl.residual import ResidualAction
 from ptc_env import metrics
 from ptc_env.disturbances import Constant
 

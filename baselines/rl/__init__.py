@@ -5,11 +5,12 @@ shared (parameter-sharing) policy, without SuperSuit. ``baselines.rl.train.train
 PPO / SAC / TD3 on it (:mod:`baselines.rl.train`), ``LearnedPolicy(env, run_folder)`` runs a trained
 model through the scripted policies' interface (:mod:`baselines.rl.learned`).
 
-Modules: :mod:`.vec_env` (the VecEnv), :mod:`.learned` (learned and residual policies), :mod:`.runs`
-(run folders, config.yaml, the env configuration's YAML round trip), :mod:`.hyperparams` (the
-hyperparameter files), :mod:`.evaluation` (deterministic evaluation of a model), :mod:`.callbacks`
-(the SB3 callbacks; imports SB3), :mod:`.train` (``train()``). Nothing here imports the harness or
-the CLI.
+Modules: :mod:`.vec_env` (the VecEnv), :mod:`.residual` (the residual action and its settings),
+:mod:`.learned` (a trained run as a policy), :mod:`.runs` (run folders, config.yaml, the env configuration's
+YAML round trip), :mod:`.hyperparams` (the hyperparameter files), :mod:`.evaluation` (deterministic
+evaluation of a model), :mod:`.callbacks` (the SB3 callbacks; imports SB3), :mod:`.run_config` (what a
+training run is, resolved and checked from ``train()``'s arguments or a run's config.yaml), :mod:`.train`
+(``train()``). Nothing here imports the harness or the CLI.
 
 The exports are resolved lazily (PEP 562): importing this package does not import torch or
 stable-baselines3, so ``ptc-env`` starts fast; the first access to ``PTCVecEnv`` does.
@@ -27,10 +28,18 @@ def __getattr__(name: str) -> Any:
         from .vec_env import PTCVecEnv
 
         return PTCVecEnv
-    if name in ("LearnedPolicy", "ResidualAction", "ResidualVecEnv"):
-        from . import learned
+    if name == "LearnedPolicy":
+        from .learned import LearnedPolicy
 
-        return getattr(learned, name)
+        return LearnedPolicy
+    if name == "ResidualAction":
+        from .residual import ResidualAction
+
+        return ResidualAction
+    if name == "ResidualVecEnv":
+        from .residual import residual_vec_env_class
+
+        return residual_vec_env_class()
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 

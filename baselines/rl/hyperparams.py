@@ -1,7 +1,7 @@
 """Hyperparameters of the training runs: the versioned ``hyperparams/<algo>.yaml`` files, merged and resolved.
 
 ``load_hyperparams(algo, scenario, overrides)`` resolves ``default`` <- the scenario's (or benchmark task's) section <-
-``overrides`` (flat, dotted or nested); ``algo_class`` names the SB3 class; ``_algo_kwargs`` turns the
+``overrides`` (flat, dotted or nested); ``algo_class`` names the SB3 class; ``algo_kwargs`` turns the
 ``algo`` section into the SB3 constructor's keyword arguments. Module-level imports are light (yaml,
 torch and SB3 are imported by the functions that need them).
 """
@@ -15,7 +15,18 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["ALGOS", "HYPERPARAMS_DIR", "load_hyperparams", "read_hyperparams_file", "algo_class"]
+from .residual import HYPERPARAMETERS as RESIDUAL_HYPERPARAMETERS
+
+__all__ = [
+    "ALGOS",
+    "HYPERPARAMS_DIR",
+    "load_hyperparams",
+    "read_hyperparams_file",
+    "algo_class",
+    "algo_kwargs",
+    "deep_merge",
+    "nest",
+]
 
 ALGOS = ("ppo", "sac", "td3", "recurrent_ppo")
 HYPERPARAMS_DIR = Path(__file__).with_name("hyperparams")
@@ -26,29 +37,25 @@ _SECTIONS = (
     "torch_threads",
     "env",
     "normalize",
-    "residual_scale",
-    "residual_features",
-    "residual_form",
-    "residual_history",
-    "residual_network_fields",
-    "residual_show_estimates",
+    *RESIDUAL_HYPERPARAMETERS,  # residual_scale, residual_form, ...
     "eval",
     "checkpoint_every",
     "algo",
 )
 
 
-def _deep_merge(base: dict, extra: Mapping) -> dict:
+def deep_merge(base: dict, extra: Mapping) -> dict:
+    """A copy of ``base`` with ``extra`` merged in: nested mappings key by key, anything else replaced."""
     out = copy.deepcopy(base)
     for k, v in extra.items():
         if isinstance(v, Mapping) and isinstance(out.get(k), dict):
-            out[k] = _deep_merge(out[k], v)
+            out[k] = deep_merge(out[k], v)
         else:
             out[k] = copy.deepcopy(v)
     return out
 
 
-def _nest(flat: Mapping[str, Any]) -> dict:
+def nest(flat: Mapping[str, Any]) -> dict:
     """``{"algo.n_steps": 64, "learning_rate": 1e-3, "eval": {...}}`` -> nested sections; names that are not
     a section go to ``algo`` (the SB3 constructor's keyword arguments)."""
     out: dict = {}
@@ -60,7 +67,7 @@ def _nest(flat: Mapping[str, Any]) -> dict:
         for p in parts[:-1]:
             node = node.setdefault(p, {})
         if isinstance(value, Mapping) and isinstance(node.get(parts[-1]), dict):
-            node[parts[-1]] = _deep_merge(node[parts[-1]], value)
+            node[parts[-1]] = deep_merge(node[parts[-1]], value)
         else:
             node[parts[-1]] = value
     return out
@@ -88,7 +95,7 @@ def read_hyperparams_file(file: str | Path) -> dict[str, Any]:
 def load_hyperparams(
     algo: str, scenario: str | None = None, overrides: Mapping[str, Any] | None = None, path: str | Path | None = None
 ) -> dict[str, Any]:
-    """Resolved hyperparameters: ``default`` <- ``scenarios[scenario]`` <- ``overrides`` (see :func:`_nest`).
+    """Resolved hyperparameters: ``default`` <- ``scenarios[scenario]`` <- ``overrides`` (see :func:`nest`).
 
     The result holds ``version`` and ``file`` besides the sections, and ``scenario`` (the given one or the
     file's ``default_scenario``)."""
@@ -100,9 +107,9 @@ def load_hyperparams(
     scenario = scenario or hp.get("default_scenario", "paper_g2")
     # a benchmark task's section (``tasks:``) or a scenario's (``scenarios:``)
     section = (doc.get("tasks") or {}).get(scenario) or (doc.get("scenarios") or {}).get(scenario) or {}
-    hp = _deep_merge(hp, section)
+    hp = deep_merge(hp, section)
     if overrides:
-        hp = _deep_merge(hp, _nest(overrides))
+        hp = deep_merge(hp, nest(overrides))
     hp["version"] = doc["version"]
     hp["file"] = file.name
     hp["scenario"] = scenario
@@ -123,7 +130,7 @@ def algo_class(algo: str) -> type:
     return {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3}[algo]
 
 
-def _algo_kwargs(algo_hp: Mapping[str, Any], num_envs: int) -> dict[str, Any]:
+def algo_kwargs(algo_hp: Mapping[str, Any], num_envs: int) -> dict[str, Any]:
     """SB3 constructor arguments from the YAML's ``algo`` section (strings -> torch / SB3 objects)."""
     import torch.nn as nn
 

@@ -37,9 +37,9 @@ statistics exist. The statistics are JSON (:class:`Normalization`), read without
 source. Old run folders with ``vecnormalize.pkl`` load only with ``allow_pickle=True`` (a warning), or
 convert them once with :func:`convert_pickled_normalization`.
 
-The env is saved as the keyword arguments of :func:`ptc_env.make_config` (``_kwargs_for_yaml``) and rebuilt
-from them (:func:`env_config_from_kwargs`); ``_resolved`` records what the env actually was, ``_versions``
-the package versions. Module-level imports are light.
+The env is saved as the keyword arguments of :func:`ptc_env.make_config` (:func:`kwargs_for_yaml`) and
+rebuilt from them (:func:`env_config_from_kwargs`); :func:`resolved_env` records what the env actually was,
+:func:`package_versions` the package versions. Module-level imports are light.
 """
 
 from __future__ import annotations
@@ -79,6 +79,9 @@ __all__ = [
     "find_resume_point",
     "load_run_config",
     "env_config_from_kwargs",
+    "kwargs_for_yaml",
+    "resolved_env",
+    "package_versions",
     "Normalization",
     "load_normalization",
     "convert_pickled_normalization",
@@ -625,7 +628,7 @@ def load_run_config(
     return doc
 
 
-def _kwargs_for_yaml(kwargs: Mapping[str, Any]) -> dict[str, Any]:
+def kwargs_for_yaml(kwargs: Mapping[str, Any]) -> dict[str, Any]:
     """Env keyword arguments that ``ptc_env.make_config`` can rebuild from YAML (names, numbers, lists)."""
     from ptc_env.disturbances import Disturbance
     from ptc_env.reward import RewardConfig
@@ -651,7 +654,7 @@ def _kwargs_for_yaml(kwargs: Mapping[str, Any]) -> dict[str, Any]:
 def env_config_from_kwargs(kwargs: Mapping[str, Any]):
     """``ptc_env.make_config`` of saved (YAML) env keyword arguments: reward and disturbance dicts rebuilt."""
     import ptc_env
-    from ptc_env.disturbances import _NAMED
+    from ptc_env.disturbances import make_disturbance
     from ptc_env.reward import RewardConfig
 
     kw = dict(kwargs)
@@ -660,7 +663,7 @@ def env_config_from_kwargs(kwargs: Mapping[str, Any]):
     dist = kw.get("disturbance")
     if isinstance(dist, Mapping):
         d = dict(dist)
-        kw["disturbance"] = _NAMED[d.pop("name")](**d)
+        kw["disturbance"] = type(make_disturbance(d.pop("name")))(**d)  # the named class, with the saved fields
     for key in ("initial_range",):
         if isinstance(kw.get(key), list):
             kw[key] = tuple(kw[key])
@@ -671,7 +674,7 @@ def env_config_from_kwargs(kwargs: Mapping[str, Any]):
     return ptc_env.make_config(**kw)
 
 
-def _resolved(cfg) -> dict[str, Any]:
+def resolved_env(cfg) -> dict[str, Any]:
     """What the env actually is (informational; the rebuild uses the keyword arguments)."""
     return plain(
         {
@@ -701,7 +704,7 @@ def _resolved(cfg) -> dict[str, Any]:
     )
 
 
-def _versions() -> dict[str, str]:
+def package_versions() -> dict[str, str]:
     import gymnasium
     import stable_baselines3
     import torch

@@ -27,8 +27,9 @@ locked while training (:mod:`baselines.outlock`), so a second writer is refused.
 A run is one setup: its task or scenario and env options, algorithm, residual settings, hyperparameters,
 n_envs, seed, folder and timesteps target are fixed when it is created. ``resume`` continues exactly that
 run, in its folder, to its own target or to a ``timesteps`` given explicitly (appended to config.yaml's
-``timesteps_history``); any other option that differs from the run's is refused (:func:`resume_conflicts`),
-since the folder would then describe a run other than the one trained. progress.csv gets a marked row
+``timesteps_history``); any other option that differs from the run's is refused
+(:func:`~baselines.rl.run_config.resume_conflicts`), since the folder would then describe a run other than
+the one trained. progress.csv gets a marked row
 where each resumption starts (:func:`mark_resume`), so a log that goes back to an older checkpoint, or
 skips steps that were trained but not logged, says so.
 
@@ -38,6 +39,12 @@ a checkpoint is written (and model.zip + vecnormalize.json while the folder hold
 the command it prints (``ptc-env train --resume ...``) continues it. Every file is written atomically.
 ``train()`` installs no signal handler, so it runs from any thread.
 
+``train()`` is a sequence of steps, each a function here: the arguments become a
+:class:`~baselines.rl.run_config.RunConfig` (:mod:`baselines.rl.run_config`: resolved and checked once, before
+the folder is touched), :func:`resolve` builds the env configuration and checks the run's size,
+:func:`build_model` the env and the model, :func:`start_logs` and :func:`write_run_files` the logs and
+config.yaml / command.txt, :func:`learn` learns (saving on interruption), :func:`finish` writes the final files.
+
 Torch runs on one thread by default: the simulator and the learner each want a core, and for these
 small networks a second torch thread does not pay for the core it takes from the simulator (see
 docs/measurements.md; ``torch_threads`` in the hyperparameter file changes it).
@@ -45,14 +52,14 @@ docs/measurements.md; ``torch_threads`` in the hyperparameter file changes it).
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import shlex
 import shutil
 import sys
 import time
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -60,26 +67,24 @@ from .. import limits
 from .._jsonable import plain
 from ..outlock import is_lock_file, out_lock
 from .evaluation import evaluate_model
-from .hyperparams import _algo_kwargs, _deep_merge, _nest, algo_class, load_hyperparams
+from .hyperparams import algo_class, algo_kwargs
+from .residual import ResidualConfig
+from .run_config import RunConfig, RunFlags, TrainRequest, blame_config, build_run_config
 from .runs import (
     RUN_DIRS,
     RUN_FILES,
     RunFileError,
-    _kwargs_for_yaml,
-    _resolved,
-    _versions,
     atomic_copy,
     atomic_open,
     check_model_archive,
     env_config_from_kwargs,
     find_resume_point,
     load_normalization,
-    load_run_config,
+    package_versions,
     read_csv,
-    relative_command,
-    relative_to_run,
     remove_partial_writes,
     repair_csv_tail,
+    resolved_env,
 )
 
 __all__ = [
@@ -88,9 +93,17 @@ __all__ = [
     "evaluate_model",
     "prepare_out",
     "planned_timesteps",
-    "resume_conflicts",
     "check_training_size",
+    "mark_resume",
+    "set_aside_evaluations",
 ]
+
+#: The final files a resumed run that finishes keeps, and the names it keeps them as.
+PREVIOUS_FINAL = (
+    ("model.zip", "model.prev.zip"),
+    ("vecnormalize.json", "vecnormalize.prev.json"),
+    ("eval.json", "eval.prev.json"),
+)
 
 
 def _refuse_a_file(out: Path) -> None:
@@ -152,63 +165,6 @@ def planned_timesteps(model: Any, target: int) -> tuple[int, str]:
             f"{chunk:,} timesteps"
         )
     return planned, note
-
-
-def _flag(name: str) -> str:
-    """The command-line option of a ``train()`` argument or env option (what a resume conflict names)."""
-    return {"hyperparams": "--hp", "residual_gains": "residual_gains"}.get(name, "--" + name.replace("_", "-"))
-
-
-def resume_conflicts(
-    saved: Mapping[str, Any],
-    run_dir: Path,
-    *,
-    algo: str | None = None,
-    scenario: str | None = None,
-    task: str | None = None,
-    residual: str | None = None,
-    features: tuple[str, ...] | list[str] | None = None,
-    residual_gains: Mapping[str, Any] | None = None,
-    hyperparams: Mapping[str, Any] | None = None,
-    n_envs: int | None = None,
-    seed: int | None = None,
-    out: str | Path | None = None,
-    env_config: Mapping[str, Any] | None = None,
-) -> list[tuple[str, str, str]]:
-    """``(option, what was given, what the run has)`` for every option given with a resume that differs from
-    the run's ``config.yaml``: a run is one setup fixed at creation, so resuming it under another would
-    train something its folder does not describe. An option equal to the run's own value is no conflict."""
-    found: list[tuple[str, str, str]] = []
-    kwargs = saved["env"]["kwargs"]
-    run_task = (saved.get("task") or {}).get("name")
-    res = saved.get("residual") or {}
-    if algo is not None and algo != saved["algo"]:
-        found.append((_flag("algo"), algo, f"algo {saved['algo']}"))
-    if task is not None and task != run_task:
-        found.append((_flag("task"), task, f"task {run_task}" if run_task else f"scenario {kwargs.get('scenario')}"))
-    if scenario is not None and (run_task is not None or scenario != kwargs.get("scenario")):
-        found.append(
-            (_flag("scenario"), scenario, f"task {run_task}" if run_task else f"scenario {kwargs.get('scenario')}")
-        )
-    if residual is not None and residual != res.get("base"):
-        found.append((_flag("residual"), residual, f"residual {res.get('base')}"))
-    if features is not None and list(features) != list(res.get("features") or []):
-        found.append((_flag("features"), str(list(features)), f"features {res.get('features')}"))
-    if residual_gains and plain(dict(residual_gains)) != (res.get("gains") or {}):
-        found.append((_flag("residual_gains"), str(dict(residual_gains)), f"gains {res.get('gains')}"))
-    for key, value in dict(hyperparams or {}).items():
-        if _deep_merge(saved["hyperparams"], _nest({key: value})) != saved["hyperparams"]:
-            found.append((_flag("hyperparams"), f"{key}={value!r}", "other hyperparameters (its config.yaml)"))
-    for key, value in _kwargs_for_yaml(dict(env_config or {})).items():
-        if value != kwargs.get(key):
-            found.append((_flag(key), repr(value), f"{key}={kwargs.get(key)!r}"))
-    if n_envs is not None and int(n_envs) != int(saved["n_envs"]):
-        found.append((_flag("n_envs"), str(n_envs), f"n_envs {saved['n_envs']}"))
-    if seed is not None and int(seed) != int(saved["seed"]):
-        found.append((_flag("seed"), str(seed), f"seed {saved['seed']}"))
-    if out is not None and Path(out).resolve() != Path(run_dir).resolve():
-        found.append((_flag("out"), str(out), "its own folder (a resumed run is continued in place)"))
-    return found
 
 
 def _last_logged(progress_csv: Path) -> int | None:
@@ -294,83 +250,17 @@ def check_training_size(algo: str, hp: Mapping[str, Any], n_envs: int, cfg: Any,
     return size
 
 
-def _is_count(value: Any) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool) and value >= 1
-
-
-# the sections of config.yaml that a resume reads, and what each must be
-_RESUMED_TYPES = {
-    "algo": (lambda v: isinstance(v, str), "an algorithm name"),
-    "hyperparams": (lambda v: isinstance(v, dict), "a mapping of hyperparameters"),
-    "env.kwargs": (lambda v: isinstance(v, dict), "a mapping of env options"),
-    "seed": (lambda v: isinstance(v, int) and not isinstance(v, bool), "an integer"),
-    "n_envs": (_is_count, "an integer >= 1"),
-    "timesteps": (_is_count, "an integer >= 1"),
-}
-
-
-@contextlib.contextmanager
-def _blame_config(resume_files: tuple[Path, Path, Path] | None) -> Iterator[None]:
-    """While a resumed run is rebuilt from its config.yaml, an error of what the file says names the file."""
-    try:
-        yield
-    except RunFileError:
-        raise
-    except (TypeError, ValueError, KeyError, AttributeError) as exc:
-        if resume_files is None:
-            raise
-        why = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
-        raise RunFileError(
-            f"{resume_files[2]}: its settings do not rebuild the run ({why}); expected the configuration that "
-            "ptc-env train wrote"
-        ) from exc
-
-
-# hyperparameters train() reads as numbers (YAML 1.1 may hold them as strings: 2.5e5), and their least value
-_SETTINGS = {"torch_threads": 1, "checkpoint_every": 0, "eval.every": 1, "eval.episodes": 1, "eval.seed": 0}
-_RESIDUAL = {"base": str, "scale": (int, float), "history": int, "form": str, "features": list}
-
-
-def check_settings(hp: Mapping[str, Any], residual: Mapping[str, Any] | None, config: Path | None = None) -> None:
-    """The settings train() reads besides the algorithm's: :data:`_SETTINGS` numbers and a residual run's
-    section; a bad one is a ValueError naming it (and config.yaml, for a resumed run: RunFileError)."""
-    where = f"{config}: hyperparameter" if config is not None else f"hyperparameter (from {hp.get('file')} or --hp)"
-    error = RunFileError if config is not None else ValueError
-    for key, least in _SETTINGS.items():
-        node: Any = hp
-        for part in key.split("."):
-            node = node.get(part) if isinstance(node, Mapping) else None
-        if node is None:
-            continue
-        try:
-            ok = not isinstance(node, bool) and float(node) >= least and math.isfinite(float(node))
-        except (TypeError, ValueError):
-            ok = False
-        if not ok:
-            raise error(f"{where} {key} is {node!r}; expected a number >= {least}")
-    if residual is not None:
-        if not isinstance(residual, Mapping):
-            residual = {}
-        bad = [k for k, kind in _RESIDUAL.items() if k in residual and not isinstance(residual[k], kind)]
-        if "base" not in residual or bad:
-            what = f"{config}: its residual section" if config is not None else "residual"
-            raise error(f"{what} has a missing or wrong-typed {(bad or ['base'])[0]!r}; expected {_RESIDUAL}")
-
-
-def make_train_env(config, n_envs: int, seed: int | None, residual: Mapping[str, Any] | None = None):
-    """The raw (unnormalized) training env: a PTCVecEnv, wrapped in ResidualVecEnv for residual runs."""
-    from .learned import ResidualVecEnv, residual_options
+def make_train_env(config, n_envs: int, seed: int | None, residual: ResidualConfig | Mapping[str, Any] | None = None):
+    """The raw (unnormalized) training env: a PTCVecEnv, wrapped in ResidualVecEnv for residual runs
+    (``residual``: its settings, or a config.yaml ``residual`` section)."""
+    from .residual import residual_vec_env_class
     from .vec_env import PTCVecEnv
 
     venv = PTCVecEnv(config, n_envs=n_envs, seed=seed)
     if residual:
-        venv = ResidualVecEnv(
-            venv,
-            residual["base"],
-            float(residual["scale"]),
-            residual.get("gains") or None,
-            **residual_options(residual),
-        )
+        if not isinstance(residual, ResidualConfig):
+            residual = ResidualConfig.from_section(residual)
+        venv = residual_vec_env_class().from_config(venv, residual)
     return venv
 
 
@@ -411,17 +301,19 @@ def train(
         seed: seeds torch / numpy / SB3 (``set_random_seed``) and the envs (env b gets seed + b); default 0.
         out: the run folder (default ``runs/<algo>_<scenario>``; when resuming, the checkpoint's run, and no
             other). A non-empty folder raises FileExistsError unless the run resumes there or ``overwrite``.
-        residual: a scripted policy name: learn a correction to it (see :mod:`baselines.rl.learned`).
+        residual: a scripted policy name: learn a correction to it (see :mod:`baselines.rl.residual`; the
+            correction's settings are the file's ``residual_*`` hyperparameters, their defaults
+            :class:`~baselines.rl.residual.ResidualConfig`'s).
         hyperparams: overrides, nested (``{"algo": {"n_steps": 64}}``) or flat / dotted
             (``{"n_steps": 64, "eval.every": 1000}``); plain names go to the SB3 constructor.
         resume: a checkpoint (``checkpoints/rl_model_X_steps.zip``) or run folder (its newest checkpoint):
             load the model and its normalization and continue ``learn(reset_num_timesteps=False)``; the
             setup comes from the saved config.yaml, and any other argument that differs from it raises
-            ValueError naming it (see :func:`resume_conflicts`). logs/progress.csv and evaluations.csv
-            are appended to; the final model.zip / vecnormalize.json / eval.json are replaced only when the
-            resumed run finishes, the previous ones kept as model.prev.zip / vecnormalize.prev.json /
-            eval.prev.json. The model.zip is SB3's format, which holds cloudpickle data: resume only from a
-            trusted source.
+            ValueError naming it (see :func:`~baselines.rl.run_config.resume_conflicts`). logs/progress.csv
+            and evaluations.csv are appended to; the final model.zip / vecnormalize.json / eval.json are
+            replaced only when the resumed run finishes, the previous ones kept as model.prev.zip /
+            vecnormalize.prev.json / eval.prev.json. The model.zip is SB3's format, which holds cloudpickle
+            data: resume only from a trusted source.
         overwrite: remove the run files of a non-empty ``out`` first (see :func:`prepare_out`).
         allow_pickle: when resuming, read an older run's ``vecnormalize.pkl`` (a pickle; with a warning).
         stop_requested: polled every step; once true, learning stops and the run saves a checkpoint (and
@@ -433,333 +325,289 @@ def train(
             learner chooses (:data:`ptc_env.tasks.FREE_KEYS`: observation fields and dtype, the reward,
             ``normalize_actions``). The run's config.yaml records the task.
         features: residual runs only: features of the agent's own history appended to what the network
-            sees (:data:`baselines.rl.learned.FEATURES`; default: the file's ``residual_features``).
+            sees (:data:`baselines.rl.residual.FEATURES`; default: the file's ``residual_features``).
         env_config: env options on top of the file's ``env`` section (``dt``, ``action_bound``,
             ``disturbance``, ``reward`` (a RewardConfig or a dict of weights), ...).
     """
-    t_start = time.time()
-    resume_files = None
-    if resume is None:
-        algo = algo or "ppo"
-        seed = 0 if seed is None else seed
-    if resume is not None:
-        if overwrite:
-            raise ValueError(
-                "--overwrite / overwrite=True cannot be given with --resume: it would remove the run it resumes"
-            )
-        resume_files = find_resume_point(resume, allow_pickle)
-        saved = load_run_config(resume_files[2], types=_RESUMED_TYPES)
-        run_dir = resume_files[2].parent
-        conflicts = resume_conflicts(
-            saved,
-            run_dir,
-            algo=algo,
-            scenario=scenario,
-            task=task,
-            residual=residual,
-            features=features,
-            residual_gains=residual_gains,
-            hyperparams=hyperparams,
-            n_envs=n_envs,
-            seed=seed,
-            out=out,
-            env_config=env_config,
-        )
-        if conflicts:
-            option, given, fixed = conflicts[0]
-            raise ValueError(
-                f"{option} {given} conflicts with --resume {run_dir}: the run has {fixed}, fixed when it was "
-                f"created (only --timesteps may change on resume; start a new run in another --out)"
-            )
-        algo = saved["algo"]
-        hp = saved["hyperparams"]
-        env_kwargs = saved["env"]["kwargs"]
-        res_cfg = saved.get("residual")
-        task_info = saved.get("task")
-        seed = saved["seed"]
-        n_envs = saved["n_envs"]
-        out = run_dir
-        resuming_here = True
-        timesteps_history = list(
-            saved.get("timesteps_history") or [{"timesteps": saved["timesteps"], "set_by": "created"}]
-        )
-        if timesteps is None:
-            timesteps = saved["timesteps"]  # the run's own target, not the hyperparameter file's
-        else:
-            timesteps_history.append(
-                {
-                    "timesteps": int(float(timesteps)),
-                    "set_by": "resume",
-                    "from": relative_to_run(resume_files[0], run_dir),
-                }
-            )
-    elif task is not None:
-        from ptc_env.tasks import FREE_KEYS, get_task
-
-        if scenario is not None:
-            raise ValueError("give a task or a scenario to train on, not both")
-        the_task = get_task(task)
-        fixed = sorted(set(env_config) - set(FREE_KEYS))
-        if fixed:
-            raise ValueError(f"task {task!r} is frozen: {fixed} cannot be set (only {list(FREE_KEYS)})")
-        hp = load_hyperparams(algo, task, hyperparams)
-        hp_env = {k: v for k, v in (hp.get("env") or {}).items() if k in FREE_KEYS}
-        env_kwargs = {
-            **_kwargs_for_yaml(dict(the_task.config)),
-            "normalize_actions": True,
-            **_kwargs_for_yaml(hp_env),
-            **_kwargs_for_yaml(env_config),
-        }
-        task_info = the_task.as_dict()
-    else:
-        hp = load_hyperparams(algo, scenario, hyperparams)
-        env_kwargs = {
-            "scenario": hp["scenario"],
-            **_kwargs_for_yaml(hp.get("env") or {}),
-            **_kwargs_for_yaml(env_config),
-        }
-        task_info = None
-    if resume is None:
-        res_cfg = None
-        if residual:
-            res_cfg = {
-                "base": residual,
-                "scale": float(hp.get("residual_scale", 2.0)),
-                "gains": plain(dict(residual_gains or {})),
-                "features": list(features if features is not None else hp.get("residual_features") or ()),
-                "form": str(hp.get("residual_form", "additive")),
-                "history": int(hp.get("residual_history", 3)),
-                "network_fields": None
-                if hp.get("residual_network_fields") is None
-                else list(hp["residual_network_fields"]),
-                "show_estimates": bool(hp.get("residual_show_estimates", True)),
-            }
-        elif features:
-            raise ValueError("features are computed for residual runs only (give residual=...)")
-        out = Path(out) if out is not None else Path("runs") / f"{algo}_{task or hp['scenario']}"
-        resuming_here = False
-        timesteps_history = [{"timesteps": int(float(timesteps if timesteps is not None else hp["timesteps"])),
-                              "set_by": "created"}]  # fmt: skip
-    check_settings(hp, res_cfg, None if resume_files is None else resume_files[2])
-    if not res_cfg:  # the network's input in float32 (a residual run's env stays float64 for its exact base)
-        env_kwargs.setdefault("obs_dtype", "float32")
-    timesteps = int(float(timesteps if timesteps is not None else hp["timesteps"]))
-    n_envs = int(n_envs or hp["n_envs"])
-    with _blame_config(resume_files):
-        if res_cfg:
-            from ..registry import fields_for
-
-            fields = fields_for([res_cfg["base"]], tuple(env_kwargs.get("observation_fields") or ()) or None)
-            env_kwargs["observation_fields"] = list(fields)
-        cfg = env_config_from_kwargs(env_kwargs)
-    if not (cfg.normalize_actions and math.isfinite(cfg.action_bound)):
-        raise ValueError("training needs normalize_actions=True and a finite action_bound (e.g. action_bound=10)")
-    size = check_training_size(algo, hp, n_envs, cfg, timesteps)
-    if verbose and (size.timesteps > limits.LARGE_TIMESTEPS or size.approx_bytes > limits.BATCH_BYTES):
-        limits.announce(f"{algo}: a large run", size)
-    stats = load_normalization(resume_files[1], allow_pickle) if resume_files is not None else None
-    _refuse_a_file(out)
-    with out_lock(out, "ptc-env train"):  # one writer per run folder
-        prepare_out(out, resuming_here=resuming_here, overwrite=overwrite)
-
-        import torch
-        import yaml
-        from stable_baselines3.common.logger import Logger, make_output_format
-        from stable_baselines3.common.utils import set_random_seed
-        from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
-
-        from .callbacks import (
-            AppendingCSVOutputFormat,
-            Checkpoint,
-            ProgressBar,
-            PTCEval,
-            StopOnRequest,
-            save_checkpoint,
-        )
-        from .runs import Normalization, save_model
-
-        torch.set_num_threads(int(hp.get("torch_threads", 1)))
-        set_random_seed(seed)
-
-        with _blame_config(resume_files):
-            raw = make_train_env(cfg, n_envs, seed, res_cfg)
-        venv = VecMonitor(raw)
-        norm = dict(hp.get("normalize") or {})
-        cls = algo_class(algo)
-        algo_hp = dict(hp["algo"])
-        if resume_files is not None:
-            archive = str(check_model_archive(resume_files[0]))
-            try:
-                venv = stats.to_vec_normalize(venv, training=True)
-                model = cls.load(archive, env=venv, device="cpu")
-            except (TypeError, ValueError, KeyError) as exc:
-                raise RunFileError(
-                    f"{resume_files[0]}: does not fit the env and statistics that {resume_files[2]} and "
-                    f"{resume_files[1]} describe ({' '.join(str(exc).split())}); expected the files of one run"
-                ) from exc
-            if model.num_timesteps >= timesteps:
-                if verbose:
-                    print(
-                        f"{resume_files[0]} is at {model.num_timesteps} timesteps, the target is {timesteps}: nothing "
-                        f"to train (pass a larger timesteps)"
-                    )
-                venv.close()
-                return out
-        else:
-            venv = VecNormalize(
-                venv,
-                norm_obs=norm.get("norm_obs", True),
-                norm_reward=norm.get("norm_reward", True),
-                clip_obs=float(norm.get("clip_obs", 10.0)),
-                clip_reward=float(norm.get("clip_reward", 10.0)),
-                gamma=float(algo_hp.get("gamma", 0.99)),
-            )
-            model = cls(
-                algo_hp.get("policy", "MlpPolicy"),
-                venv,
-                seed=seed,
-                device="cpu",
-                verbose=0,
-                **_algo_kwargs(algo_hp, venv.num_envs),
-            )
-        (out / "logs").mkdir(exist_ok=True)
-        formats = [AppendingCSVOutputFormat(out / "logs" / "progress.csv")]  # SB3's configure() truncates it
-        if tensorboard:
-            try:
-                import torch.utils.tensorboard  # noqa: F401
-
-                formats.append(make_output_format("tensorboard", str(out / "logs")))
-            except ImportError:
-                print("(tensorboard is not installed: no TensorBoard logs; pip install tensorboard)")
-        model.set_logger(Logger(str(out / "logs"), formats))
-        if resume_files is not None:
-            mark_resume(formats[0], out / "logs" / "progress.csv", int(model.num_timesteps), resume_files[0])
-            set_aside_evaluations(out, int(model.num_timesteps))
-
-        planned, timesteps_note = planned_timesteps(model, timesteps)
-        if verbose:
-            print(f"{algo}: {timesteps_note}", flush=True)
-        layout = raw.observation_layout if hasattr(raw, "observation_layout") else raw.venv.observation_layout
-        run_config = {
-            "algo": algo,
-            "seed": seed,
-            "timesteps": timesteps,
-            "timesteps_planned": planned,
-            "timesteps_note": timesteps_note,
-            "n_envs": n_envs,
-            "num_slots": venv.num_envs,
-            "residual": res_cfg,
-            "task": task_info,
-            "env": {"kwargs": env_kwargs, "resolved": _resolved(cfg)},
-            "observation": {
-                "fields": list(layout.fields),
-                "size": layout.size,
-                "slices": {k: [s.start, s.stop] for k, s in layout.slices.items()},
-            },
-            "hyperparams": hp,
-            "hyperparams_file": hp.get("file"),
-            "hyperparams_version": hp.get("version"),
-            "versions": _versions(),
-            "resumed_from": relative_to_run(resume_files[0], out) if resume_files is not None else None,
-            "timesteps_history": timesteps_history,
-        }
-        with atomic_open(out / "config.yaml") as fh:
-            fh.write(yaml.safe_dump(plain(run_config), sort_keys=False))
-        if command is None and Path(sys.argv[0]).name in ("ptc-env", "cli.py"):
-            command = shlex.join(sys.argv)
-        if command is not None:
-            command = relative_command(command, out)
-        else:
-            command = (
-                f"# python API ({shlex.join(sys.argv)})\n"
-                f"train({algo!r}, "
-                + (f"task={task_info['name']!r}, " if task_info else f"scenario={cfg.scenario!r}, ")
-                + f"timesteps={timesteps}, "
-                f"n_envs={n_envs}, seed={seed}, out='.', residual={residual!r}, "
-                f"hyperparams={dict(hyperparams or {})!r}"
-                + (f", residual_gains={dict(residual_gains)!r}" if residual_gains else "")
-                + (f", features={list(features)!r}" if features is not None else "")
-                + (f", resume={relative_to_run(resume, out)!r}" if resume is not None else "")
-                + "".join(f", {k}={v!r}" for k, v in env_config.items())
-                + ")"
-            )
-        with open(out / "command.txt", "a") as fh:
-            fh.write(command + "\n")
-
-        ev = dict(hp.get("eval") or {})
-        eval_raw = make_train_env(cfg, int(ev.get("episodes", 16)), None, res_cfg)
-        evaluator = PTCEval(eval_raw, int(ev.get("seed", 10_000)), int(float(ev.get("every", 250_000))), out, verbose)
-        callbacks = [evaluator]
-        if stop_requested is not None:
-            callbacks.insert(0, StopOnRequest(stop_requested))
-        ckpt_every = int(float(hp.get("checkpoint_every", 0) or 0))
-        if ckpt_every > 0:
-            callbacks.append(Checkpoint(ckpt_every, out))
-        if progress:
-            callbacks.append(ProgressBar(planned))  # where learning stops, so that the bar ends full
-        t0 = time.time()
-        start_steps = model.num_timesteps
-        remaining = timesteps - model.num_timesteps
-
-        def save_interrupted(why: str) -> None:
-            ckpt = save_checkpoint(model, out)
-            saved = [str(ckpt)]
-            if not (out / "eval.json").exists():  # no finished run here: model.zip is the newest interrupted one
-                Normalization.from_vec_normalize(venv).save(out / "vecnormalize.json")
-                save_model(model, out / "model.zip")
-                saved.append(str(out / "model.zip"))
-            model.logger.close()
-            where = out if find_resume_point(out)[0].resolve() == ckpt.resolve() else ckpt
-            print(
-                f"{why} at {model.num_timesteps} of {timesteps} timesteps: saved {' and '.join(saved)}; continue to "
-                f"{timesteps} with: ptc-env train --resume {shlex.quote(str(where))}",
-                file=sys.stderr,
-                flush=True,
-            )
-
+    started = time.time()
+    request = TrainRequest(
+        algo=algo, scenario=scenario, task=task, timesteps=timesteps, n_envs=n_envs, seed=seed, out=out,
+        residual=residual, residual_gains=residual_gains, features=features, hyperparams=hyperparams,
+        env=env_config, resume=resume,
+    )  # fmt: skip
+    flags = RunFlags(overwrite=overwrite, allow_pickle=allow_pickle, tensorboard=tensorboard, progress=progress,
+                     verbose=verbose, command=command, stop_requested=stop_requested)  # fmt: skip
+    run = build_run_config(request, flags)
+    env, statistics = resolve(run)
+    _refuse_a_file(run.out)
+    with out_lock(run.out, "ptc-env train"):  # one writer per run folder
+        prepare_out(run.out, resuming_here=run.resume is not None, overwrite=flags.overwrite)
+        training = build_model(run, env, statistics)
+        if training is None:  # a resumed run already at its target
+            return run.out
         try:
-            if remaining > 0 and not (stop_requested is not None and stop_requested()):
-                model.learn(remaining, callback=callbacks, reset_num_timesteps=resume_files is None)
-        except KeyboardInterrupt:
-            save_interrupted("interrupted")
-            venv.close()
-            raise
-        train_s = time.time() - t0
-        if model.num_timesteps < timesteps and stop_requested is not None and stop_requested():
-            save_interrupted("stopped")
-            venv.close()
-            return out
+            start_logs(training)
+            write_run_files(training)
+            if learn(training):
+                finish(training, started)
+        finally:
+            training.venv.close()
+    return run.out
 
-        final = evaluate_model(model, eval_raw, venv, int(ev.get("seed", 10_000)))
-        summary = {
-            "final_eval": final,
-            "history": evaluator.history,
-            "num_timesteps": int(model.num_timesteps),
-            "train_seconds": round(train_s, 2),
-            "total_seconds": round(time.time() - t_start, 2),
-            "fps": round((model.num_timesteps - start_steps) / max(train_s, 1e-9), 1),
-            "resumed_from": run_config["resumed_from"],
-        }
-        save_checkpoint(model, out)  # --resume of the folder continues from here
-        if (out / "eval.json").exists():  # a resumed run finished: keep the previous final model
-            for cur, prev in (
-                ("model.zip", "model.prev.zip"),
-                ("vecnormalize.json", "vecnormalize.prev.json"),
-                ("eval.json", "eval.prev.json"),
-            ):
-                if (out / cur).exists():
-                    atomic_copy(out / cur, out / prev)
-        Normalization.from_vec_normalize(venv).save(out / "vecnormalize.json")
-        save_model(model, out / "model.zip")
-        with atomic_open(out / "eval.json") as fh:
-            json.dump(summary, fh, indent=2)
-        model.logger.close()
-        if verbose:
+
+def resolve(run: RunConfig) -> tuple[Any, Any]:
+    """``(the env configuration, a resumed run's normalization statistics or None)``: what the run is built
+    from, checked for what training needs and for its size before the run folder is touched."""
+    with blame_config(run.resume):
+        env = env_config_from_kwargs(run.env_kwargs)
+    if not (env.normalize_actions and math.isfinite(env.action_bound)):
+        raise ValueError("training needs normalize_actions=True and a finite action_bound (e.g. action_bound=10)")
+    size = check_training_size(run.algo, run.hyperparams, run.n_envs, env, run.timesteps)
+    if run.flags.verbose and (size.timesteps > limits.LARGE_TIMESTEPS or size.approx_bytes > limits.BATCH_BYTES):
+        limits.announce(f"{run.algo}: a large run", size)
+    if run.resume is None:
+        return env, None
+    return env, load_normalization(run.resume.statistics, run.flags.allow_pickle)
+
+
+@dataclass
+class Training:
+    """What the steps of :func:`train` share once the model is built (each step fills in what it makes)."""
+
+    run: RunConfig
+    env: Any  # the EnvConfig
+    raw: Any  # the PTCVecEnv (in a ResidualVecEnv for a residual run)
+    venv: Any  # raw under VecMonitor and VecNormalize: what the model trains on
+    model: Any
+    planned: int = 0  # where learning stops (planned_timesteps)
+    note: str = ""
+    evaluator: Any = None  # the PTCEval callback, on its own env
+    start_steps: int = 0
+    train_seconds: float = 0.0
+
+
+def build_model(run: RunConfig, env: Any, statistics: Any) -> Training | None:
+    """The training env and the model, new or loaded from the resume checkpoint; None (with a message) when a
+    resumed run is already at its target. The global seed is set first: the env and the model draw from it."""
+    import torch
+    from stable_baselines3.common.utils import set_random_seed
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    torch.set_num_threads(int(run.hyperparams.get("torch_threads", 1)))
+    set_random_seed(run.seed)
+    with blame_config(run.resume):
+        raw = make_train_env(env, run.n_envs, run.seed, run.residual)
+    if run.resume is None:
+        venv, model = _new_model(run, VecMonitor(raw))
+        return Training(run, env, raw, venv, model)
+    venv, model = _loaded_model(run, VecMonitor(raw), statistics)
+    if model.num_timesteps >= run.timesteps:
+        if run.flags.verbose:
             print(
-                f"trained {algo} for {model.num_timesteps} timesteps in {train_s:.0f} s "
-                f"({summary['fps']:.0f} steps/s); "
-                f"final eval return {final['mean_return']:.3f}, median ||e(t_f)|| {final['median_e_tf']:.3g}\n"
-                f"run folder: {out}"
+                f"{run.resume.checkpoint} is at {model.num_timesteps} timesteps, the target is {run.timesteps}: "
+                f"nothing to train (pass a larger timesteps)"
             )
         venv.close()
-        return out
+        return None
+    return Training(run, env, raw, venv, model)
+
+
+def _new_model(run: RunConfig, venv: Any) -> tuple[Any, Any]:
+    """``(VecNormalize(venv), a new model on it)``, as the hyperparameters say."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    hp = run.hyperparams
+    norm = dict(hp.get("normalize") or {})
+    algo_hp = dict(hp["algo"])
+    venv = VecNormalize(
+        venv,
+        norm_obs=norm.get("norm_obs", True),
+        norm_reward=norm.get("norm_reward", True),
+        clip_obs=float(norm.get("clip_obs", 10.0)),
+        clip_reward=float(norm.get("clip_reward", 10.0)),
+        gamma=float(algo_hp.get("gamma", 0.99)),
+    )
+    model = algo_class(run.algo)(
+        algo_hp.get("policy", "MlpPolicy"), venv, seed=run.seed, device="cpu", verbose=0,
+        **algo_kwargs(algo_hp, venv.num_envs),
+    )  # fmt: skip
+    return venv, model
+
+
+def _loaded_model(run: RunConfig, venv: Any, statistics: Any) -> tuple[Any, Any]:
+    """``(venv normalized with the saved statistics, the checkpoint's model on it)``; files that do not fit
+    together are RunFileError naming them."""
+    resume = run.resume
+    assert resume is not None
+    archive = str(check_model_archive(resume.checkpoint))
+    try:
+        venv = statistics.to_vec_normalize(venv, training=True)
+        model = algo_class(run.algo).load(archive, env=venv, device="cpu")
+    except (TypeError, ValueError, KeyError) as exc:
+        raise RunFileError(
+            f"{resume.checkpoint}: does not fit the env and statistics that {resume.config} and "
+            f"{resume.statistics} describe ({' '.join(str(exc).split())}); expected the files of one run"
+        ) from exc
+    return venv, model
+
+
+def start_logs(training: Training) -> None:
+    """SB3's log in logs/ (appended to, a resume marked in it, the evaluations it redoes set aside), and
+    where learning will stop (:func:`planned_timesteps`), printed."""
+    from stable_baselines3.common.logger import Logger, make_output_format
+
+    from .callbacks import AppendingCSVOutputFormat
+
+    run, model, logs = training.run, training.model, training.run.out / "logs"
+    logs.mkdir(exist_ok=True)
+    formats = [AppendingCSVOutputFormat(logs / "progress.csv")]  # SB3's configure() truncates it
+    if run.flags.tensorboard:
+        try:
+            import torch.utils.tensorboard  # noqa: F401
+
+            formats.append(make_output_format("tensorboard", str(logs)))
+        except ImportError:
+            print("(tensorboard is not installed: no TensorBoard logs; pip install tensorboard)")
+    model.set_logger(Logger(str(logs), formats))
+    if run.resume is not None:
+        mark_resume(formats[0], logs / "progress.csv", int(model.num_timesteps), run.resume.checkpoint)
+        set_aside_evaluations(run.out, int(model.num_timesteps))
+    training.planned, training.note = planned_timesteps(model, run.timesteps)
+    if run.flags.verbose:
+        print(f"{run.algo}: {training.note}", flush=True)
+
+
+def run_document(training: Training) -> dict[str, Any]:
+    """What config.yaml records: the run's setup, where learning stops, the observation layout, the versions."""
+    run, raw = training.run, training.raw
+    layout = raw.observation_layout if hasattr(raw, "observation_layout") else raw.venv.observation_layout
+    return {
+        "algo": run.algo,
+        "seed": run.seed,
+        "timesteps": run.timesteps,
+        "timesteps_planned": training.planned,
+        "timesteps_note": training.note,
+        "n_envs": run.n_envs,
+        "num_slots": training.venv.num_envs,
+        "residual": None if run.residual is None else run.residual.as_section(),
+        "task": run.task,
+        "env": {"kwargs": run.env_kwargs, "resolved": resolved_env(training.env)},
+        "observation": {
+            "fields": list(layout.fields),
+            "size": layout.size,
+            "slices": {k: [s.start, s.stop] for k, s in layout.slices.items()},
+        },
+        "hyperparams": run.hyperparams,
+        "hyperparams_file": run.hyperparams.get("file"),
+        "hyperparams_version": run.hyperparams.get("version"),
+        "versions": package_versions(),
+        "resumed_from": run.resumed_from,
+        "timesteps_history": list(run.timesteps_history),
+    }
+
+
+def write_run_files(training: Training) -> None:
+    """config.yaml (replaced, atomically) and a line of command.txt (appended) for the run about to learn."""
+    import yaml
+
+    out = training.run.out
+    with atomic_open(out / "config.yaml") as fh:
+        fh.write(yaml.safe_dump(plain(run_document(training)), sort_keys=False))
+    with open(out / "command.txt", "a") as fh:
+        fh.write(training.run.command_line(training.env.scenario) + "\n")
+
+
+def learn(training: Training) -> bool:
+    """``model.learn`` to the target, with the periodic evaluations, checkpoints and progress bar; True when it
+    got there. Stopped on request it saves (:func:`save_interrupted`) and returns False; KeyboardInterrupt saves
+    and is re-raised."""
+    from .callbacks import Checkpoint, ProgressBar, PTCEval, StopOnRequest
+
+    run, model = training.run, training.model
+    hp, stop = run.hyperparams, run.flags.stop_requested
+    ev = dict(hp.get("eval") or {})
+    eval_raw = make_train_env(training.env, int(ev.get("episodes", 16)), None, run.residual)
+    training.evaluator = PTCEval(eval_raw, int(ev.get("seed", 10_000)), int(float(ev.get("every", 250_000))), run.out,
+                                 run.flags.verbose)  # fmt: skip
+    callbacks: list[Any] = [training.evaluator]
+    if stop is not None:
+        callbacks.insert(0, StopOnRequest(stop))
+    ckpt_every = int(float(hp.get("checkpoint_every", 0) or 0))
+    if ckpt_every > 0:
+        callbacks.append(Checkpoint(ckpt_every, run.out))
+    if run.flags.progress:
+        callbacks.append(ProgressBar(training.planned))  # where learning stops, so that the bar ends full
+    t0 = time.time()
+    training.start_steps = model.num_timesteps
+    remaining = run.timesteps - model.num_timesteps
+    try:
+        if remaining > 0 and not (stop is not None and stop()):
+            model.learn(remaining, callback=callbacks, reset_num_timesteps=run.resume is None)
+    except KeyboardInterrupt:
+        save_interrupted(training, "interrupted")
+        raise
+    training.train_seconds = time.time() - t0
+    if model.num_timesteps < run.timesteps and stop is not None and stop():
+        save_interrupted(training, "stopped")
+        return False
+    return True
+
+
+def save_interrupted(training: Training, why: str) -> None:
+    """A checkpoint of the interrupted run (and model.zip + vecnormalize.json while the folder holds no finished
+    run), and the command that continues it, printed."""
+    from .callbacks import save_checkpoint
+    from .runs import Normalization, save_model
+
+    run, model, out = training.run, training.model, training.run.out
+    ckpt = save_checkpoint(model, out)
+    saved = [str(ckpt)]
+    if not (out / "eval.json").exists():  # no finished run here: model.zip is the newest interrupted one
+        Normalization.from_vec_normalize(training.venv).save(out / "vecnormalize.json")
+        save_model(model, out / "model.zip")
+        saved.append(str(out / "model.zip"))
+    model.logger.close()
+    where = out if find_resume_point(out)[0].resolve() == ckpt.resolve() else ckpt
+    print(
+        f"{why} at {model.num_timesteps} of {run.timesteps} timesteps: saved {' and '.join(saved)}; continue to "
+        f"{run.timesteps} with: ptc-env train --resume {shlex.quote(str(where))}",
+        file=sys.stderr,
+        flush=True,
+    )
+
+
+def finish(training: Training, started: float) -> None:
+    """The final evaluation, a last checkpoint, and the final model.zip / vecnormalize.json / eval.json (a
+    resumed run that finishes keeps the previous ones as ``*.prev.*``)."""
+    from .callbacks import save_checkpoint
+    from .runs import Normalization, save_model
+
+    run, model, venv, out = training.run, training.model, training.venv, training.run.out
+    eval_seed = int(dict(run.hyperparams.get("eval") or {}).get("seed", 10_000))
+    final = evaluate_model(model, training.evaluator.raw_env, venv, eval_seed)
+    summary = {
+        "final_eval": final,
+        "history": training.evaluator.history,
+        "num_timesteps": int(model.num_timesteps),
+        "train_seconds": round(training.train_seconds, 2),
+        "total_seconds": round(time.time() - started, 2),
+        "fps": round((model.num_timesteps - training.start_steps) / max(training.train_seconds, 1e-9), 1),
+        "resumed_from": run.resumed_from,
+    }
+    save_checkpoint(model, out)  # --resume of the folder continues from here
+    if (out / "eval.json").exists():  # a resumed run finished: keep the previous final model
+        for cur, prev in PREVIOUS_FINAL:
+            if (out / cur).exists():
+                atomic_copy(out / cur, out / prev)
+    Normalization.from_vec_normalize(venv).save(out / "vecnormalize.json")
+    save_model(model, out / "model.zip")
+    with atomic_open(out / "eval.json") as fh:
+        json.dump(summary, fh, indent=2)
+    model.logger.close()
+    if run.flags.verbose:
+        print(
+            f"trained {run.algo} for {model.num_timesteps} timesteps in {training.train_seconds:.0f} s "
+            f"({summary['fps']:.0f} steps/s); "
+            f"final eval return {final['mean_return']:.3f}, median ||e(t_f)|| {final['median_e_tf']:.3g}\n"
+            f"run folder: {out}"
+        )
