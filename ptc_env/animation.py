@@ -348,10 +348,10 @@ class EpisodeFrame:
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
 
-        from .render import _agent_colors
+        from .render import agent_colors
 
         n, N = self.order, self.n_agents
-        labels, handles = self._legend_entries(_agent_colors(N))
+        labels, handles = self._legend_entries(agent_colors(N))
         ncol = math.ceil(len(labels) / math.ceil(len(labels) / 7))
         lay = _Layout(n, math.ceil(len(labels) / ncol))
         fig = Figure(figsize=(lay.width, lay.height), dpi=dpi)
@@ -365,7 +365,7 @@ class EpisodeFrame:
         ax_e.set_yscale("log")
         axes_x[0].set_xlim(0.0, self.t_end * 1.02)
         self._axes_x, self._ax_e, self._ax_v = axes_x, ax_e, ax_v
-        self._build_curves(_agent_colors(N))
+        self._build_curves(agent_colors(N))
         self._decorate(lay)
         if title is None:
             title = f"prescribed-time consensus: N={N}, n={n}, $t_f$={self.t_f:g} s"
@@ -421,7 +421,7 @@ class EpisodeFrame:
         return tuple(out)
 
     def _build_curves(self, colors: np.ndarray) -> None:
-        from .render import _reference_colors
+        from .render import reference_colors
 
         N = self.n_agents
         few = N <= 6
@@ -430,7 +430,7 @@ class EpisodeFrame:
             self._a_x = [[self._curve(ax, color=colors[i], lw=lw) for i in range(N)] for ax in self._axes_x]
             self._a_e = [self._curve(self._ax_e, color=colors[i], lw=lw) for i in range(N)]
             self._a_v = [self._curve(self._ax_v, color=colors[i], lw=lw) for i in range(N)]
-            ref_colors = _reference_colors(colors)
+            ref_colors = reference_colors(colors)
         else:
             self._a_x = [self._band(ax) for ax in self._axes_x]
             self._a_e = self._band(self._ax_e)
@@ -550,13 +550,13 @@ def _frame_ends(t: np.ndarray, n_frames: int) -> np.ndarray:
 
 def _frame_of_trajectory(traj: Trajectory, title: str | None, dpi: int) -> tuple[EpisodeFrame, np.ndarray]:
     """An EpisodeFrame holding ``traj`` decimated to about :data:`ANIMATION_POINTS` samples, limits fixed."""
-    from .render import _decimation_indices
+    from .render import decimation_indices
 
     t = np.asarray(traj.t, dtype=float)
     v = np.asarray(traj.v, dtype=float)
     N, n = traj.n_followers, traj.order
     t_end = float(t[-1]) if t.size else 0.0
-    idx = _decimation_indices(t, ANIMATION_POINTS, float(traj.t_f))
+    idx = decimation_indices(t, ANIMATION_POINTS, float(traj.t_f))
     frame = EpisodeFrame(traj.agents or [f"agent_{i}" for i in range(N)], n, traj.t_f, t_end, title=title,
                          capacity=idx.size + 1, dpi=dpi)  # fmt: skip
     frame.restart(np.asarray(traj.e[0]) if t.size else None)

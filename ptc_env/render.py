@@ -32,13 +32,16 @@ from .trajectory import Trajectory
 if TYPE_CHECKING:  # pragma: no cover - typing only
     from matplotlib.figure import Figure
 
-__all__ = ["plot_trajectory", "figure_to_rgb", "save_figure", "show", "close_window", "animate"]
+__all__ = [
+    "plot_trajectory", "figure_to_rgb", "save_figure", "show", "close_window", "animate", "agent_colors",
+    "reference_colors", "decimation_indices",
+]  # fmt: skip
 
 _LEGEND_MAX_AGENTS = 10
 _NON_INTERACTIVE_BACKENDS = {"agg", "pdf", "ps", "svg", "pgf", "cairo", "template"}
 
 
-def _decimation_indices(t: np.ndarray, max_points: int, t_f: float) -> np.ndarray:
+def decimation_indices(t: np.ndarray, max_points: int, t_f: float) -> np.ndarray:
     """At most ~max_points sorted sample indices of ``t``, keeping the first, the last and the one nearest t_f."""
     m = t.shape[0]
     if m == 0:
@@ -62,7 +65,7 @@ def _finite(a: np.ndarray) -> np.ndarray:
     return a
 
 
-def _agent_colors(n_agents: int) -> np.ndarray:
+def agent_colors(n_agents: int) -> np.ndarray:
     """One RGBA colour per agent: tab10 for small teams, a sampled continuous map otherwise."""
     from matplotlib import colormaps
 
@@ -75,7 +78,7 @@ def _agent_colors(n_agents: int) -> np.ndarray:
 REFERENCE_SHADE = 0.68
 
 
-def _reference_colors(colors: np.ndarray) -> np.ndarray:
+def reference_colors(colors: np.ndarray) -> np.ndarray:
     """A darker shade of each agent's colour (same alpha), for its TBG reference."""
     out = np.array(colors, dtype=float)
     out[:, :3] *= REFERENCE_SHADE
@@ -172,10 +175,10 @@ def plot_trajectory(
     few = n_agents <= _LEGEND_MAX_AGENTS
     lw = 1.3 if few else (0.8 if n_agents <= 50 else 0.45)
     alpha = 1.0 if few else (0.8 if n_agents <= 50 else 0.6)
-    colors = _agent_colors(n_agents)
+    colors = agent_colors(n_agents)
 
     # ---- decimation -------------------------------------------------------------------------------
-    idx = _decimation_indices(t, max_points, t_f)
+    idx = decimation_indices(t, max_points, t_f)
     td, xd, xld, ed = t[idx], _finite(x[idx]), _finite(xl[idx]), _finite(e[idx])
     t_end = float(t[-1]) if t.size else 0.0
     t_hi = max(t_end, t_f)
@@ -194,7 +197,7 @@ def plot_trajectory(
         ref = TBG(n, t_f).reference(ref_t, e[0])  # (T', N, n)
 
     vt = t[: v.shape[0]]
-    v_idx = _decimation_indices(vt, max_points, t_f)
+    v_idx = decimation_indices(vt, max_points, t_f)
     vtd, vd = vt[v_idx], _finite(v[v_idx])
 
     # ---- figure -----------------------------------------------------------------------------------
@@ -233,7 +236,7 @@ def plot_trajectory(
                 ax,
                 ref_t,
                 ref[:, :, k],
-                _reference_colors(colors),
+                reference_colors(colors),
                 lw=max(lw * 0.85, 0.4),
                 alpha=min(alpha, 0.95),
                 ls=(0, (3, 2)),

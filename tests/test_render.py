@@ -163,12 +163,12 @@ def test_many_agents_render():
 
 def test_decimation_keeps_ends_and_tf():
     t = np.linspace(0.0, 3.0, 60001)
-    idx = R._decimation_indices(t, 500, 2.0)
+    idx = R.decimation_indices(t, 500, 2.0)
     assert idx.size <= 502
     assert idx[0] == 0 and idx[-1] == t.size - 1
     assert np.all(np.diff(idx) > 0)
     assert np.min(np.abs(t[idx] - 2.0)) < 1e-12
-    assert np.array_equal(R._decimation_indices(t[:10], 500, 2.0), np.arange(10))
+    assert np.array_equal(R.decimation_indices(t[:10], 500, 2.0), np.arange(10))
 
 
 def test_fast_large_trajectory():

@@ -29,7 +29,7 @@ from ptc_env.validation import check_choice, check_real
 from ..policy import PolicySpec
 from ..registry import register
 from .tbg_sampled import TBGSampled, plan_tables, step_model
-from .tbg_sampled_robust import _plant_model
+from .tbg_sampled_robust import plant_model
 
 __all__ = ["TBGSampledKF", "KalmanTable", "kalman_table", "gate_threshold", "E0_CHOICES"]
 
@@ -153,7 +153,7 @@ class TBGSampledKF(TBGSampled):
         discretization: str = "auto",
     ) -> None:
         spec = spec if isinstance(spec, PolicySpec) else PolicySpec.from_env(spec)
-        model, substeps = _plant_model(spec, discretization)  # "auto": the env's integrator
+        model, substeps = plant_model(spec, discretization)  # "auto": the env's integrator
         super().__init__(spec, K_fr, model)
         self.substeps = substeps
         if substeps > 1:  # the plan on the env's Euler substeps (tbg_sampled builds it for one step)

@@ -34,7 +34,7 @@ from ..policy import Policy, PolicySpec
 from ..registry import register
 from .tbg_sampled import plan_tables, window_plan
 
-__all__ = ["TBGSampledRobust", "moment_predictor", "disturbance_gains"]
+__all__ = ["TBGSampledRobust", "moment_predictor", "disturbance_gains", "plant_model"]
 
 #: The least 1 + theta - lam phi that u_i(k) is divided by: near t_f, where lam (the plan's weight on the
 #: period's own first moment) is large, a first-moment coupling could otherwise cancel the input's authority.
@@ -154,7 +154,7 @@ class TBGSampledRobust(Policy):
         discretization: str = "auto",
     ) -> None:
         super().__init__(spec)
-        model, substeps = _plant_model(self.spec, discretization)
+        model, substeps = plant_model(self.spec, discretization)
         n = self.n
         self.discretization, self.substeps = model, substeps
         # The first moment needs the period's inside: n = 1 has none, an Euler-integrated plant shows none.
@@ -369,7 +369,7 @@ class TBGSampledRobust(Policy):
         return (obs[:, self._ff] - u) / obs[:, self._beta]
 
 
-def _plant_model(spec: PolicySpec, discretization: str) -> tuple[str, int]:
+def plant_model(spec: PolicySpec, discretization: str) -> tuple[str, int]:
     """``(model, substeps)`` of the one-period model: ``"auto"`` takes the spec's integrator (Euler: its
     substeps; RK4 and the exact integrator: the zero-order hold), and the zero-order hold where the spec
     does not know it."""
