@@ -291,6 +291,46 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def _train_env(args: argparse.Namespace) -> tuple[str | None, dict[str, Any]]:
+    """The scenario and env keyword arguments of ``train``'s options. A frozen ``--task`` refuses every one of
+    them, so a run that says it trained on a task trained on exactly that task."""
+    env = scenario_config(args)
+    scenario = env.pop("scenario")
+    if args.task is not None:
+        given = [f"--{k.replace('_', '-')}" for k in ("scenario", *_SCENARIO_OPTIONS, "action_bound", "disturbance",
+                                                     "horizon") if getattr(args, k, None) is not None]  # fmt: skip
+        if given:
+            raise _OptionError(f"--task {args.task} is frozen: {', '.join(given)} cannot be given with it")
+    for name in ("action_bound", "disturbance", "horizon"):
+        value = getattr(args, name)
+        if value is not None:
+            env[name] = value
+    return scenario, env
+
+
+def _residual_spec(residual: str | None) -> tuple[str | None, dict[str, Any] | None]:
+    """``--residual NAME[:gains]`` as the policy name and its gains (None: the policy's defaults), so that an
+    unknown name is refused before any training starts."""
+    if residual is None or ":" not in residual:  # a spec with gains: tbg_sampled_delay:min_horizon=50
+        return residual, None
+    parsed = parse_policy_spec(residual)
+    if parsed is None:
+        raise _OptionError(f"--residual {residual}: {residual.partition(':')[0]!r} is not a registered policy")
+    return parsed[0], parsed[1] or None
+
+
+def _out_exists_error(exc: FileExistsError, out: str | None) -> int:
+    """A refused ``--out`` as one line that says how to continue or replace the run there (exit code 2)."""
+    where = getattr(exc, "out", None) or out
+    why = (
+        "is a file"
+        if Path(where).is_file()
+        else f"is not empty: pass --resume {where} to continue its run, or --overwrite to replace it"
+    )
+    print(f"ptc-env train: error: --out {where} {why}", file=sys.stderr)
+    return 2
+
+
 def cmd_train(args: argparse.Namespace) -> int:
     """Train; SIGINT / SIGTERM stop learning at the next step, save a checkpoint and exit 130 / 143 (a second
     signal stops at once; every file is written atomically either way)."""
@@ -312,26 +352,9 @@ def cmd_train(args: argparse.Namespace) -> int:
     try:
         from .rl.train import train
 
-        env = scenario_config(args)
-        scenario = env.pop("scenario")
-        if args.task is not None:
-            given = [f"--{k.replace('_', '-')}" for k in ("scenario", *_SCENARIO_OPTIONS, "action_bound", "disturbance",
-                                                         "horizon") if getattr(args, k, None) is not None]  # fmt: skip
-            if given:
-                raise _OptionError(f"--task {args.task} is frozen: {', '.join(given)} cannot be given with it")
-        if args.action_bound is not None:
-            env["action_bound"] = args.action_bound
-        if args.disturbance is not None:
-            env["disturbance"] = args.disturbance
-        if args.horizon is not None:
-            env["horizon"] = args.horizon
+        scenario, env = _train_env(args)
         hp = _parse_hp(args.hp)
-        residual, residual_gains = args.residual, None
-        if residual is not None and ":" in residual:  # a spec with gains: tbg_sampled_delay:min_horizon=50
-            parsed = parse_policy_spec(residual)
-            if parsed is None:
-                raise _OptionError(f"--residual {residual}: {residual.partition(':')[0]!r} is not a registered policy")
-            residual, residual_gains = parsed[0], parsed[1] or None
+        residual, residual_gains = _residual_spec(args.residual)
         try:
             train(
                 args.algo,
@@ -355,14 +378,7 @@ def cmd_train(args: argparse.Namespace) -> int:
                 **env,
             )
         except FileExistsError as exc:
-            where = getattr(exc, "out", None) or args.out
-            why = (
-                "is a file"
-                if Path(where).is_file()
-                else f"is not empty: pass --resume {where} to continue its run, or --overwrite to replace it"
-            )
-            print(f"ptc-env train: error: --out {where} {why}", file=sys.stderr)
-            return 2
+            return _out_exists_error(exc, args.out)
     except KeyboardInterrupt:
         return 128 + (received[0] if received else signal.SIGINT)
     finally:
@@ -451,17 +467,20 @@ def _run_task(spec: str) -> str | None:
     return task.get("name")
 
 
-def cmd_evaluate_task(args: argparse.Namespace) -> int:
+def cmd_evaluate_task(args: argparse.Namespace, tasks: list[str] | None = None) -> int:
+    """Evaluate on frozen benchmark tasks (``tasks``, by default ``--task``): a task fixes its env and
+    episodes, so any option that would change them is refused rather than silently ignored."""
     from .harness.benchmark import run_benchmark
 
+    tasks = args.task if tasks is None else tasks
     given = [f"--{k.replace('_', '-')}" for k in _EVAL_PHYSICS if getattr(args, k, None) is not None]
     if given:
         raise _OptionError(f"--task fixes the environment: {', '.join(given)} cannot be given with it")
     if args.episodes is not None or args.seed is not None:
         raise _OptionError("--task fixes the evaluation episodes: --episodes / --seed cannot be given with it")
     out = Path(args.out)
-    for name in args.task:
-        where = out / name if len(args.task) > 1 else out
+    for name in tasks:
+        where = out / name if len(tasks) > 1 else out
         result = run_benchmark(
             name, args.policy, out=where, figures=not args.no_figures, allow_pickle=args.trust_pickle,
             split=args.split,
@@ -477,26 +496,42 @@ def cmd_evaluate_task(args: argparse.Namespace) -> int:
 _EVAL_PHYSICS = _SCENARIO_OPTIONS + ("scenario", "disturbance", "action_bound", "horizon")
 
 
-def cmd_evaluate(args: argparse.Namespace) -> int:
-    from .harness.evaluate import evaluate
+def _training_task(args: argparse.Namespace) -> list[str] | None:
+    """The task to evaluate learned runs on when neither ``--task`` nor an env option is given: their common
+    training task, so that a learned run is evaluated on what it was trained for, never on a silent preset."""
+    if args.scenario or not args.policy:
+        return None
+    tasks = {t for t in map(_run_task, args.policy) if t is not None}
+    if len(tasks) > 1:
+        raise _OptionError(f"--policy: the runs were trained on different tasks {sorted(tasks)}; pass --task")
+    if not tasks or any(getattr(args, k, None) is not None for k in _EVAL_PHYSICS):
+        return None
+    found = sorted(tasks)
+    print(f"(evaluating on the runs' training task {found[0]})")
+    return found
 
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    """Evaluate on tasks (given, or the learned runs' own) or else on scenarios; ``args`` is only read, so the
+    parsed command line stays what the user typed."""
     _check_out(args)
-    if args.task is None and not args.scenario and args.policy:
-        # a learned run is evaluated on its own training task, never on a silent preset
-        tasks = {t for t in map(_run_task, args.policy) if t is not None}
-        if len(tasks) > 1:
-            raise _OptionError(f"--policy: the runs were trained on different tasks {sorted(tasks)}; pass --task")
-        if tasks and not any(getattr(args, k, None) is not None for k in _EVAL_PHYSICS):
-            args.task = sorted(tasks)
-            print(f"(evaluating on the runs' training task {args.task[0]})")
-    if args.task is not None:
-        return cmd_evaluate_task(args)
+    tasks = args.task if args.task is not None else _training_task(args)
+    if tasks is not None:
+        return cmd_evaluate_task(args, tasks)
     if args.split != "test":
         raise _OptionError("--split chooses a task's seed set: it needs --task")
     if not args.policy:
         raise _OptionError("--policy is required without --task")
-    args.episodes = 20 if args.episodes is None else args.episodes
-    args.seed = 0 if args.seed is None else args.seed
+    episodes = 20 if args.episodes is None else args.episodes
+    seed = 0 if args.seed is None else args.seed
+    return _evaluate_scenarios(args, episodes=episodes, seed=seed)
+
+
+def _evaluate_scenarios(args: argparse.Namespace, *, episodes: int, seed: int) -> int:
+    """Evaluate ``--policy`` on ``--scenario`` x ``--disturbance``: ``episodes`` seeded episodes from ``seed``
+    (their defaults resolved by :func:`cmd_evaluate`, which leaves ``args`` as parsed)."""
+    from .harness.evaluate import evaluate
+
     cfg: dict[str, Any] = {}
     for name in _SCENARIO_OPTIONS + ("action_bound", "horizon"):
         value = getattr(args, name, None)
@@ -507,8 +542,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     result = evaluate(
         args.policy,
         scenario=args.scenario or ["paper_g2"],
-        episodes=args.episodes,
-        seed=args.seed,
+        episodes=episodes,
+        seed=seed,
         disturbances=args.disturbance or ["none"],
         tol=args.tol,
         out=Path(args.out),
@@ -537,15 +572,8 @@ def _add_overwrite(p: argparse.ArgumentParser) -> None:
     p.add_argument("--overwrite", action="store_true", help="write into a non-empty --out (else refused, exit 2)")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The ``ptc-env`` parser: every subcommand and flag; ``args.func(args)`` runs the command."""
-    from .harness.reproduce import EXPERIMENTS  # light: the experiments' names
-    from .rl.hyperparams import ALGOS  # light: the algorithm names
-
-    parser = _Parser(prog="ptc-env", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--debug", action="store_true", help="show the full traceback of an error")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-
+def _add_simulate_parser(sub: argparse._SubParsersAction[_Parser]) -> None:
+    """``ptc-env simulate``: one scripted policy, one episode, every file of it."""
     p = sub.add_parser("simulate", help="run one policy on a scenario; print metrics, write trajectory + figure")
     add_scenario_args(p)
     p.add_argument(
@@ -561,6 +589,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_overwrite(p)
     p.set_defaults(func=cmd_simulate)
 
+
+def _add_compare_parser(sub: argparse._SubParsersAction[_Parser]) -> None:
+    """``ptc-env compare``: every scripted policy under each disturbance, on one scenario."""
     p = sub.add_parser("compare", help="every scripted policy on one scenario, with and without disturbance")
     add_scenario_args(p)
     p.add_argument("--policies", nargs="*", choices=list_policies(), help="default: all")
@@ -579,6 +610,11 @@ def build_parser() -> argparse.ArgumentParser:
     _add_overwrite(p)
     p.set_defaults(func=cmd_compare)
 
+
+def _add_reproduce_parser(sub: argparse._SubParsersAction[_Parser]) -> None:
+    """``ptc-env reproduce``: the paper's simulation section, whole or by experiment."""
+    from .harness.reproduce import EXPERIMENTS  # light: the experiments' names
+
     p = sub.add_parser(
         "reproduce",
         help="reproduce the paper's simulation section (CSV + PNG)",
@@ -592,6 +628,12 @@ def build_parser() -> argparse.ArgumentParser:
     _add_workers(p)
     _add_overwrite(p)
     p.set_defaults(func=cmd_reproduce)
+
+
+def _add_train_parser(sub: argparse._SubParsersAction[_Parser]) -> None:
+    """``ptc-env train``: the scenario options plus what a run needs; unset values come from the
+    hyperparameter file, or with ``--resume`` from the run itself."""
+    from .rl.hyperparams import ALGOS  # light: the algorithm names
 
     p = sub.add_parser(
         "train",
@@ -636,6 +678,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--disturbance", choices=DISTURBANCES, help="matched disturbance (default: the scenario's)")
     p.add_argument("--horizon", type=_POSITIVE, help="episode length [s], > 0 (default 1.2 t_f)")
+    _add_train_run_args(p)
+    p.set_defaults(func=cmd_train)
+
+
+def _add_train_run_args(p: argparse.ArgumentParser) -> None:
+    """``train``'s options about the run rather than its env: overrides, logs, resuming and its safety."""
     p.add_argument(
         "--hp",
         action="append",
@@ -658,8 +706,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="with --resume: also read an older run's vecnormalize.pkl (a pickle: it can run arbitrary code)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar (evaluations are still printed)")
-    p.set_defaults(func=cmd_train)
 
+
+def _add_evaluate_parser(sub: argparse._SubParsersAction[_Parser]) -> None:
+    """``ptc-env evaluate``: repeatable tasks, policies, scenarios and disturbances (evaluate takes several
+    of each, unlike :func:`add_scenario_args`), then the env options."""
     p = sub.add_parser(
         "evaluate",
         help="scripted / zero / random / learned policies on the same seeded episodes",
@@ -708,6 +759,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--tol", type=_POSITIVE, default=1e-2, help="settling / success tolerance on ||e^f||, > 0 (default 1e-2)"
     )
+    _add_evaluate_env_args(p)
+    p.add_argument("--no-figures", action="store_true", help="no figures (tables and episode metrics only)")
+    p.add_argument(
+        "--trust-pickle",
+        action="store_true",
+        help="load older run folders whose normalization statistics are pickled (trusted runs only)",
+    )
+    p.add_argument("--out", default="results/evaluate", help="results folder (default results/evaluate)")
+    _add_overwrite(p)
+    p.set_defaults(func=cmd_evaluate)
+
+
+def _add_evaluate_env_args(p: argparse.ArgumentParser) -> None:
+    """``evaluate``'s env options: those of :func:`add_scenario_args` with no defaults (a learned run's own
+    config.yaml fills what is not given), plus the horizon and the actuator bound."""
     p.add_argument(
         "--dt", type=_POSITIVE, help="control period [s], > 0 (paper presets: 1e-4; learned runs: their config.yaml)"
     )
@@ -724,16 +790,10 @@ def build_parser() -> argparse.ArgumentParser:
     _add_imperfection_args(p)
     p.add_argument("--substeps", type=int, help="physics steps per control step (default 1)")
     p.add_argument("--action-bound", type=_POSITIVE, help="actuator bound |v| <= b for every policy, > 0")
-    p.add_argument("--no-figures", action="store_true", help="no figures (tables and episode metrics only)")
-    p.add_argument(
-        "--trust-pickle",
-        action="store_true",
-        help="load older run folders whose normalization statistics are pickled (trusted runs only)",
-    )
-    p.add_argument("--out", default="results/evaluate", help="results folder (default results/evaluate)")
-    _add_overwrite(p)
-    p.set_defaults(func=cmd_evaluate)
 
+
+def _add_tune_parser(sub: argparse._SubParsersAction[_Parser]) -> None:
+    """``ptc-env tune``: a search space over train() and how Ray runs its trials."""
     p = sub.add_parser(
         "tune",
         help="Ray Tune over train(): one run folder per trial (needs ptc-env[rl,rllib])",
@@ -759,11 +819,35 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--overwrite", action="store_true", help="replace an earlier experiment in --out")
     p.set_defaults(func=cmd_tune)
 
+
+def _add_tasks_parser(sub: argparse._SubParsersAction[_Parser]) -> None:
+    """``ptc-env tasks``: the frozen benchmark tasks, as a table or as JSON."""
     p = sub.add_parser(
         "tasks", help="list the frozen benchmark tasks", description="The benchmark tasks (ptc_env.tasks)."
     )
     p.add_argument("--json", action="store_true", help="the full definitions as JSON")
     p.set_defaults(func=cmd_tasks)
+
+
+# The subcommands in the order ``ptc-env --help`` lists them.
+_SUBCOMMANDS = (
+    _add_simulate_parser,
+    _add_compare_parser,
+    _add_reproduce_parser,
+    _add_train_parser,
+    _add_evaluate_parser,
+    _add_tune_parser,
+    _add_tasks_parser,
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``ptc-env`` parser: every subcommand and flag; ``args.func(args)`` runs the command."""
+    parser = _Parser(prog="ptc-env", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--debug", action="store_true", help="show the full traceback of an error")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    for add in _SUBCOMMANDS:
+        add(sub)
     return parser
 
 
