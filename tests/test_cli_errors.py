@@ -52,6 +52,18 @@ def test_bad_options_are_one_line_naming_the_option(argv, option, capsys, tmp_pa
     assert len(err) == 1 and option in err[0] and "Traceback" not in err[0], err
 
 
+def test_the_command_line_names_the_flag_of_a_cap(tmp_path, capsys):
+    from baselines.cli import main
+
+    assert main(["evaluate", "--policy", "zero", "--episodes", "200000", "--out", str(tmp_path / "e")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "error: --episodes: at most 100000 episode rows" in err[0], err
+    assert main(["train", "--scenario", "ring", "--timesteps", "1e11", "--out", str(tmp_path / "t")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "error: --timesteps: at most 10000000000 slot-steps per run" in err[0], err
+    assert not (tmp_path / "e").exists() and not (tmp_path / "t").exists()  # refused before anything is written
+
+
 def test_out_is_checked_before_any_work(tmp_path, capsys):
     f = tmp_path / "file"
     f.write_text("x")

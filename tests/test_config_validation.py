@@ -261,6 +261,21 @@ def test_callables_are_probed():
     assert all(np.all(np.isfinite(o)) for o in obs.values())
 
 
+@pytest.mark.parametrize(
+    "fn,match",
+    [
+        (lambda e, v, t, t_f: 0.0, "shape"),
+        (lambda e, v, t, t_f: np.zeros(3), "shape"),
+        (lambda e, v, t, t_f: 1 / 0, "failed"),
+    ],
+)
+def test_reward_function_is_probed_at_construction(fn, match):
+    from ptc_env.reward import RewardConfig
+
+    with pytest.raises(ValueError, match=f"reward.fn.*{match}"):
+        ptc_env.parallel_env(scenario="ring", n_followers=3, reward=RewardConfig(fn=fn))
+
+
 def test_graph_weights_are_capped():
     ok = graphs.Graph.from_edges(2, [(1, 0, graphs.MAX_WEIGHT)], leader={0: graphs.MAX_WEIGHT})
     assert ok.adjacency[1, 0] == 1e100
