@@ -69,6 +69,9 @@ class Policy:
     required_fields: ClassVar[tuple[str, ...]] = ("e",)
     # A leaderless protocol agrees on some x*, not on the leader: judge it on metrics.disagreement.
     leaderless: ClassVar[bool] = False
+    # Built for one broken assumption (noisy sensors, a tight bound): a row of the tasks that break it, not a
+    # default row of every comparison, where it would add nothing or assume what is not there.
+    specialized: ClassVar[bool] = False
 
     def __init__(self, spec: PolicySpec | Any) -> None:
         self.spec = spec if isinstance(spec, PolicySpec) else PolicySpec.from_env(spec)

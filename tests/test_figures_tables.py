@@ -83,8 +83,8 @@ def every_protocol(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def thirteen(tmp_path_factory):
-    """evaluate() of 13 policies (every protocol, zero, random) on one short episode."""
+def every_evaluated(tmp_path_factory):
+    """evaluate() of every policy (every protocol, zero, random) on one short episode."""
     names = [*POLICIES, "zero", "random"]
     out = tmp_path_factory.mktemp("evaluate")
     return evaluate(names, scenario="ring:n_followers=4,order=2", episodes=1, progress=False, out=out, **FAST)
@@ -115,20 +115,21 @@ def test_the_compare_overlay_gives_every_protocol_its_own_colour(every_protocol)
     ax_e, ax_v = fig.axes
     errors = [ln for ln in ax_e.get_lines() if ln.get_gid().startswith("error:")]
     inputs = {ln.get_gid().split(":", 1)[1]: ln for ln in ax_v.get_lines() if ln.get_gid().startswith("max_v:")}
-    assert len(errors) == len(POLICIES) >= 13
-    assert len({ln.get_color() for ln in errors}) == len(POLICIES)
+    names = [n for n, cls in POLICIES.items() if not cls.specialized]
+    assert len(errors) == len(names) >= 11
+    assert len({ln.get_color() for ln in errors}) == len(names)
     for ln in errors:  # a protocol looks the same in both panels
         assert _looks([ln]) == _looks([inputs[ln.get_gid().split(":", 1)[1]]])
     (legend,) = fig.legends
-    assert len(legend.get_texts()) == 13  # the protocols, the TBG reference, the tolerance
+    assert len(legend.get_texts()) == len(names) + 2  # the protocols, the TBG reference, the tolerance
     _assert_legend_below_the_axes(fig)
 
 
-def test_evaluate_overlays_of_13_policies_share_no_colour(thirteen):
-    (fig,) = overlay_figures(thirteen).values()
+def test_evaluate_overlays_of_every_policy_share_no_colour(every_evaluated):
+    (fig,) = overlay_figures(every_evaluated).values()
     errors = [ln for ln in fig.axes[0].get_lines() if ln.get_gid().startswith("error:")]
-    assert len(errors) == 13 and len({ln.get_color() for ln in errors}) == 13
-    assert len(set(_looks(errors))) == 13
+    assert len(errors) == len(POLICIES) + 2 and len({ln.get_color() for ln in errors}) == len(errors)
+    assert len(set(_looks(errors))) == len(errors)
 
 
 def test_the_headline_figure_draws_each_policy_alike_in_both_panels():
@@ -225,11 +226,11 @@ def test_markdown_table_escapes_every_cell_once_and_refuses_a_ragged_row():
     assert _assert_valid_tables(table, "format_table") == 1 and "max\\|v\\|" in table and "x\\|y" in table
 
 
-def test_every_markdown_table_the_harness_writes_is_valid(every_protocol, thirteen, tmp_path):
+def test_every_markdown_table_the_harness_writes_is_valid(every_protocol, every_evaluated, tmp_path):
     from baselines.harness.reproduce import Numerics, _readme
 
     assert _assert_valid_tables(every_protocol.markdown(), "compare") == 1
-    assert _assert_valid_tables(thirteen.markdown(), "evaluate") == 1 and "max\\|v\\|" in thirteen.markdown()
+    assert _assert_valid_tables(every_evaluated.markdown(), "evaluate") == 1 and "max\\|v\\|" in every_evaluated.markdown()
     info = {"runs": 1, "wall_s": 1.0, "cpus": 1, "loadavg_start": None}
     assert _assert_valid_tables(_readme(Numerics(), info), "reproduce README") == 1
     bench = load_result(HEADLINE / NOMINAL).markdown()

@@ -122,3 +122,14 @@ def test_pickles() -> None:
     assert isinstance(q, TBGSampledSat) and q.margin == 0.8
     obs = random_rows(env, scale=3.0, seed=1)
     assert np.array_equal(p.act(obs), q.act(obs))
+
+
+def test_a_plan_too_long_to_tabulate_is_refused_by_name() -> None:
+    """The tables grow as K_f^2 n: a fine period under a finite bound is refused; an infinite bound needs none."""
+    import ptc_env
+    from baselines import make_policy
+
+    fine = ptc_env.parallel_env(scenario="paper_g2", action_bound=50.0)  # dt = 1e-4: K_f = 50,000
+    with pytest.raises(ValueError, match=r"tbg_sampled_sat plans over K_f = 50000 control periods.*GiB"):
+        make_policy("tbg_sampled_sat", fine)
+    assert not hasattr(make_policy("tbg_sampled_sat", ptc_env.parallel_env(scenario="paper_g2")), "inverses")

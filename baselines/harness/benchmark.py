@@ -98,10 +98,13 @@ TBG_PROTOCOLS = ("tbg_linear", "tbg_robust", "tbg_continuous", "tbg_sampled", "t
 
 
 def default_policies() -> list[str]:
-    """Every TBG protocol and every comparator that runs on local information (no leader state), in order."""
+    """Every TBG protocol and every comparator that runs on local information (no leader state), in order,
+    except those built for one broken assumption (``Policy.specialized``: rows of their tasks)."""
     tbg = [p for p in TBG_PROTOCOLS if p in POLICIES]
     local = [
-        name for name, cls in POLICIES.items() if name not in tbg and "leader_relative_state" not in cls.required_fields
+        name
+        for name, cls in POLICIES.items()
+        if name not in tbg and not cls.specialized and "leader_relative_state" not in cls.required_fields
     ]
     return tbg + local
 

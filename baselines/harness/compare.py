@@ -367,7 +367,7 @@ def compare(
     writer of that folder is refused); a comparison whose trajectories would exceed
     :data:`baselines.limits.MAX_BYTES` is refused before it runs (:func:`check_compare_size`).
     """
-    names = list(POLICIES) if policies is None else list(policies)
+    names = [n for n, cls in POLICIES.items() if not cls.specialized] if policies is None else list(policies)
     out = None if out is None else Path(out)
     keep = keep_trajectories
     draw = out is not None and figures and _have_matplotlib()

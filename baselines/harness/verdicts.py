@@ -9,7 +9,8 @@ an episode's difficulty is shared by every policy on it. Pairing the episodes re
   (:func:`strongest_scripted`, from validation.csv), so that the choice is not fitted to the test
   episodes the comparison then reports.
 - **Paired differences**, on the test split: per episode, the learned method's value (its runs averaged)
-  minus the scripted row's, for ||e^f(t_f)|| and int v^2; the mean difference and its 95 % percentile
+  minus the scripted row's, for ||e^f(t_f)|| and int v^2 (an episode that diverged before t_f counts as
+  infinitely far, two that both did as a tie); the mean difference and its 95 % percentile
   bootstrap interval over the episodes (:func:`paired_difference`).
 - **Probability of improvement** (Agarwal et al. 2021, rliable): P(the learned score is better than the
   scripted one), ties counted half, over every (run, episode) pair against the scripted row on that
@@ -160,13 +161,17 @@ def compare_learned(
 ) -> dict[str, Any]:
     """The comparison fields of one learned ``row`` against the scripted row ``scripted`` on episodes.csv's
     test episodes (module docstring), and its time to solve: the columns the tables add to learned rows."""
-    e_l, e_s = _scores(episodes, row["policy"], "e_tf"), _scores(episodes, scripted, "e_tf")[0]
+    # an episode that diverged before t_f has no e_tf (NaN): it counts as infinitely far from consensus
+    e_l, e_s = (np.nan_to_num(_scores(episodes, p, "e_tf"), nan=np.inf) for p in (row["policy"], scripted))
+    e_s = e_s[0]
     v_l, v_s = _scores(episodes, row["policy"], "int_v2"), _scores(episodes, scripted, "int_v2")[0]
     e0 = _scores(episodes, scripted, "e0")[0]
     if e_l.shape[1] != e_s.size:
         raise ValueError(f"{row['policy']}: {e_l.shape[1]} episodes, {scripted} {e_s.size}: not paired")
     tol = eps * e0
-    d_e = paired_difference(e_l.mean(axis=0) - e_s, n_resamples)
+    with np.errstate(invalid="ignore"):
+        diff = np.where(np.isinf(e_l.mean(axis=0)) & np.isinf(e_s), 0.0, e_l.mean(axis=0) - e_s)  # both: a tie
+    d_e = paired_difference(diff, n_resamples)
     d_v = paired_difference(v_l.mean(axis=0) - v_s, n_resamples)
     tolerance = float(np.median(tol))
     ratio = float(np.mean(v_l) / np.mean(v_s)) if np.mean(v_s) > 0 else math.inf
@@ -174,7 +179,7 @@ def compare_learned(
     return {
         "vs": scripted,
         "d_e_tf": tuple(d_e),
-        "d_e_tf_rel_tol": float(np.median((e_l.mean(axis=0) - e_s) / tol)),
+        "d_e_tf_rel_tol": float(np.median(diff / tol)),
         "tolerance": tolerance,
         "d_int_v2": tuple(d_v),
         "effort_ratio": ratio,

@@ -141,6 +141,8 @@ class TBGSampledKF(TBGSampled):
     hold; ``"zoh"``; ``"euler"``).
     """
 
+    specialized = True
+
     def __init__(
         self,
         spec: Any,

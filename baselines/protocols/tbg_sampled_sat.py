@@ -26,7 +26,11 @@ from ..gains import positive_gain, real_gains
 from ..registry import register
 from .tbg_sampled import TBGSampled, plan_tables
 
-__all__ = ["TBGSampledSat", "PlanInverses", "plan_inverses"]
+__all__ = ["TBGSampledSat", "PlanInverses", "plan_inverses", "MAX_TABLE_BYTES"]
+
+#: The most memory the plan's tables (K_f^2 n floats, twice) may take: a fine control period over a long t_f
+#: would otherwise ask for tens of gigabytes.
+MAX_TABLE_BYTES = 2**29
 
 
 class PlanInverses(NamedTuple):
@@ -77,6 +81,8 @@ class TBGSampledSat(TBGSampled):
     (S3), > 0; default 1e8) and those of ``tbg_sampled`` (``K_fr``, ``discretization``). With an infinite
     ``action_bound`` it is ``tbg_sampled``."""
 
+    specialized = True
+
     def __init__(
         self,
         spec: Any,
@@ -91,6 +97,15 @@ class TBGSampledSat(TBGSampled):
             "terminal_weight", terminal_weight, "the weight of the terminal error against the reference in (S3)"
         )
         self.bound = float(self.spec.action_bound)
+        if not np.isfinite(self.bound):  # nothing to re-plan: tbg_sampled, without the tables
+            return
+        need = self.K_f * self.K_f * self.n * 8 * 2  # Gplus and the scaled G_R, float64
+        if need > MAX_TABLE_BYTES:
+            raise ValueError(
+                f"tbg_sampled_sat plans over K_f = {self.K_f} control periods: its tables need {need / 2**30:.3g} GiB, "
+                f"more than the {MAX_TABLE_BYTES / 2**30:g} GiB allowed (they grow as K_f^2 n); use a longer control "
+                f"period dt (K_f = t_f / dt) or action_bound=inf"
+            )
         tab = plan_tables(self.n, self.spec.t_f, self.h, discretization)
         self.Kbar, self._powers, self._F = tab.Kbar, tab.powers, tab.F
         self.inverses = plan_inverses(tab.Phi, tab.Gamma, self.K_f)
