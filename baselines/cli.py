@@ -162,19 +162,29 @@ def add_scenario_args(p: argparse.ArgumentParser) -> None:
         "(default paper_g2; explicit options below win over the spec's)",
     )
     p.add_argument("--dt", type=_POSITIVE, help="control period [s], > 0 (paper presets: 1e-4)")
+    _add_time_args(p)
+    _add_chain_args(p)
+    p.add_argument("--substeps", type=int, help="physics steps per control step (default 1)")
+    p.add_argument("--seed", type=_SEED, default=0, help="episode seed, an integer >= 0 (default 0)")
+    p.add_argument("--tol", type=_POSITIVE, default=1e-4, help="consensus tolerance on ||e^f||, > 0 (default 1e-4)")
+
+
+def _add_time_args(p: argparse.ArgumentParser) -> None:
+    """The integrator and the prescribed time: options of every command that builds an env."""
     p.add_argument(
         "--integrator",
         choices=list(INTEGRATORS),
         help="physics integrator (default: the scenario's; exact = zero-order hold of the nominal chain)",
     )
     p.add_argument("--t-f", dest="t_f", type=_POSITIVE, help="prescribed time [s], > 0 (default 5)")
+
+
+def _add_chain_args(p: argparse.ArgumentParser) -> None:
+    """The size of the system and its communication: options of every command that builds an env."""
     p.add_argument("--n-followers", type=int, help="N (the scenario's by default)")
     p.add_argument("--order", type=int, help="n, the chain length (the scenario's by default)")
     p.add_argument("--comm-delay", type=int, help="control steps of delay: 1 = the paper's buffer, 0 = instantaneous")
     _add_imperfection_args(p)
-    p.add_argument("--substeps", type=int, help="physics steps per control step (default 1)")
-    p.add_argument("--seed", type=_SEED, default=0, help="episode seed, an integer >= 0 (default 0)")
-    p.add_argument("--tol", type=_POSITIVE, default=1e-4, help="consensus tolerance on ||e^f||, > 0 (default 1e-4)")
 
 
 def _add_imperfection_args(p: argparse.ArgumentParser) -> None:
@@ -777,17 +787,9 @@ def _add_evaluate_env_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--dt", type=_POSITIVE, help="control period [s], > 0 (paper presets: 1e-4; learned runs: their config.yaml)"
     )
-    p.add_argument(
-        "--integrator",
-        choices=list(INTEGRATORS),
-        help="physics integrator (default: the scenario's; exact = zero-order hold of the nominal chain)",
-    )
-    p.add_argument("--t-f", dest="t_f", type=_POSITIVE, help="prescribed time [s], > 0 (default 5)")
+    _add_time_args(p)
     p.add_argument("--horizon", type=_POSITIVE, help="episode length [s], > 0 (default 1.2 t_f)")
-    p.add_argument("--n-followers", type=int, help="N (the scenario's by default)")
-    p.add_argument("--order", type=int, help="n, the chain length (the scenario's by default)")
-    p.add_argument("--comm-delay", type=int, help="control steps of delay: 1 = the paper's buffer, 0 = instantaneous")
-    _add_imperfection_args(p)
+    _add_chain_args(p)
     p.add_argument("--substeps", type=int, help="physics steps per control step (default 1)")
     p.add_argument("--action-bound", type=_POSITIVE, help="actuator bound |v| <= b for every policy, > 0")
 

@@ -230,7 +230,8 @@ def test_every_markdown_table_the_harness_writes_is_valid(every_protocol, every_
     from baselines.harness.reproduce import Numerics, _readme
 
     assert _assert_valid_tables(every_protocol.markdown(), "compare") == 1
-    assert _assert_valid_tables(every_evaluated.markdown(), "evaluate") == 1 and "max\\|v\\|" in every_evaluated.markdown()
+    table = every_evaluated.markdown()
+    assert _assert_valid_tables(table, "evaluate") == 1 and "max\\|v\\|" in table
     info = {"runs": 1, "wall_s": 1.0, "cpus": 1, "loadavg_start": None}
     assert _assert_valid_tables(_readme(Numerics(), info), "reproduce README") == 1
     bench = load_result(HEADLINE / NOMINAL).markdown()

@@ -38,16 +38,6 @@ TINY = example.QUICK_ENV
 
 
 @pytest.fixture(scope="module")
-def local_ray():
-    started = not ray.is_initialized()
-    if started:
-        ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)
-    yield
-    if started:
-        ray.shutdown()
-
-
-@pytest.fixture(scope="module")
 def trained(local_ray):
     algo = ppo_config(TINY, seed=0, episodes_per_batch=16, hidden=(32, 32), lr=1e-3).build_algo()
     before = evaluate(algo)

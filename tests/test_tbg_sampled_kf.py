@@ -43,6 +43,14 @@ def observations(spec: PolicySpec, e: np.ndarray, e0: np.ndarray, k: int, rng: n
     return obs
 
 
+def noisy_start(rows: int, sigma: float, seed: int) -> tuple[np.random.Generator, np.ndarray, np.ndarray, np.ndarray]:
+    """``(rng, e, e0, y)``: chains at random errors, their noisy first reading as both e(0) and y(0)."""
+    rng = np.random.default_rng(seed)
+    e = rng.uniform(-2.0, 2.0, size=(rows, 3))
+    e0 = e + sigma * rng.standard_normal(e.shape)
+    return rng, e, e0, e0
+
+
 def drive(policy: TBGSampledKF, spec: PolicySpec, e: np.ndarray, sigma: float, steps: int, seed: int):
     """The policy's own closed loop on exact chains e(k+1) = Phi e(k) + Gamma w(k) from ``e``, measured with
     noise ``sigma``; yields (k, true e(k), the filter's estimate) after every step."""
@@ -171,10 +179,7 @@ def test_the_filtered_initial_error_beats_the_measured_one(spec: PolicySpec) -> 
 def test_the_gate_restarts_a_filter_whose_input_was_not_applied(spec: PolicySpec) -> None:
     sigma, rows = 0.01, 64
     kf = TBGSampledKF(spec, sigma=sigma)
-    rng = np.random.default_rng(4)
-    e = rng.uniform(-2.0, 2.0, size=(rows, 3))
-    e0 = e + sigma * rng.standard_normal(e.shape)
-    y = e0
+    rng, e, e0, y = noisy_start(rows, sigma, 4)
     for k in range(60):
         w = kf.virtual_input(observations(spec, y, e0, k, rng))
         error = np.abs(kf._est - e).max(axis=1)
@@ -194,10 +199,7 @@ def test_an_applied_input_told_to_the_filter_keeps_its_model_right(spec: PolicyS
     restarts = {}
     for told in (True, False):
         kf = TBGSampledKF(spec, sigma=sigma)
-        rng = np.random.default_rng(5)
-        e = rng.uniform(-2.0, 2.0, size=(rows, 3))
-        e0 = e + sigma * rng.standard_normal(e.shape)
-        y = e0
+        rng, e, e0, y = noisy_start(rows, sigma, 5)
         for k in range(60):
             obs = observations(spec, y, e0, k, rng)
             v = kf.act(obs) + 0.5 * np.sin(0.3 * k)  # the residual's correction

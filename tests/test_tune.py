@@ -30,16 +30,6 @@ TINY = example.QUICK_ENV
 HP = {"n_envs": 2, "n_steps": 12, "batch_size": 72, "n_epochs": 2, "eval.every": 10**6, "eval.episodes": 4}
 
 
-@pytest.fixture(scope="module")
-def local_ray():
-    started = not ray.is_initialized()
-    if started:
-        ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)
-    yield
-    if started:
-        ray.shutdown()
-
-
 def test_two_trials_write_run_folders(local_ray, tmp_path):
     out = tmp_path / "tune_ppo"
     space = {
