@@ -93,6 +93,10 @@ nav:
       - consensus_multisine_v0: tasks/consensus_multisine_v0.md
       - consensus_delayed2_v0: tasks/consensus_delayed2_v0.md
       - consensus_dropout_v0: tasks/consensus_dropout_v0.md
+      - consensus_noisy_v0: tasks/consensus_noisy_v0.md
+      - consensus_saturated_v0: tasks/consensus_saturated_v0.md
+      - consensus_held_input_v0: tasks/consensus_held_input_v0.md
+      - consensus_outage_v0: tasks/consensus_outage_v0.md
   - Scripted protocols:
       - protocols/index.md
       - The paper's TBG protocols: protocols/tbg.md

@@ -87,11 +87,55 @@ TRAIN_PLAN: dict[str, dict[str, dict]] = {
             },
         ),
     },
+    # The tasks that break an assumption (their settings: the tasks sections of ppo.yaml and recurrent_ppo.yaml):
+    # a residual on the task's tuned scripted row, and PPO from scratch (v = 50 a, the network alone).
+    "consensus_noisy_v0": {
+        "ppo_residual_tbg_sampled_kf": dict(algo="ppo", residual="tbg_sampled_kf"),
+        # memory where it can filter what the Kalman filter leaves (recurrent_ppo.yaml's section)
+        "rppo_residual_tbg_sampled_kf": dict(algo="recurrent_ppo", residual="tbg_sampled_kf"),
+        "ppo_scratch": dict(algo="ppo", hyperparams={"algo": {"policy_kwargs": {"log_std_init": -3.0}}}),
+    },
+    "consensus_saturated_v0": {
+        # the residual on the unaware plan: can a network learn to plan within the bound? (the aware plan,
+        # tbg_sampled_sat, solves a bounded least squares per agent and step: too slow to train on)
+        "ppo_residual_tbg_sampled": dict(algo="ppo", residual="tbg_sampled"),
+        "ppo_scratch": dict(algo="ppo", hyperparams={"algo": {"policy_kwargs": {"log_std_init": -3.0}}}),
+    },
+    "consensus_outage_v0": {
+        "ppo_residual_tbg_sampled_delay_mh30": dict(
+            algo="ppo", residual="tbg_sampled_delay", gains={"min_horizon": 30}
+        ),
+        # a quarter of the reach: the same correction where it helps, a quarter of the harm where it does not
+        "ppo_residual_tbg_sampled_delay_mh30_r025": dict(
+            algo="ppo", residual="tbg_sampled_delay", gains={"min_horizon": 30}, hyperparams={"residual_scale": 0.25}
+        ),
+        "ppo_scratch": dict(algo="ppo", hyperparams={"algo": {"policy_kwargs": {"log_std_init": -3.0}}}),
+        # the same network alone for 20 M slot-steps: is 3 M a plateau or a budget?
+        "ppo_scratch_20m": dict(
+            algo="ppo",
+            hyperparams={
+                "timesteps": 20_000_000,
+                "eval": {"every": 1_000_000},
+                "algo": {"policy_kwargs": {"log_std_init": -3.0}},
+            },
+        ),
+    },
+    "consensus_held_input_v0": {
+        "ppo_residual_tbg_sampled_robust_s4": dict(
+            algo="ppo", residual="tbg_sampled_robust", gains={"slopes": 4, "gain_adaptation": False}
+        ),
+        "ppo_scratch": dict(algo="ppo", hyperparams={"algo": {"policy_kwargs": {"log_std_init": -3.0}}}),
+    },
 }
 #: scripted protocols with gains tuned on a training task's tuning episodes (not its evaluation seeds), shown
 #: on that task and on the tasks that reuse its models: the strongest scripted baseline there
 TUNED: dict[str, tuple[str, ...]] = {
     "consensus_delayed_v0": ("tbg_sampled_delay:min_horizon=50",),  # python research/delay_horizon.py
+    # on their validation episodes: python research/task_baselines.py
+    "consensus_outage_v0": ("tbg_sampled_delay:min_horizon=30",),
+    "consensus_held_input_v0": ("tbg_sampled_robust:slopes=4,gain_adaptation=False",),
+    "consensus_noisy_v0": ("tbg_sampled_kf",),  # its defaults: python research/noise.py
+    "consensus_saturated_v0": ("tbg_sampled_sat",),  # margin 1: python research/saturation.py
 }
 #: explicit cross-task evaluations: models of another training task, labelled with it in the table
 ALSO_FROM: dict[str, tuple[str, ...]] = {"consensus_nominal_v0": ("consensus_disturbed_v0",)}
@@ -128,14 +172,20 @@ def write_headline(out: Path, quick: bool = False) -> Path:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--train", action="store_true", help="(re)train every method of TRAIN_PLAN first")
-    ap.add_argument("--methods", nargs="+", help="with --train: only these methods of TRAIN_PLAN")
+    ap.add_argument(
+        "--methods",
+        nargs="+",
+        help="with --train: only these methods of TRAIN_PLAN (of every task that has them, or of --tasks)",
+    )
     ap.add_argument("--seeds", nargs="+", type=int, help=f"with --train: only these seeds (default {list(SEEDS)})")
     ap.add_argument("--no-eval", action="store_true", help="with --train: train only, evaluate nothing")
     ap.add_argument(
         "--quick", action="store_true", help="one seed, 60k PPO / 6k SAC steps, 20 episodes, the disturbed task only"
     )
     ap.add_argument("--runs", default=str(RUNS), help=f"the run folders (default {RUNS})")
-    ap.add_argument("--tasks", nargs="*", help="evaluate only these tasks (default: every task)")
+    ap.add_argument(
+        "--tasks", nargs="*", help="train (with --train) and evaluate only these tasks (default: every task)"
+    )
     ap.add_argument("--out", default="results/train_and_compare", help="results folder")
     ap.add_argument("--replot", action="store_true", help="only draw the figures and write the tables of --out again")
     args = ap.parse_args()
@@ -161,7 +211,7 @@ def main() -> None:
         from baselines.rl.train import train
 
         for task_name, plan in TRAIN_PLAN.items():
-            if args.quick and task_name not in tasks:
+            if (args.quick or args.tasks) and task_name not in tasks:
                 continue
             for method, kw in plan.items():
                 if args.methods and method not in args.methods:

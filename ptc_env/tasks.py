@@ -39,8 +39,8 @@ with probability 0.3 at each step, the receiver keeping the last value it got; `
 
 Four more headline tasks break an assumption every planned protocol is built on (exact measurements, an
 actuator that delivers any input, an input transformation applied continuously, links that work), each
-hard enough that the strongest protocol fails a share of the episodes (the reasons for each number are in
-docs/tasks/index.md):
+hard enough that the strongest existing protocol fails a share of the episodes (why each number: the
+task's page, docs/tasks/<name>.md):
 
 * ``consensus_noisy_v0``: the nominal task with every measured channel noisy (``measurement_noise`` 0.01,
   :mod:`ptc_env.sensors`);

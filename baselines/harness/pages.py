@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import re
 import shutil
 from collections.abc import Sequence
@@ -40,6 +41,7 @@ from ptc_env.metrics import markdown_table
 from ptc_env.tasks import FREE_KEYS, Task, get_task, list_tasks
 
 from .._jsonable import json_default
+from .verdicts import EFFORT_RATIO, MARGIN
 
 __all__ = [
     "HEADLINE_DIR",
@@ -143,27 +145,40 @@ TASK_NOTES: dict[str, str] = {
         "times the norm of one sample's noise over the eight agents: a protocol that acts on raw samples "
         "sits at the noise floor, one that averages them can go below it. Protocols whose gains grow as "
         "t → t_f amplify the noise, near t_f into inputs beyond the actuator bound; the textbook remedy is a "
-        "filter on the agent's own error model."
+        "filter on the agent's own error model (`tbg_sampled_kf`). Why σ = 0.01: on the validation episodes "
+        "(`python research/noise.py`) it is the smallest of the levels swept (0.002, 0.005, 0.01, 0.02) at which "
+        "the best protocol without a filter (`linear_consensus`, the asymptotic one) fails a meaningful share "
+        "of the episodes, while every prescribed-time protocol without a filter fails nearly all."
     ),
     "consensus_saturated_v0": (
         "A broken assumption: an actuator that delivers any input. |v_i| is bounded below what the TBG "
         "plans ask for on the upper part of the initial-state range, so in some episodes the prescribed "
         "time is out of reach and a clipped plan, whose end-game gains grow as t → t_f, ends farther from "
         "consensus than it started. It tests planning within the bound: what a protocol does with inputs "
-        "it cannot apply."
+        "it cannot apply. Why 3: unclipped, the TBG plans need at most about 3.6 on this state range; at 3 a "
+        "centralized linear program over a whole episode (`python research/saturation.py`) finds a plan that "
+        "lands at t_f inside the bound in only about half of the validation episodes, so no controller, "
+        "local or not, can succeed on every episode. The bound clips the agent's action and the solved "
+        "input alike."
     ),
     "consensus_held_input_v0": (
         "A broken assumption: the input transformation u_i = (v_i − f_i) / g_i applied continuously. Here "
         "the actuator computes u_i at the sample and holds it over a control period twice as long as the "
         "disturbed task's, so f_i(x_i) and g_i(x_i) drift away from their sampled values within the "
-        "period, on top of the paper's disturbance: the chain no longer sees v_i exactly."
+        "period, on top of the paper's disturbance: the chain no longer sees v_i exactly. At a period of "
+        "0.05 s the hold alone moves `tbg_sampled`'s error at t_f from the rounding floor to about 5e-5; at "
+        "0.1 s, with the disturbance, every protocol without a disturbance estimate fails, and the residual "
+        "estimator of `tbg_sampled_robust` is what absorbs it (`python research/task_baselines.py`)."
     ),
     "consensus_outage_v0": (
         "A broken assumption: links that work. Each link j → i fails and recovers as a two-state chain, "
         "so a lost message is followed by more (an outage of several periods), and the receiver keeps "
         "the last value it got. With instantaneous communication the loop of Remark 3 is solved with "
         "the held values of the failed links: an agent's input reaches its neighbours' errors as "
-        "something they did not plan for, for as long as the outage lasts."
+        "something they did not plan for, for as long as the outage lasts. Why p = 0.05 and r = 0.1: outages "
+        "of 10 periods (0.5 s) on average, each link down a third of the time; there the best protocol, "
+        "`tbg_sampled_delay` with its end-game horizon tuned on the validation episodes, succeeds in about "
+        "two thirds of them (`python research/task_baselines.py`)."
     ),
 }
 
@@ -850,29 +865,73 @@ def pages(headline_dir: str | Path = HEADLINE_DIR, docs_dir: str | Path = DOCS_D
 
 
 def readme_results(headline_dir: str | Path = HEADLINE_DIR) -> str:
-    """The README's results block: for each task learning is trained on, a short table of its three best
-    scripted and two best learned rows (highest success(1e-2), then the smallest IQM ||e^f(t_f)||), cells as the
-    shipped table prints them; every other row and task is linked."""
+    """The README's results block: one row per task learning is trained on, its strongest scripted row (the
+    one the learned rows are compared with, chosen on the validation split) against its best learned row
+    (the best verdict, then the smallest paired difference), with that row's paired verdict; cells as the
+    shipped table prints them, every other row and task linked."""
     hd = Path(headline_dir)
-    main = [n for n in list_tasks() if get_task(n).headline]
     lines = [
-        "Every TBG protocol, every local comparator and the learned methods on each task's 100 frozen episodes "
-        f"(`python examples/train_and_compare.py`, outputs under `{HEADLINE_DIR}/`); the three best scripted "
-        "and two best learned rows of each task learning is trained on, 95 % intervals in brackets. Every row, "
-        "the other tasks and the figures: [docs/results.md](docs/results.md).",
+        "Each task learning is trained on, on its 100 frozen test episodes (`python examples/train_and_compare.py`, "
+        f"outputs under `{HEADLINE_DIR}/`): the strongest scripted row, chosen on the validation episodes, against "
+        "the best learned method (three training seeds), 95 % intervals in brackets. Δ‖e^f(t_f)‖/tol is the "
+        "paired difference of the final error in units of the task's tolerance (negative: learning is better); "
+        f"the verdict follows one rule: wins if the paired Δ‖e^f(t_f)‖ interval lies below −{MARGIN:.0%} of the "
+        f"tolerance at no more than {EFFORT_RATIO:g}× the scripted ∫v², loses if it lies above +{MARGIN:.0%} or the "
+        f"effort is above {EFFORT_RATIO:g}×, ties otherwise ([methodology](docs/benchmark.md)). Every row, the "
+        "other tasks and the figures: "
+        "[docs/results.md](docs/results.md).",
+        "",
     ]
-    columns = ("success(1e-2)", "IQM ‖e^f(t_f)‖", "IQM ∫v²")
-    for name in main:
-        summary = _summary(hd, name)
-        rows = summary["json"]
-        order = sorted(range(len(rows)), key=lambda i: (-rows[i]["success_1e-2"], rows[i]["e_tf"], i))
-        scripted = [i for i in order if rows[i]["kind"] != "learned"][:3]
-        learned = [i for i in order if rows[i]["kind"] == "learned"][:2]
-        picked = [[f"`{rows[i]['policy']}`", rows[i]["kind"]] for i in scripted + learned]
-        cells = [[summary["rows"][i][summary["header"].index(c)] for c in columns] for i in scripted + learned]
-        lines += ["", f"**[`{name}`](docs/tasks/{name}.md)**", ""]
-        lines.append(markdown_table(("policy", "kind", *columns), [p + c for p, c in zip(picked, cells)], left=2))
+    header = ("task", "strongest scripted", "success(1e-2)", "IQM ‖e^f(t_f)‖", "best learned", "success(1e-2)",
+              "IQM ‖e^f(t_f)‖", "Δ‖e^f(t_f)‖/tol", "verdict")  # fmt: skip
+    table = [_verdict_row(name, _summary(hd, name)) for name in list_tasks() if get_task(name).headline]
+    lines.append(markdown_table(header, table, left=2))
+    lines += ["", _verdict_sentence(table)]
     return "\n".join(lines)
+
+
+def _verdict_sentence(table: list[list[str]]) -> str:
+    """The verdict column in words: the tasks where the best learned method wins, ties and loses."""
+    groups: dict[str, list[str]] = {"wins": [], "ties": [], "loses": []}
+    for row in table:
+        if row[-1] in groups:
+            task = row[0].split("]")[0].lstrip("[")
+            groups[row[-1]].append(f"{task} ({row[4]}, Δ/tol {row[-2]})" if row[-1] == "wins" else task)
+    words = {k: ", ".join(v) if v else "none" for k, v in groups.items()}
+    return (
+        f"By that rule the best learned method wins on {words['wins']}; ties on {words['ties']}; "
+        f"and loses on {words['loses']}."
+    )
+
+
+_RANK = {"wins": 0, "ties": 1, "loses": 2}
+
+
+def _verdict_row(name: str, summary: dict[str, Any]) -> list[str]:
+    """One task's README row: its strongest scripted row against its best learned one (see readme_results)."""
+    rows, cells, head = summary["json"], summary["rows"], summary["header"]
+    learned = [i for i, r in enumerate(rows) if r["kind"] == "learned" and r.get("verdict")]
+    task_cell = f"[`{name}`](docs/tasks/{name}.md)"
+    if not learned:
+        best = _best_scripted(summary)
+        i = next(k for k, r in enumerate(rows) if r["policy"] == best["policy"])
+        return [task_cell, f"`{rows[i]['policy']}`", *_cells(cells[i], head), "—", "—", "—", "—", "no learned rows"]
+    delta = head.index("Δe_tf/tol")
+    b = min(learned, key=lambda i: (_RANK[rows[i]["verdict"]], _number(cells[i][delta]), i))
+    s = next(k for k, r in enumerate(rows) if r["policy"] == rows[b]["vs"])
+    return [task_cell, f"`{rows[s]['policy']}`", *_cells(cells[s], head), f"`{rows[b]['policy']}`",
+            *_cells(cells[b], head), cells[b][delta], rows[b]["verdict"]]  # fmt: skip
+
+
+def _cells(row: list[str], head: list[str]) -> list[str]:
+    return [row[head.index("success(1e-2)")], row[head.index("IQM ‖e^f(t_f)‖")]]
+
+
+def _number(cell: str) -> float:
+    try:
+        return float(cell)
+    except ValueError:
+        return math.inf
 
 
 def _readme_text(readme: str | Path, headline_dir: str | Path) -> str | None:

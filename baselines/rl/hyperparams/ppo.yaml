@@ -2,7 +2,7 @@
 # Resolution order: default <- tasks[<task>] or scenarios[<scenario>] <- train(hyperparams=...) <- env keyword
 # arguments. On a benchmark task (train --task) only the env keys a learner chooses are read from `env`
 # (observation fields and dtype, reward, normalize_actions); the task fixes the rest.
-# Bump `version` whenever a value changes: it is recorded in every run's config.yaml.
+# Bump `version` whenever a value changes (a new section changes none): it is recorded in every run's config.yaml.
 version: 2
 default:
   default_scenario: paper_g2
@@ -61,3 +61,45 @@ tasks:
     env:
       reward: {w_pre: 0.1, w_post: 10.0, w_effort: 0.01}
     eval: {every: 150000, episodes: 32, seed: 10000}
+  # The tasks that break a planner's assumption: the post-t_f reward, a reach of 1 in v, little exploration,
+  # and the training-time evaluations on 32 of the task's validation episodes (the curves a run is judged on).
+  consensus_noisy_v0:
+    timesteps: 3000000
+    n_envs: 16
+    residual_scale: 1.0
+    residual_features: []
+    env:
+      reward: {w_pre: 0.0, w_post: 30.0, w_effort: 0.01}
+    eval: {every: 150000, episodes: 32, seed: 500000}
+    algo:
+      policy_kwargs: {log_std_init: -2.0}
+  consensus_saturated_v0:
+    timesteps: 3000000
+    n_envs: 16
+    residual_scale: 1.0
+    residual_features: [disturbance_estimate]
+    env:
+      reward: {w_pre: 0.0, w_post: 30.0, w_effort: 0.01}
+    eval: {every: 150000, episodes: 32, seed: 500000}
+    algo:
+      policy_kwargs: {log_std_init: -2.0}
+  consensus_held_input_v0:
+    timesteps: 3000000
+    n_envs: 16
+    residual_scale: 1.0
+    residual_features: [disturbance_estimate]
+    env:
+      reward: {w_pre: 0.0, w_post: 30.0, w_effort: 0.01}
+    eval: {every: 150000, episodes: 32, seed: 500000}
+    algo:
+      policy_kwargs: {log_std_init: -2.0}
+  consensus_outage_v0:
+    timesteps: 3000000
+    n_envs: 16
+    residual_scale: 1.0
+    residual_features: [disturbance_estimate]
+    env:
+      reward: {w_pre: 0.0, w_post: 30.0, w_effort: 0.01}
+    eval: {every: 150000, episodes: 32, seed: 500000}
+    algo:
+      policy_kwargs: {log_std_init: -2.0}

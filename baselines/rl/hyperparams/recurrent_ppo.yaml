@@ -1,7 +1,7 @@
 # RecurrentPPO (sb3-contrib) hyperparameters for ptc-env (see ppo.yaml for the resolution order). The policy
 # is PPO's with an LSTM in front of the actor and the critic: every slot (one follower) keeps its own
 # hidden state through its episode, reset when the episode starts, so memory stays local to the agent.
-# Bump `version` whenever a value changes: it is recorded in every run's config.yaml.
+# Bump `version` whenever a value changes (a new section changes none): it is recorded in every run's config.yaml.
 version: 1
 default:
   default_scenario: paper_g2
@@ -66,3 +66,14 @@ tasks:
     eval: {every: 150000, episodes: 32, seed: 10000}
     algo:
       policy_kwargs: {log_std_init: -3.0}
+  # Memory where it can filter: the noisy task's residual sees only the observation row (its LSTM can average
+  # the noisy samples); the post-t_f reward and the validation-episode evaluations of ppo.yaml's section.
+  consensus_noisy_v0:
+    timesteps: 1500000
+    residual_scale: 1.0
+    residual_features: []
+    env:
+      reward: {w_pre: 0.0, w_post: 30.0, w_effort: 0.01}
+    eval: {every: 150000, episodes: 32, seed: 500000}
+    algo:
+      policy_kwargs: {log_std_init: -2.0}
