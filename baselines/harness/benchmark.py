@@ -7,7 +7,7 @@ or ``run_benchmark("consensus_disturbed_v0", ["tbg_sampled", "runs/ppo_res"], ou
 
 Every policy runs the task's episodes (``task.seeds()``: the same x(0), disturbance draws and graph), at
 the task's control period, as :func:`ptc_env.rollouts` batches. A policy spec is a registered scripted
-name (optionally with gains of its own: ``tbg_sampled_delay:min_horizon=50``), ``zero``, a run folder
+name (optionally with gains of its own: ``tbg_sampled_delay:min_horizon=50``), ``zero``, ``random``, a run folder
 written by ``ptc-env train``, a folder of such run folders: the independent training seeds of one
 learned method, evaluated each and aggregated across runs, or a controller of your own
 (``my_pkg.my_module:make_policy``, ``path/to/file.py:make_policy``, or in Python the factory itself:
@@ -119,7 +119,7 @@ def resolve_policy(spec: PolicyLike) -> tuple[str, list[PolicyLike]]:
     if is_own_spec(spec):
         policy_fields(spec)  # a clear error for a module that does not import
         return own_label(spec), [spec]
-    if parse_policy_spec(spec) is not None or spec == "zero":
+    if parse_policy_spec(spec) is not None or spec in ("zero", "random"):
         return spec, [spec]
     p = Path(spec)
     if p.is_dir() and not _is_run(p):
@@ -352,7 +352,7 @@ def _kind(spec: PolicyLike) -> str:
     """A row's ``kind``: ``own`` (your controller: one run, intervals over episodes), ``scripted`` or ``learned``."""
     if is_own_spec(spec):
         return "own"
-    return "scripted" if parse_policy_spec(spec) is not None or spec == "zero" else "learned"
+    return "scripted" if parse_policy_spec(spec) is not None or spec in ("zero", "random") else "learned"
 
 
 def aggregate_row(
