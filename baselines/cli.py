@@ -457,26 +457,6 @@ def cmd_tasks(args: argparse.Namespace) -> int:
     return 0
 
 
-def _run_task(spec: str) -> str | None:
-    """The benchmark task a learned run was trained on (None for a scripted name, a controller of your own or a
-    run without one)."""
-    from .harness.benchmark import resolve_policy
-    from .harness.own_policy import is_own_spec
-    from .rl.runs import load_run_config
-
-    if parse_policy_spec(spec) is not None or spec in ("zero", "random") or is_own_spec(spec):
-        return None
-    _, runs = resolve_policy(spec)
-    path = Path(runs[0]) / "config.yaml"
-    task = load_run_config(path).get("task") or {}
-    if not isinstance(task, dict) or not isinstance(task.get("name", ""), str):
-        from .rl.runs import RunFileError
-
-        raise RunFileError(f"{path}: its 'task' is not a task record (a mapping with a name); expected a run "
-                           "configuration of ptc-env train")  # fmt: skip
-    return task.get("name")
-
-
 def cmd_evaluate_task(args: argparse.Namespace, tasks: list[str] | None = None) -> int:
     """Evaluate on frozen benchmark tasks (``tasks``, by default ``--task``): a task fixes its env and
     episodes, so any option that would change them is refused rather than silently ignored."""
@@ -511,7 +491,9 @@ def _training_task(args: argparse.Namespace) -> list[str] | None:
     training task, so that a learned run is evaluated on what it was trained for, never on a silent preset."""
     if args.scenario or not args.policy:
         return None
-    tasks = {t for t in map(_run_task, args.policy) if t is not None}
+    from .harness.specs import training_task
+
+    tasks = {t for t in map(training_task, args.policy) if t is not None}
     if len(tasks) > 1:
         raise _OptionError(f"--policy: the runs were trained on different tasks {sorted(tasks)}; pass --task")
     if not tasks or any(getattr(args, k, None) is not None for k in _EVAL_PHYSICS):

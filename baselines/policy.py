@@ -72,6 +72,8 @@ class Policy:
     # Built for one broken assumption (noisy sensors, a tight bound): a row of the tasks that break it, not a
     # default row of every comparison, where it would add nothing or assume what is not there.
     specialized: ClassVar[bool] = False
+    # A yardstick, not a protocol (zero, random): a row only where asked for, never a default row of a table.
+    reference: ClassVar[bool] = False
 
     def __init__(self, spec: PolicySpec | Any) -> None:
         self.spec = spec if isinstance(spec, PolicySpec) else PolicySpec.from_env(spec)

@@ -34,9 +34,9 @@ from typing import Any
 import numpy as np
 
 import ptc_env
-from baselines.harness.benchmark import resolve_policy, run_benchmark
-from baselines.harness.evaluate import make_eval_policy, policy_fields
+from baselines.harness.benchmark import run_benchmark
 from baselines.harness.io import write_csv
+from baselines.harness.specs import make_eval_policy, policy_fields, resolve_policy
 from baselines.harness.stats import iqm
 from baselines.policy import Policy
 from baselines.registry import fields_for, make_policy

@@ -37,10 +37,10 @@ from scipy.optimize import linprog
 
 import ptc_env
 from baselines.harness.benchmark import run_benchmark
-from baselines.harness.evaluate import ZeroPolicy
 from baselines.harness.io import write_csv
 from baselines.harness.stats import iqm
 from baselines.protocols.tbg_sampled import plan_tables
+from baselines.references import ZeroPolicy
 from ptc_env.tasks import _BASE, Task
 
 BOUND = 3.0

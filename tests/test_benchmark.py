@@ -11,7 +11,8 @@ import pytest
 import ptc_env
 from baselines.cli import main
 from baselines.harness.benchmark import main as benchmark_main
-from baselines.harness.benchmark import reaggregate, resolve_policy, run_benchmark
+from baselines.harness.benchmark import reaggregate, run_benchmark
+from baselines.harness.specs import resolve_policy
 from baselines.harness.stats import iqm
 from baselines.policy import PolicySpec
 from baselines.registry import fields_for, make_policy
@@ -81,7 +82,7 @@ def test_a_scripted_spec_with_gains_is_that_policy_on_the_same_episodes(tmp_path
 
 def test_a_residual_on_a_tuned_protocol_keeps_its_gains(tmp_path):
     """The base's gains reach the run's config, its command line and the policy evaluation rebuilds."""
-    from baselines.harness.evaluate import make_eval_policy, policy_fields
+    from baselines.harness.specs import make_eval_policy, policy_fields
     from baselines.rl.train import train
 
     run = train("ppo", task="consensus_delayed_v0", residual="tbg_sampled_delay", residual_gains={"min_horizon": 50},

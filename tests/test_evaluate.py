@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 import ptc_env
-from baselines.harness.evaluate import RandomPolicy, ZeroPolicy, evaluate, parse_scenario
+from baselines.harness.evaluate import evaluate, parse_scenario
+from baselines.references import RandomPolicy, ZeroPolicy
 from baselines.registry import parse_policy_spec
 from ptc_env import metrics
 

@@ -84,8 +84,8 @@ def every_protocol(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def every_evaluated(tmp_path_factory):
-    """evaluate() of every policy (every protocol, zero, random) on one short episode."""
-    names = [*POLICIES, "zero", "random"]
+    """evaluate() of every registered policy (every protocol, zero, random) on one short episode."""
+    names = [*POLICIES]
     out = tmp_path_factory.mktemp("evaluate")
     return evaluate(names, scenario="ring:n_followers=4,order=2", episodes=1, progress=False, out=out, **FAST)
 
@@ -115,7 +115,7 @@ def test_the_compare_overlay_gives_every_protocol_its_own_colour(every_protocol)
     ax_e, ax_v = fig.axes
     errors = [ln for ln in ax_e.get_lines() if ln.get_gid().startswith("error:")]
     inputs = {ln.get_gid().split(":", 1)[1]: ln for ln in ax_v.get_lines() if ln.get_gid().startswith("max_v:")}
-    names = [n for n, cls in POLICIES.items() if not cls.specialized]
+    names = [n for n, cls in POLICIES.items() if not cls.specialized and not cls.reference]
     assert len(errors) == len(names) >= 11
     assert len({ln.get_color() for ln in errors}) == len(names)
     for ln in errors:  # a protocol looks the same in both panels
@@ -128,7 +128,7 @@ def test_the_compare_overlay_gives_every_protocol_its_own_colour(every_protocol)
 def test_evaluate_overlays_of_every_policy_share_no_colour(every_evaluated):
     (fig,) = overlay_figures(every_evaluated).values()
     errors = [ln for ln in fig.axes[0].get_lines() if ln.get_gid().startswith("error:")]
-    assert len(errors) == len(POLICIES) + 2 and len({ln.get_color() for ln in errors}) == len(errors)
+    assert len(errors) == len(POLICIES) and len({ln.get_color() for ln in errors}) == len(errors)
     assert len(set(_looks(errors))) == len(errors)
 
 

@@ -69,7 +69,8 @@ from baselines import cli, outlock
 from baselines.harness import benchmark
 from baselines.harness import sweep as sw
 from baselines.harness.compare import run_policy
-from baselines.harness.evaluate import make_eval_policy, parse_scenario, policy_fields
+from baselines.harness.evaluate import parse_scenario
+from baselines.harness.specs import make_eval_policy, policy_fields
 from baselines.harness.verdicts import time_to_solve
 from baselines.outlock import LOCK_NAME, out_lock, read_lock
 from baselines.registry import POLICIES

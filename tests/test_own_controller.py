@@ -14,9 +14,10 @@ from pathlib import Path
 import pytest
 
 from baselines import cli
-from baselines.harness.benchmark import resolve_policy, run_benchmark
-from baselines.harness.evaluate import evaluate, make_eval_policy, policy_fields
+from baselines.harness.benchmark import run_benchmark
+from baselines.harness.evaluate import evaluate
 from baselines.harness.own_policy import OwnPolicyError, is_own_spec
+from baselines.harness.specs import make_eval_policy, policy_fields, resolve_policy
 from baselines.registry import parse_policy_spec
 from ptc_env.observations import DEFAULT_FIELDS
 from ptc_env.tasks import get_task

@@ -8,6 +8,13 @@ import ptc_env
 from ptc_env import metrics
 
 
+def _fresh(policy: baselines.Policy) -> None:
+    """Forget the episode; a stochastic policy (``random``) also draws again from the same seed."""
+    policy.reset()
+    if callable(getattr(policy, "seed", None)):
+        policy.seed(0)
+
+
 @pytest.mark.parametrize("order", [1, 2, 3])
 @pytest.mark.parametrize("name", baselines.list_policies())
 def test_every_policy_runs_through_the_interface(name, order):
@@ -24,11 +31,13 @@ def test_every_policy_runs_through_the_interface(name, order):
     assert not traj.diverged and np.isfinite(traj.v).all()
     # predict() adapter: the same actions from the stacked observations
     stacked = np.stack(list(obs.values()))
-    policy.reset()
+    _fresh(policy)
     pred, _ = policy.predict(stacked)
-    policy.reset()
-    np.testing.assert_allclose(pred[:, 0], [policy(obs)[a][0] for a in obs])
-    if name not in ("specified_time_mp", "linear_consensus"):  # leaderless / asymptotic
+    _fresh(policy)
+    called = policy(obs)
+    np.testing.assert_allclose(pred[:, 0], [called[a][0] for a in obs])
+    if name not in ("specified_time_mp", "linear_consensus") and not baselines.POLICIES[name].reference:
+        # leaderless / asymptotic / the reference policies, which are not meant to reach consensus
         assert metrics.error_at(traj)[1] < 0.5
 
 

@@ -15,7 +15,7 @@ import pytest
 
 import ptc_env
 from baselines import make_policy
-from baselines.harness.evaluate import make_eval_policy
+from baselines.harness.specs import make_eval_policy
 from baselines.protocols import TBGSampled, TBGSampledSat
 from ptc_env import metrics
 from ptc_env.tasks import _BASE

@@ -2,7 +2,9 @@
 
 * :mod:`.compare`: the one runner :func:`~.compare.run_policy`, the objective a policy is judged on,
   and ``compare()`` (every scripted policy on one scenario, the main job);
-* :mod:`.evaluate`: scripted, trivial and learned policies on the same seeded episodes;
+* :mod:`.specs`: what a policy spec names (a registered name with gains, a run folder, a folder of runs,
+  a controller of your own): its policy, observation fields, label and kind of row;
+* :mod:`.evaluate`: scripted, reference and learned policies on the same seeded episodes;
 * :mod:`.sweep`: grids of plain configurations, one metrics row per episode, on any executor;
 * :mod:`.reproduce`, :mod:`.runs`, :mod:`.figures`: the paper's Section 5 (experiments, the cached
   runner and per-run metrics, the figures ``ptc_env.render`` does not draw);

@@ -6,12 +6,12 @@
 or ``run_benchmark("consensus_disturbed_v0", ["tbg_sampled", "runs/ppo_res"], out="DIR")``.
 
 Every policy runs the task's episodes (``task.seeds()``: the same x(0), disturbance draws and graph), at
-the task's control period, as :func:`ptc_env.rollouts` batches. A policy spec is a registered scripted
-name (optionally with gains of its own: ``tbg_sampled_delay:min_horizon=50``), ``zero``, ``random``, a run folder
-written by ``ptc-env train``, a folder of such run folders: the independent training seeds of one
-learned method, evaluated each and aggregated across runs, or a controller of your own
-(``my_pkg.my_module:make_policy``, ``path/to/file.py:make_policy``, or in Python the factory itself:
-:mod:`.own_policy`), one run like a scripted row, judged on the leader. A leaderless
+the task's control period, as :func:`ptc_env.rollouts` batches. A policy spec (:mod:`.specs`) is a registered
+name (optionally with gains of its own: ``tbg_sampled_delay:min_horizon=50``; the reference policies ``zero``
+and ``random`` included), a run folder written by ``ptc-env train``, a folder of such run folders: the
+independent training seeds of one learned method, evaluated each and aggregated across runs, or a
+controller of your own (``my_pkg.my_module:make_policy``, ``path/to/file.py:make_policy``, or in Python the
+factory itself: :mod:`.own_policy`), one run like a scripted row, judged on the leader. A leaderless
 protocol is judged on its own objective (agreement), as in ``compare``.
 
 Per policy the table holds, with :mod:`baselines.harness.stats`' 95 % intervals for the same runs on fresh
@@ -58,13 +58,22 @@ from ptc_env.trajectory import Trajectory
 from .. import limits
 from .._jsonable import json_default
 from ..outlock import out_lock, out_lock_if
-from ..registry import POLICIES, parse_policy_spec
+from ..registry import POLICIES
 from ..rl.runs import is_real
 from .compare import objective_error
-from .evaluate import PolicyLike, check_gains, make_eval_policy, policy_fields
 from .figures import SeriesStyle, figure_stem, legend_below, series_styles
 from .io import csv_text
-from .own_policy import is_own_spec, own_label, own_spec_text
+from .specs import (
+    PolicyLike,
+    check_gains,
+    is_run,
+    make_eval_policy,
+    policy_fields,
+    resolve_policy,
+    scripted_spec,
+    spec_kind,
+    spec_text,
+)
 from .stats import ScoreCI, aggregate
 from .verdicts import SOLVED, VERDICT_RULE, compare_learned, runs_of, strongest_scripted
 
@@ -77,7 +86,6 @@ __all__ = [
     "estimate",
     "read_summary",
     "BenchmarkResult",
-    "resolve_policy",
     "default_policies",
     "distinct_labels",
     "plot_task",
@@ -99,36 +107,18 @@ TBG_PROTOCOLS = ("tbg_linear", "tbg_robust", "tbg_continuous", "tbg_sampled", "t
 
 def default_policies() -> list[str]:
     """Every TBG protocol and every comparator that runs on local information (no leader state), in order,
-    except those built for one broken assumption (``Policy.specialized``: rows of their tasks)."""
+    except those built for one broken assumption (``Policy.specialized``: rows of their tasks) and the
+    reference policies (``Policy.reference``: rows only where asked for)."""
     tbg = [p for p in TBG_PROTOCOLS if p in POLICIES]
     local = [
         name
         for name, cls in POLICIES.items()
-        if name not in tbg and not cls.specialized and "leader_relative_state" not in cls.required_fields
+        if name not in tbg
+        and not cls.specialized
+        and not cls.reference
+        and "leader_relative_state" not in cls.required_fields
     ]
     return tbg + local
-
-
-def _is_run(path: Path) -> bool:
-    return (path / "config.yaml").is_file() and (path / "model.zip").is_file()
-
-
-def resolve_policy(spec: PolicyLike) -> tuple[str, list[PolicyLike]]:
-    """``(label, runs)``: a scripted name or a controller of your own is one run of itself; a run folder is one
-    run; a folder of run folders is the training seeds of one method (sorted by name)."""
-    if is_own_spec(spec):
-        policy_fields(spec)  # a clear error for a module that does not import
-        return own_label(spec), [spec]
-    if parse_policy_spec(spec) is not None or spec in ("zero", "random"):
-        return spec, [spec]
-    p = Path(spec)
-    if p.is_dir() and not _is_run(p):
-        runs = sorted(str(c) for c in p.iterdir() if c.is_dir() and _is_run(c))
-        if not runs:
-            raise ValueError(f"policy {spec!r}: a folder with neither a run (config.yaml + model.zip) nor run folders")
-        return p.name, runs
-    policy_fields(spec)  # a clear error for a missing path
-    return (p.name if p.is_dir() else p.stem), [spec]
 
 
 @dataclass
@@ -319,7 +309,7 @@ def _run_episodes(
     relative-error curve, its times, and the policy's training task (None for a scripted policy)."""
     env = task.parallel_env(observation_fields=policy_fields(spec))
     policy = make_eval_policy(spec, env, allow_pickle=allow_pickle)
-    scripted = None if is_own_spec(spec) else parse_policy_spec(spec)
+    scripted = scripted_spec(spec)
     adjacency = env.sim.graph.adjacency
     bound = float(task.config["action_bound"])
     rows: list[dict] = []
@@ -346,13 +336,6 @@ def _run_episodes(
     with np.errstate(invalid="ignore"):
         curve = np.median(np.stack(rel), axis=0)
     return rows, curve, t_ref[0], trained
-
-
-def _kind(spec: PolicyLike) -> str:
-    """A row's ``kind``: ``own`` (your controller: one run, intervals over episodes), ``scripted`` or ``learned``."""
-    if is_own_spec(spec):
-        return "own"
-    return "scripted" if parse_policy_spec(spec) is not None or spec in ("zero", "random") else "learned"
 
 
 def aggregate_row(
@@ -402,7 +385,7 @@ def run_benchmark(
     resolved = _distinct(resolved, specs)  # two run folders both named seed0 are two rows
     for p in specs:  # ... a wrong gain too
         check_gains(p, lambda fields: task.parallel_env(observation_fields=fields))
-    spec_of = {label: own_spec_text(p) if is_own_spec(p) else p for (label, _), p in zip(resolved, specs, strict=True)}
+    spec_of = {label: spec_text(p) for (label, _), p in zip(resolved, specs, strict=True)}
     size = estimate(task, sum(len(r) for _, r in resolved), split)  # an unknown split or too many episodes fail here
     if size.episodes > limits.LARGE_EPISODES:
         limits.announce(f"{task.name}: a large benchmark", size)
@@ -456,16 +439,16 @@ def _benchmark_row(
         per_run.append(rows)
         if k == 0:
             result.curves[label], result.t = curve, t
-        run = label if is_own_spec(one) else Path(one).name
+        run = label if spec_kind(one) == "own" else Path(one).name
         for j, m in enumerate(rows):
             result.episodes.append({"policy": label, "run": run, "episode": j, "seed": seeds[j], **m})
         bar.update()
     row = {
         "policy": label,
-        "kind": _kind(runs[0]),
+        "kind": spec_kind(runs[0]),
         "runs": len(runs),
         "spec": spec,
-        "runs_paths": [own_spec_text(r) if is_own_spec(r) else r for r in runs],
+        "runs_paths": [spec_text(r) for r in runs],
         "episodes": len(seeds),
         "trained_on": trained_on,
     }
@@ -614,7 +597,7 @@ def learning_figure(method_folder: str | Path, eps: float = 1e-2, label: str | N
     from matplotlib.ticker import EngFormatter
 
     folder = Path(method_folder)
-    runs = [folder] if _is_run(folder) else sorted(c for c in folder.iterdir() if c.is_dir() and _is_run(c))
+    runs = [folder] if is_run(folder) else sorted(c for c in folder.iterdir() if c.is_dir() and is_run(c))
     names = [folder.name if run == folder else run.relative_to(folder).as_posix() for run in runs]
     styles = series_styles(names)
     name = metrics.eps_name(eps)

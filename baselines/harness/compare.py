@@ -367,7 +367,10 @@ def compare(
     writer of that folder is refused); a comparison whose trajectories would exceed
     :data:`baselines.limits.MAX_BYTES` is refused before it runs (:func:`check_compare_size`).
     """
-    names = [n for n, cls in POLICIES.items() if not cls.specialized] if policies is None else list(policies)
+    if policies is None:  # neither the protocols built for one broken assumption nor the reference policies
+        names = [n for n, cls in POLICIES.items() if not cls.specialized and not cls.reference]
+    else:
+        names = list(policies)
     out = None if out is None else Path(out)
     keep = keep_trajectories
     draw = out is not None and figures and _have_matplotlib()

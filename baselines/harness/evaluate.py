@@ -10,13 +10,13 @@ configuration (all episodes of one policy run as :func:`ptc_env.rollouts` batche
 these episodes): the same initial states, disturbance parameters and graph (the observation fields may
 differ per policy - opt-in fields a comparator needs, or a learned policy's training layout - but they
 do not touch the episode's random stream; the result records every policy's initial states so that this
-is checked, not assumed). Policy specs: a registered scripted name (with gains of its own:
-``tbg_sampled_delay:min_horizon=50``), ``zero`` (v = 0), ``random`` (v
-uniform in the action box, seeded with the episode's seed; [-10, 10] when the box is unbounded), a
-run folder / model.zip written by ``ptc-env train`` (:class:`~baselines.rl.learned.LearnedPolicy`; its
-row also gets a ``trained_dt`` column, and a warning says so when the evaluation's dt differs), or a
-controller of your own: ``my_pkg.my_module:make_policy``, ``path/to/file.py:make_policy`` or, in Python,
-the factory itself (:mod:`.own_policy`, whose ``make_own_policy`` states the contract).
+is checked, not assumed). Policy specs (:mod:`.specs`): a registered scripted name (with gains of its own:
+``tbg_sampled_delay:min_horizon=50``), the reference policies ``zero`` (v = 0) and ``random`` (v uniform in
+the action box, seeded with the episode's seed; [-10, 10] when the box is unbounded), a run folder /
+model.zip written by ``ptc-env train`` (:class:`~baselines.rl.learned.LearnedPolicy`; its row also gets a
+``trained_dt`` column, and a warning says so when the evaluation's dt differs), or a controller of your
+own: ``my_pkg.my_module:make_policy``, ``path/to/file.py:make_policy`` or, in Python, the factory itself
+(:mod:`.own_policy`, whose ``make_own_policy`` states the contract).
 
 A scenario spec is a scenario name with optional overrides: ``ring:n_followers=200,order=3,t_f=3`` (values
 parsed as YAML). Learned policies see only local observation rows, so one trained on 8 followers runs
@@ -36,9 +36,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import warnings
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -54,145 +53,21 @@ from .._jsonable import json_default
 from .._overrides import parse_overrides
 from ..outlock import out_lock, out_lock_if
 from ..policy import Policy
-from ..registry import POLICIES, fields_for, make_policy, parse_policy_spec
 from .compare import describe_disturbance, describe_numerics
 from .figures import figure_stem, format_number, overlay_curve, plot_overlay
 from .io import csv_text
-from .own_policy import is_own_spec, make_own_policy, own_fields, own_label, own_spec_text
-
-#: A policy spec: a string (module docstring) or, for a controller of your own, its factory.
-PolicyLike = str | Callable[..., Any]
+from .specs import PolicyLike, check_gains, make_eval_policy, policy_fields, spec_label, spec_text
 
 __all__ = [
-    "ZeroPolicy",
-    "RandomPolicy",
     "EvalResult",
     "evaluate",
     "estimate",
-    "check_gains",
-    "make_eval_policy",
     "parse_scenario",
-    "policy_fields",
     "plot_overlays",
     "overlay_figures",
 ]
 
 _MEAN_STD = ("e_tf", "max_abs_v", "int_v2", "total_variation", "return")
-
-
-class ZeroPolicy(Policy):
-    """v = 0: the open loop, what the error does with no control at all."""
-
-    name = "zero"
-
-    def act(self, obs: np.ndarray) -> np.ndarray:
-        return np.zeros(obs.shape[0])
-
-
-class RandomPolicy(Policy):
-    """v_i ~ U(-bound, bound) i.i.d. per agent and step; ``bound`` = the env's action_bound, or 10 if that is inf.
-
-    ``seed(s)`` restarts the generator. ``seed_episodes(seeds)`` (called by :func:`ptc_env.rollouts` before
-    a batch) gives each episode of the batch its own generator ``default_rng(seeds[b])``, from which that
-    episode's N rows are drawn: episode b of a batch sees what a single episode after ``seed(seeds[b])``
-    sees."""
-
-    name = "random"
-
-    def __init__(self, spec: Any, bound: float | None = None, seed: int = 0) -> None:
-        super().__init__(spec)
-        b = self.spec.action_bound if bound is None else bound
-        self.bound = float(b) if math.isfinite(b) else 10.0
-        self.seed(seed)
-
-    def seed(self, seed: int) -> None:
-        self.rng = np.random.default_rng(seed)
-        self.rngs: list[np.random.Generator] | None = None
-
-    def seed_episodes(self, seeds: Sequence[int]) -> None:
-        self.rngs = [np.random.default_rng(int(s)) for s in seeds]
-
-    def act(self, obs: np.ndarray) -> np.ndarray:
-        M = obs.shape[0]
-        if self.rngs is None:
-            return self.rng.uniform(-self.bound, self.bound, M)
-        B = len(self.rngs)
-        if M % B:
-            raise ValueError(f"{M} observation rows do not split into the {B} seeded episodes")
-        return np.concatenate([g.uniform(-self.bound, self.bound, M // B) for g in self.rngs])
-
-
-def _is_path_spec(spec: PolicyLike) -> bool:
-    return parse_policy_spec(spec) is None and spec not in ("zero", "random") and not is_own_spec(spec)
-
-
-def _unknown_policy(spec: str) -> ValueError:
-    if spec.endswith(".py") and Path(spec).is_file():
-        return ValueError(f"policy {spec!r}: name the factory in the file too, as {spec}:make_policy")
-    return ValueError(
-        f"policy {spec!r} is neither a registered policy {sorted(POLICIES)}, 'zero', 'random', an existing run "
-        "folder / model path, nor a factory of your own (module:factory or file.py:factory)"
-    )
-
-
-def policy_fields(spec: PolicyLike) -> tuple[str, ...]:
-    """The observation fields the env must have for ``spec`` (a learned run's training layout)."""
-    if is_own_spec(spec):
-        return own_fields(spec)
-    scripted = parse_policy_spec(spec)
-    if scripted is not None:
-        return fields_for([scripted[0]])
-    if spec in ("zero", "random"):
-        return fields_for([])
-    if not spec.strip() or spec.endswith(".py") or not Path(spec).exists():  # "" is no path: not "."
-        raise _unknown_policy(spec)
-    from ..rl.learned import read_learned_config
-
-    return tuple(read_learned_config(spec)["observation"]["fields"])
-
-
-def check_gains(spec: PolicyLike, make_env: Callable[[tuple[str, ...]], Any]) -> None:
-    """Build a scripted spec with gains, or a controller of your own, once on ``make_env(its observation
-    fields)``, so that a wrong gain or a factory that fails is an error before any episode runs (other
-    specs: nothing to do)."""
-    if is_own_spec(spec) or (parse_policy_spec(spec) or ("", {}))[1]:
-        make_eval_policy(spec, make_env(policy_fields(spec)))
-
-
-def make_eval_policy(spec: PolicyLike, env: Any, *, allow_pickle: bool = False) -> Policy:
-    """The policy named by ``spec`` (scripted name, ``zero``, ``random``, run folder / model path, a factory of
-    your own: :func:`.own_policy.make_own_policy`) for ``env``.
-
-    ``allow_pickle`` lets a learned run's old pickled normalization statistics load (trusted runs only)."""
-    if is_own_spec(spec):
-        return make_own_policy(spec, env)
-    scripted = parse_policy_spec(spec)
-    if scripted is not None:
-        name, gains = scripted
-        try:
-            return make_policy(name, env, **gains)
-        except (TypeError, ValueError) as exc:  # an unknown gain keyword, or a gain out of its range
-            raise ValueError(f"policy {spec!r}: {exc}") from None
-    if spec == "zero":
-        return ZeroPolicy(env)
-    if spec == "random":
-        return RandomPolicy(env)
-    if not spec.strip() or spec.endswith(".py") or not Path(spec).exists():  # "" is no path: not "."
-        raise _unknown_policy(spec)
-    from ..rl.learned import LearnedPolicy
-
-    return LearnedPolicy(env, spec, allow_pickle=allow_pickle)
-
-
-def _label(spec: PolicyLike) -> str:
-    if is_own_spec(spec):
-        return own_label(spec)
-    if not _is_path_spec(spec):
-        return spec
-    p = Path(spec)
-    if p.is_dir():
-        return p.name
-    return p.parent.name if p.stem == "model" else f"{p.parent.name}/{p.stem}"
 
 
 def parse_scenario(spec: str | Mapping[str, Any]) -> tuple[str, dict[str, Any]]:
@@ -445,7 +320,7 @@ def evaluate(
     policies = [p if callable(p) else str(p) for p in policies]
     labels: list[str] = []
     for p in policies:
-        lab = _label(p)
+        lab = spec_label(p)
         while lab in labels:
             lab += "'"
         labels.append(lab)
@@ -503,7 +378,7 @@ def _evaluate_one(
             "scenario": s_label,
             "disturbance": dist,
             "policy": plabel,
-            "spec": own_spec_text(pspec) if is_own_spec(pspec) else pspec,
+            "spec": spec_text(pspec),
             "episodes": episodes,
             "seed": seed,
             **_aggregate(eps),
