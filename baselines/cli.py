@@ -220,6 +220,7 @@ def _parse_hp(items: list[str] | None) -> dict[str, Any]:
 # ------------------------------------------------------------------ commands
 def cmd_simulate(args: argparse.Namespace) -> int:
     from .harness.compare import run_policy, yes_no
+    from .harness.scoring import EpisodeScorer
 
     _check_out(args)
     if args.animate is not None:  # refused before the episode runs, not after
@@ -235,7 +236,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             raise _OptionError(f"--animate: {exc}") from None
     cfg = scenario_config(args)
     traj = run_policy(args.policy, seed=args.seed, disturbance=args.disturbance, **cfg)
-    summary = metrics.summarize(traj, tol=args.tol)
+    summary = EpisodeScorer(tol=args.tol)(traj)  # on the leader, whatever the policy's objective
     per_agent = metrics.per_agent_table(traj, tol=args.tol)
     rows = {a: {k: float(v[i]) for k, v in per_agent.items()} for i, a in enumerate(traj.agents)}
     rows["overall"] = summary

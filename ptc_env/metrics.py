@@ -40,6 +40,7 @@ __all__ = [
     "relative_settling_time",
     "settling_of_norms",
     "success",
+    "success_of_norms",
     "hold_error",
     "BENCHMARK_EPS",
     "eps_name",
@@ -109,7 +110,11 @@ def index_at(traj: Trajectory, time: float) -> int:
     Raises:
         ValueError: if ``time`` lies beyond the last sample of the record.
     """
-    t = np.asarray(traj.t, dtype=float)
+    return _index_of(np.asarray(traj.t, dtype=float), time)
+
+
+def _index_of(t: np.ndarray, time: float) -> int:
+    """:func:`index_at` on the sample times ``t`` themselves."""
     time = float(time)
     threshold = time_threshold(time)
     k = int(np.searchsorted(t, threshold, side="left"))
@@ -197,11 +202,23 @@ def settling_of_norms(t: np.ndarray, norms: np.ndarray, eps: float) -> np.ndarra
 def success(traj: Trajectory, eps: float, *, norms: np.ndarray | None = None) -> bool:
     """success(eps): T_s(eps) <= the first sample at or after t_f (:func:`index_at`), i.e. the error is within
     ``eps ||e^f(0)||`` at the prescribed time and stays there to the horizon. False if t_f is beyond the record."""
+    return bool(success_of_norms(traj.t, _overall(traj, norms), eps, traj.t_f, diverged=traj.diverged))
+
+
+def success_of_norms(
+    t: np.ndarray, norms: np.ndarray, eps: float, t_f: float, diverged: bool | np.ndarray = False
+) -> np.ndarray:
+    """success(eps) of error-norm records ``norms`` ``(T+1, ...)`` sampled at ``t`` ``(T+1,)``, along axis 0
+    (the definition of :func:`success`, for callers that keep only the norms): T_s(eps) (inf where
+    ``diverged``) at or before the sample of ``t_f``; False everywhere if t_f is beyond the record."""
+    t = np.asarray(t, dtype=float)
+    norms = np.asarray(norms, dtype=float)
     try:
-        k = index_at(traj, traj.t_f)
+        k = _index_of(t, t_f)
     except ValueError:
-        return False
-    return bool(relative_settling_time(traj, eps, norms=norms) <= traj.t[k])
+        return np.zeros(norms.shape[1:], dtype=bool)
+    t_s = np.where(diverged, math.inf, settling_of_norms(t, norms, eps))
+    return t_s <= t[k]
 
 
 def hold_error(traj: Trajectory, *, norms: np.ndarray | None = None) -> float:

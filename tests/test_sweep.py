@@ -11,7 +11,7 @@ import pytest
 
 import ptc_env
 from baselines.harness import sweep as sw
-from baselines.harness.compare import objective_error
+from baselines.harness.scoring import objective_error
 from baselines.registry import fields_for, make_policy
 from ptc_env import metrics
 

@@ -1,7 +1,9 @@
 """The harness: runs policies through the simulator and writes what it measured.
 
-* :mod:`.compare`: the one runner :func:`~.compare.run_policy`, the objective a policy is judged on,
-  and ``compare()`` (every scripted policy on one scenario, the main job);
+* :mod:`.compare`: the one runner :func:`~.compare.run_policy` and ``compare()`` (every scripted policy
+  on one scenario, the main job);
+* :mod:`.scoring`: the metrics row of one episode, on the objective a policy is judged on, that every
+  table is made of;
 * :mod:`.specs`: what a policy spec names (a registered name with gains, a run folder, a folder of runs,
   a controller of your own): its policy, observation fields, label and kind of row;
 * :mod:`.evaluate`: scripted, reference and learned policies on the same seeded episodes;

@@ -60,9 +60,9 @@ from .._jsonable import json_default
 from ..outlock import out_lock, out_lock_if
 from ..registry import POLICIES
 from ..rl.runs import is_real
-from .compare import objective_error
 from .figures import SeriesStyle, figure_stem, legend_below, series_styles
 from .io import csv_text
+from .scoring import EpisodeScorer
 from .specs import (
     PolicyLike,
     check_gains,
@@ -70,7 +70,6 @@ from .specs import (
     make_eval_policy,
     policy_fields,
     resolve_policy,
-    scripted_spec,
     spec_kind,
     spec_text,
 )
@@ -309,18 +308,14 @@ def _run_episodes(
     relative-error curve, its times, and the policy's training task (None for a scripted policy)."""
     env = task.parallel_env(observation_fields=policy_fields(spec))
     policy = make_eval_policy(spec, env, allow_pickle=allow_pickle)
-    scripted = scripted_spec(spec)
-    adjacency = env.sim.graph.adjacency
-    bound = float(task.config["action_bound"])
+    score = EpisodeScorer.of(policy, env.sim.graph.adjacency, action_bound=float(task.config["action_bound"]))
     rows: list[dict] = []
     rel: list[np.ndarray] = []
     t_ref: list[np.ndarray] = []
 
     def reduce(traj: Trajectory) -> None:
-        judged = objective_error(traj, scripted[0], adjacency) if scripted is not None else traj
-        m = metrics.summarize(judged)
-        m["saturation"] = metrics.saturation(traj, bound)
-        rows.append(m)
+        judged = score.judged(traj)
+        rows.append(score(traj, judged))
         norms = metrics.overall_error_norm(judged)
         curve = np.full(env.config.max_steps + 1, np.inf)
         curve[: norms.size] = norms / max(norms[0], 1e-300)

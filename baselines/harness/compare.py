@@ -4,10 +4,9 @@
 :func:`run_episodes` its batched form (one episode per seed or initial state, run together through
 :func:`ptc_env.rollouts`); ``compare`` and the reproduction batch further, one environment per policy
 on one simulator (each run still equal to its ``run_policy``). :func:`parallel_map` spreads
-independent jobs over worker processes. :func:`objective_error` is the one place that decides what a
-policy is judged on: the paper's ||e^f(t)|| for leader-following protocols, the followers' disagreement
-d_i = sum_j a_ij (x_j - x_i) for a leaderless one (``Policy.leaderless``: it agrees on some x*, not on
-the leader), both read with the benchmark's own :func:`ptc_env.metrics.summarize`.
+independent jobs over worker processes. Each run is scored on its policy's own objective by
+:class:`.scoring.EpisodeScorer`: the paper's ||e^f(t)|| for leader-following protocols, the followers'
+disagreement for a leaderless one.
 
 Files of :func:`compare` under ``out``: ``summary.md`` (a caption saying the numerics, what the rows and
 columns are, then the table, booleans as yes/no), ``summary.csv`` and ``summary.json`` (the same
@@ -40,6 +39,7 @@ from ..outlock import out_lock_if
 from ..registry import POLICIES, fields_for, make_policy
 from .figures import OverlayCurve, format_number, overlay_curve, plot_overlay
 from .io import write_csv
+from .scoring import EpisodeScorer
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.figure import Figure
@@ -52,8 +52,6 @@ __all__ = [
     "default_workers",
     "compare",
     "CompareResult",
-    "objective",
-    "objective_error",
     "overlay_figure",
     "yes_no",
     "describe_disturbance",
@@ -117,25 +115,6 @@ def parallel_map(fn: Callable[[J], R], jobs: Iterable[J], workers: int | None = 
         futures = {pool.submit(fn, job): i for i, job in enumerate(jobs)}
         for fut in as_completed(futures):
             yield futures[fut], fut.result()
-
-
-def objective(policy: str) -> str:
-    """``"agreement"`` for a leaderless policy, ``"leader"`` otherwise (module docstring)."""
-    return "agreement" if POLICIES[policy].leaderless else "leader"
-
-
-def objective_error(traj: Trajectory, policy: str, adjacency: np.ndarray) -> Trajectory:
-    """The trajectory with ``e`` replaced by the error ``policy`` is designed to null (module docstring)."""
-    if objective(policy) == "agreement":
-        return metrics.as_agreement(traj, adjacency)
-    return traj
-
-
-def _summary(name: str, traj: Trajectory, tol: float, adjacency: Any) -> dict[str, float]:
-    """The benchmark's metrics on the policy's own objective: every error metric (e_tf, e0, T_s_*,
-    success_*, hold_error, settling_time, consensus_at_tf) on :func:`objective_error`; inputs, return and
-    divergence do not depend on it."""
-    return {"objective": objective(name), **metrics.summarize(objective_error(traj, name, adjacency), tol=tol)}
 
 
 def yes_no(
@@ -307,12 +286,13 @@ def _compare_run(job: _CompareJob) -> list[tuple[dict[str, float], list[Path], T
     adjacency = env.config.graph.adjacency
     out = []
     for name, traj in zip(job.names, trajs, strict=True):
-        row = _summary(name, traj, job.tol, adjacency)
+        scorer = EpisodeScorer.of(name, adjacency, tol=job.tol)
+        judged = scorer.judged(traj)
+        row = {"objective": scorer.objective, **scorer(traj, judged)}
         files: list[Path] = []
         curve = None
         if job.curves:
-            judged = objective_error(traj, name, adjacency)
-            curve = overlay_curve(traj, name, judged=judged, objective=objective(name))
+            curve = overlay_curve(traj, name, judged=judged, objective=scorer.objective)
         if job.out is not None:
             stem = job.key(name).replace(" [", "__").rstrip("]")
             if job.save:

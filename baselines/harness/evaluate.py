@@ -56,6 +56,7 @@ from ..policy import Policy
 from .compare import describe_disturbance, describe_numerics
 from .figures import figure_stem, format_number, overlay_curve, plot_overlay
 from .io import csv_text
+from .scoring import EpisodeScorer
 from .specs import PolicyLike, check_gains, make_eval_policy, policy_fields, spec_label, spec_text
 
 __all__ = [
@@ -223,8 +224,10 @@ def _owned(traj: Trajectory) -> Trajectory:
 def _episodes(
     env: Any, policy: Policy, seed: int, episodes: int, tol: float, bar: Any
 ) -> tuple[list[dict[str, float]], list[np.ndarray], Trajectory | None]:
-    """Episodes ``seed + k`` of ``policy`` as :func:`ptc_env.rollouts` batches: each episode's metrics and
-    x(0), and episode 0's trajectory (a copy; the others are dropped batch by batch)."""
+    """Episodes ``seed + k`` of ``policy`` as :func:`ptc_env.rollouts` batches: each episode's metrics (on the
+    leader, whatever the policy's own objective) and x(0), and episode 0's trajectory (a copy; the others
+    are dropped batch by batch)."""
+    score = EpisodeScorer(tol=tol)
     eps: list[dict[str, float]] = []
     x0s: list[np.ndarray] = []
     first: list[Trajectory] = []
@@ -232,7 +235,7 @@ def _episodes(
     def reduce(traj: Trajectory) -> None:
         if not eps:
             first.append(_owned(traj))
-        eps.append(metrics.summarize(traj, tol=tol))
+        eps.append(score(traj))
         x0s.append(np.array(traj.x[0]))
         bar.update()
 

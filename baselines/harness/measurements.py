@@ -2,7 +2,8 @@
 
 ``python -m baselines.harness.measurements [paper|dt|sampled|keep_linear|all]`` prints Markdown
 tables. Every run builds the policy from the env's public :class:`~baselines.policy.PolicySpec`
-and uses :func:`ptc_env.rollout`; ``e_tf`` is ||e^f(t_f)|| (:func:`ptc_env.metrics.summarize`).
+and uses :func:`ptc_env.rollout`; ``e_tf`` is ||e^f(t_f)|| (:func:`ptc_env.metrics.summarize`, through
+:class:`.scoring.EpisodeScorer`).
 The paper's numerics are Euler, dt = 1e-4, one-step buffer (comm_delay = 1), Table 1 states.
 """
 
@@ -14,6 +15,7 @@ from typing import Any
 from ptc_env import metrics
 
 from .compare import run_policy
+from .scoring import EpisodeScorer
 
 __all__ = ["run", "paper_table", "dt_table", "sampled_table", "keep_linear_study", "main"]
 
@@ -23,8 +25,9 @@ TBG_PROTOCOLS = ("tbg_linear", "tbg_robust", "tbg_continuous")
 def run(
     name: str, scenario: str = "paper_g2", seed: int = 0, gains: dict[str, Any] | None = None, **config: Any
 ) -> dict[str, float]:
-    """``metrics.summarize`` of one episode of policy ``name`` on ``scenario`` with ``config`` overrides."""
-    return metrics.summarize(run_policy(name, seed=seed, gains=gains, scenario=scenario, **config))
+    """The metrics of one episode of policy ``name`` on ``scenario`` with ``config`` overrides, on the leader
+    (:class:`.scoring.EpisodeScorer`)."""
+    return EpisodeScorer()(run_policy(name, seed=seed, gains=gains, scenario=scenario, **config))
 
 
 def paper_table(protocols: tuple[str, ...] = TBG_PROTOCOLS) -> dict[str, dict[str, float]]:

@@ -9,7 +9,7 @@ policy, gains, seed or a fixed initial state form one group, one :func:`ptc_env.
 groups run on worker processes, which return the rows (and only the trajectories asked for). A row does
 not depend on the grouping or on the number of workers.
 
-Objective of a run: :func:`baselines.harness.compare.objective_error`. The leader-following protocols
+Objective of a run: :func:`baselines.harness.scoring.objective_error`. The leader-following protocols
 are judged on the paper's ||e^f(t)|| (eq. follower_error). The specified-time comparator (Zhao et al.
 family) is leaderless: it agrees on x* = e^{A t_f} (weighted average of x(0)), not on the leader, so it
 is judged on the leaderless disagreement d_i = sum_j a_ij (x_j - x_i) instead (``objective =
@@ -39,7 +39,8 @@ from ptc_env.trajectory import Trajectory
 from .._jsonable import json_default
 from ..policy import Policy
 from ..registry import fields_for, make_policy
-from .compare import objective, objective_error, parallel_map
+from .compare import parallel_map
+from .scoring import objective, objective_error
 
 __all__ = ["Run", "Runner", "run_metrics"]
 

@@ -41,7 +41,7 @@ it pickles to a worker and round-trips through JSON or YAML. Its keys (anything 
 :func:`run_config` returns one row per episode, then one aggregate row. Every row starts with
 ``config_id`` (a hash of the configuration without its tags and ``max_batch``), ``scenario``,
 ``policy``, ``objective`` (``"leader"``, or ``"agreement"`` for a leaderless policy, judged on its
-disagreement: :func:`~baselines.harness.compare.objective_error`), ``tol``, then the tags. An episode
+disagreement: :class:`~baselines.harness.scoring.EpisodeScorer`), ``tol``, then the tags. An episode
 row adds ``episode`` (k), ``seed`` and :func:`ptc_env.metrics.summarize`'s values on the policy's own
 objective. The aggregate row has ``episode = "all"``, ``n_episodes``, ``success_rate`` (fraction with
 ``consensus_at_tf``), ``divergence_rate``, and ``<metric>.mean|median|iqm|min|max`` for every
@@ -78,8 +78,8 @@ from ptc_env.scenarios import SCENARIOS, EnvConfig
 from .. import limits
 from ..outlock import out_lock
 from ..registry import POLICIES, fields_for, list_policies, make_policy
-from .compare import objective, objective_error
 from .io import write_csv
+from .scoring import EpisodeScorer
 
 __all__ = [
     "CONFIG_KEYS",
@@ -248,16 +248,6 @@ def _env_config(cfg: dict[str, Any]) -> EnvConfig:
 # --------------------------------------------------------------------------- one configuration
 
 
-class _Summarize:
-    """``rollouts(reduce=...)``: the metrics of one trajectory on the policy's own objective (picklable)."""
-
-    def __init__(self, policy: str, adjacency: Any, tol: float) -> None:
-        self.policy, self.adjacency, self.tol = policy, adjacency, tol
-
-    def __call__(self, traj: Any) -> dict[str, float]:
-        return metrics.summarize(objective_error(traj, self.policy, self.adjacency), tol=self.tol)
-
-
 def _aggregate(summaries: Sequence[Mapping[str, float]]) -> dict[str, Any]:
     row: dict[str, Any] = {
         "n_episodes": len(summaries),
@@ -317,19 +307,19 @@ def run_config(cfg: Mapping[str, Any]) -> list[dict[str, Any]]:
     steps = _steps_per_episode(full, config)
     batch = limits.fit_batch(limits.trajectory_bytes(steps, config.n_followers, config.order), full["max_batch"],
                              "max_batch", "env.dt / env.horizon")  # fmt: skip
-    summarize = _Summarize(name, config.graph.adjacency, float(full["tol"]))
+    score = EpisodeScorer.of(name, config.graph.adjacency, tol=float(full["tol"]))
     with tqdm(total=size.episodes, desc=f"sweep {config_id(full)}", unit="ep", disable=not large) as bar:
 
         def reduce(traj: Any) -> dict[str, float]:
             bar.update()
-            return summarize(traj)
+            return score(traj)
 
         summaries = ptc_env.rollouts(env, policy, seeds, max_steps=full["max_steps"], max_batch=batch, reduce=reduce)
     head = {
         "config_id": config_id(full),
         "scenario": full["scenario"],
         "policy": name,
-        "objective": objective(name),
+        "objective": score.objective,
         "tol": float(full["tol"]),
         **full["tags"],
     }

@@ -19,7 +19,8 @@ def evaluate_model(model: Any, raw_env: Any, vecnorm: Any | None, seed: int) -> 
     Observations are normalized with ``vecnorm``'s current statistics (not updated). Per episode: the
     return summed over agents (as :func:`ptc_env.metrics.episode_return`), ||e^f(t_f)||, divergence, and the
     benchmark's T_s(eps) and success(eps) for eps in :data:`ptc_env.metrics.BENCHMARK_EPS` (the metrics'
-    own definitions on the recorded ||e^f(t_k)||)."""
+    own definitions on the recorded ||e^f(t_k)||: :func:`~ptc_env.metrics.settling_of_norms`,
+    :func:`~ptc_env.metrics.success_of_norms`)."""
     N = raw_env.config.n_followers
     B = raw_env.num_envs // N
     cfg = raw_env.config
@@ -58,10 +59,10 @@ def evaluate_model(model: Any, raw_env: Any, vecnorm: Any | None, seed: int) -> 
     }
     with np.errstate(invalid="ignore"):
         for eps in metrics.BENCHMARK_EPS:
-            ts = np.where(diverged, np.inf, metrics.settling_of_norms(t, norms, eps))
             name = metrics.eps_name(eps)
-            out[f"success_{name}"] = float(np.mean(ts <= t[k_f]))
-            out[f"median_T_s_{name}"] = float(np.median(ts))
+            t_s = np.where(diverged, np.inf, metrics.settling_of_norms(t, norms, eps))
+            out[f"success_{name}"] = float(np.mean(metrics.success_of_norms(t, norms, eps, cfg.t_f, diverged)))
+            out[f"median_T_s_{name}"] = float(np.median(t_s))
     out["returns"] = ret.tolist()
     out["e_tf"] = e_tf.tolist()
     return out
