@@ -70,20 +70,13 @@ def _check_out(args: argparse.Namespace) -> None:
     """A results folder: refused if it is a file, not writable, or not empty (unless --overwrite); then
     locked for this command (:mod:`baselines.outlock`) until :func:`main` returns, so that a second command
     writing there is refused instead of mixing its files with these."""
-    from .outlock import is_lock_file, out_lock
+    from .harness.report import OutFolderError, check_out_folder
+    from .outlock import out_lock
 
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise _OptionError(f"--out {out} is a file; name a folder")
-    if out.is_dir() and any(not is_lock_file(p) for p in out.iterdir()) and not args.overwrite:
-        raise _OptionError(f"--out {out} is not empty; pass --overwrite to replace its results, or another --out")
     try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".ptc-env-write-test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as exc:
-        raise _OptionError(f"--out {out} is not writable ({exc.strerror or exc})") from None
+        out = check_out_folder(args.out, overwrite=args.overwrite)
+    except OutFolderError as exc:
+        raise _OptionError(str(exc)) from None
     locks = getattr(args, "out_locks", None)
     if locks is not None:
         locks.enter_context(out_lock(out, f"ptc-env {args.command}"))
@@ -220,6 +213,7 @@ def _parse_hp(items: list[str] | None) -> dict[str, Any]:
 # ------------------------------------------------------------------ commands
 def cmd_simulate(args: argparse.Namespace) -> int:
     from .harness.compare import run_policy, yes_no
+    from .harness.report import json_text, write_report
     from .harness.scoring import EpisodeScorer
 
     _check_out(args)
@@ -247,8 +241,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         traj.save_npz(out / "trajectory.npz"),
         traj.save_csv(out / "trajectory.csv", every=max(1, len(traj.t) // 5000)),
     ]
-    (out / "metrics.json").write_text(json.dumps({"overall": summary, "per_agent": rows}, indent=2))
-    files.append(out / "metrics.json")
+    files += write_report(out, {"metrics.json": json_text({"overall": summary, "per_agent": rows})}, writer="simulate")
     title = f"{args.policy} on {args.scenario}"
     try:
         from ptc_env.render import animate, plot_trajectory, save_figure

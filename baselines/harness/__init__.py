@@ -13,6 +13,8 @@
 * :mod:`.measurements`: the tables behind docs/measurements.md (``python -m baselines.harness.measurements``);
 * :mod:`.pages`: the documentation site's generated pages, one per task and the results page, from the
   tasks and the shipped benchmark files (``python -m baselines.harness.pages``);
+* :mod:`.report`: results folders: the non-empty-output rule, and the one writer of a report's tables,
+  data and figures;
 * :mod:`.io`: the one CSV writer.
 
 Layering: the harness imports the policies, ``baselines.rl`` and ``ptc_env``; nothing below imports it,

@@ -62,6 +62,7 @@ from ..registry import POLICIES
 from ..rl.runs import is_real
 from .figures import SeriesStyle, figure_stem, legend_below, series_styles
 from .io import csv_text
+from .report import have_matplotlib, json_text, write_report
 from .scoring import EpisodeScorer
 from .specs import (
     PolicyLike,
@@ -99,6 +100,9 @@ __all__ = [
     "validation_rows",
     "write_validation",
 ]
+
+#: The file of a benchmark folder that holds the figure's curves, so that it can be drawn again from files.
+CURVES_FILE = "curves.csv"
 
 #: The TBG protocols (the paper's and the sampled-data ones) that exist in this installation, in order.
 TBG_PROTOCOLS = ("tbg_linear", "tbg_robust", "tbg_continuous", "tbg_sampled", "tbg_sampled_robust", "tbg_sampled_delay")
@@ -205,26 +209,24 @@ class BenchmarkResult:
         return [{"t": float(t), **{p: float(c[k]) for p, c in self.curves.items()}} for k, t in enumerate(self.t)]
 
     def write(self, out: str | Path, figures: bool = True) -> list[Path]:
-        """The benchmark folder's files under ``out`` (locked while they are written)."""
-        out = Path(out)
-        with out_lock(out, "python: BenchmarkResult.write()"):
-            files = [out / "summary.md", out / "summary.csv", out / "summary.json", out / "episodes.csv"]
-            files[0].write_text(self.summary())
-            files[1].write_text(csv_text(self.flat_rows()))
-            files[2].write_text(_summary_json(self))
-            files[3].write_text(csv_text(self.episodes))
-            if self.validation:
-                files.append(out / VALIDATION_FILE)
-                files[-1].write_text(csv_text(self.validation))
-            files.append(self.write_curves(out))
-            if figures:
-                files += self.write_figures(out)
-        self.files = files
-        return files
+        """The benchmark folder's files under ``out`` (:func:`.report.write_report`: locked while they are
+        written)."""
+        texts = {
+            "summary.md": self.summary(),
+            "summary.csv": csv_text(self.flat_rows()),
+            "summary.json": _summary_json(self),
+            "episodes.csv": csv_text(self.episodes),
+        }
+        if self.validation:
+            texts[VALIDATION_FILE] = csv_text(self.validation)
+        texts[CURVES_FILE] = csv_text(self.curves_rows())
+        draw = self.write_figures if figures else None
+        self.files = write_report(out, texts, draw, writer="python: BenchmarkResult.write()")
+        return self.files
 
     def write_curves(self, out: str | Path) -> Path:
         """curves.csv under ``out`` (:meth:`curves_rows`)."""
-        path = Path(out) / "curves.csv"
+        path = Path(out) / CURVES_FILE
         path.write_text(csv_text(self.curves_rows()))
         return path
 
@@ -297,8 +299,7 @@ def _flat_row(r: Mapping[str, Any]) -> dict[str, Any]:
 
 def _summary_json(result: BenchmarkResult) -> str:
     """summary.json's text: the task and the flat rows."""
-    data = {"task": result.task.as_dict(), "split": result.split, "rows": result.flat_rows()}
-    return json.dumps(data, indent=2, default=json_default)
+    return json_text({"task": result.task.as_dict(), "split": result.split, "rows": result.flat_rows()})
 
 
 def _run_episodes(
@@ -453,12 +454,11 @@ def _benchmark_row(
 def _figure(width: float, height: float) -> Figure | None:
     """A constrained-layout Figure on the Agg canvas (no pyplot state to leak between figures), or None
     without matplotlib."""
-    try:
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.figure import Figure
-    except ImportError:
-        print("(matplotlib not installed: no figures; pip install 'ptc-env[plots]')")
+    if not have_matplotlib(announce=True):
         return None
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=(width, height), layout="constrained")
     FigureCanvasAgg(fig)
     return fig
@@ -756,14 +756,14 @@ def load_result(out: str | Path) -> BenchmarkResult:
     if (out / VALIDATION_FILE).is_file():
         result.validation = _csv_rows(out / VALIDATION_FILE, "the validation rows of a benchmark",
                                       text_columns=("policy", "spec", "split"))  # fmt: skip
-    if (out / "curves.csv").is_file():
-        columns = _csv_rows(out / "curves.csv", "the curves of a benchmark figure")
+    if (out / CURVES_FILE).is_file():
+        columns = _csv_rows(out / CURVES_FILE, "the curves of a benchmark figure")
         if columns:
             try:
                 result.t = np.array([float(r["t"]) for r in columns])
                 result.curves = {k: np.array([float(r[k]) for r in columns]) for k in columns[0] if k != "t"}
             except (KeyError, ValueError) as exc:
-                raise RunFileError(f"{out / 'curves.csv'}: not the curves of a benchmark figure ({exc})") from exc
+                raise RunFileError(f"{out / CURVES_FILE}: not the curves of a benchmark figure ({exc})") from exc
     return result
 
 
@@ -851,11 +851,9 @@ def reaggregate(out: str | Path, *, n_resamples: int = 2000) -> BenchmarkResult:
                 )
             result.rows[k] = {**row, **aggregate_row(per_run, eps_names, n_resamples)}
         add_comparisons(result, n_resamples)
-        files = [out / "summary.md", out / "summary.csv", out / "summary.json"]
-        files[0].write_text(result.summary())
-        files[1].write_text(csv_text(result.flat_rows()))
-        files[2].write_text(_summary_json(result))
-    result.files = files
+        texts = {"summary.md": result.summary(), "summary.csv": csv_text(result.flat_rows()),
+                 "summary.json": _summary_json(result)}  # fmt: skip
+        result.files = write_report(out, texts, writer="python: reaggregate()")
     return result
 
 

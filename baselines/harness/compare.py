@@ -19,7 +19,6 @@ run's output and of its time).
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -38,7 +37,8 @@ from ..limits import Estimate, check_memory, trajectory_bytes
 from ..outlock import out_lock_if
 from ..registry import POLICIES, fields_for, make_policy
 from .figures import OverlayCurve, format_number, overlay_curve, plot_overlay
-from .io import write_csv
+from .io import csv_text
+from .report import have_matplotlib, json_text, save_figures, write_report
 from .scoring import EpisodeScorer
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -310,14 +310,6 @@ def _compare_run(job: _CompareJob) -> list[tuple[dict[str, float], list[Path], T
     return out
 
 
-def _have_matplotlib() -> bool:
-    try:
-        import matplotlib  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
 def compare(
     policies: Sequence[str] | None = None,
     *,
@@ -353,7 +345,7 @@ def compare(
         names = list(policies)
     out = None if out is None else Path(out)
     keep = keep_trajectories
-    draw = out is not None and figures and _have_matplotlib()
+    draw = out is not None and figures and have_matplotlib()
     want_curves = draw or keep
     n_workers = default_workers() if workers is None else int(workers)
     cfg = ptc_env.make_config(scenario, **config)
@@ -418,24 +410,19 @@ def check_compare_size(n_policies: int, n_disturbances: int, cfg: Any, keep: boo
 def _write_compare(
     result: CompareResult, out: Path, seed: int, disturbances: Sequence[str], run_files: list[list[Path]], draw: bool
 ) -> None:
-    """summary.{md,json,csv} and the overlay figures of ``result`` under ``out``; ``run_files``: the files the
-    runs wrote themselves."""
-    files = result.files
-    files.append(out / "summary.md")
-    files[-1].write_text(result.markdown())
-    files.append(out / "summary.json")
+    """summary.{md,json,csv} and the overlay figures of ``result`` under ``out`` (:func:`.report.write_report`);
+    ``run_files``: the files the runs wrote themselves."""
     summary = {"scenario": result.scenario, "seed": seed, "tol": result.tol, "caption": result.caption,
                "rows": result.rows}  # fmt: skip
-    files[-1].write_text(json.dumps(summary, indent=2))
     table = []
     for k, r in result.rows.items():
         p, d = k.rsplit(" [", 1)
         table.append({"policy": p, "disturbance": d.rstrip("]"), **r})
-    files.append(write_csv(out / "summary.csv", table))
-    if draw:
-        from ptc_env.render import save_figure
+    texts = {"summary.md": result.markdown(), "summary.json": json_text(summary), "summary.csv": csv_text(table)}
 
-        for d in disturbances:
-            files.append(save_figure(overlay_figure(result, d), out / "figures" / f"overlay__{d}.png"))
+    def overlays(folder: Path) -> list[Path]:
+        return save_figures(folder / "figures", ((f"overlay__{d}", overlay_figure(result, d)) for d in disturbances))
+
+    result.files += write_report(out, texts, overlays if draw else None, writer="python: compare()")
     for f in run_files:
-        files += f
+        result.files += f

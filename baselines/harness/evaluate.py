@@ -35,7 +35,6 @@ per policy: :func:`.figures.plot_overlay`).
 from __future__ import annotations
 
 import dataclasses
-import json
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -49,13 +48,13 @@ from ptc_env import metrics
 from ptc_env.trajectory import Trajectory
 
 from .. import limits
-from .._jsonable import json_default
 from .._overrides import parse_overrides
-from ..outlock import out_lock, out_lock_if
+from ..outlock import out_lock_if
 from ..policy import Policy
 from .compare import describe_disturbance, describe_numerics
 from .figures import figure_stem, format_number, overlay_curve, plot_overlay
 from .io import csv_text
+from .report import have_matplotlib, json_text, save_figures, write_report
 from .scoring import EpisodeScorer
 from .specs import PolicyLike, check_gains, make_eval_policy, policy_fields, spec_label, spec_text
 
@@ -172,19 +171,17 @@ class EvalResult:
         return csv_text(self.rows)
 
     def write(self, out: str | Path, figures: bool = True) -> list[Path]:
-        """The tables and figures under ``out`` (locked while they are written)."""
-        out = Path(out)
-        with out_lock(out, "python: EvalResult.write()"):
-            files = [out / "summary.md", out / "summary.csv", out / "summary.json", out / "episodes.csv"]
-            files[0].write_text(self.caption(figures) + "\n\n" + self.markdown() + "\n")
-            files[1].write_text(self.csv())
-            summary = {"tol": self.tol, "numerics": self.numerics, "caption": self.caption(figures), "rows": self.rows}
-            files[2].write_text(json.dumps(summary, indent=2, default=json_default))
-            files[3].write_text(csv_text(self.episodes))
-            if figures:
-                files += plot_overlays(self, out / "figures")
-        self.files = files
-        return files
+        """The tables and figures under ``out`` (:func:`.report.write_report`: locked while they are written)."""
+        summary = {"tol": self.tol, "numerics": self.numerics, "caption": self.caption(figures), "rows": self.rows}
+        texts = {
+            "summary.md": self.caption(figures) + "\n\n" + self.markdown() + "\n",
+            "summary.csv": self.csv(),
+            "summary.json": json_text(summary),
+            "episodes.csv": csv_text(self.episodes),
+        }
+        draw = (lambda folder: plot_overlays(self, folder / "figures")) if figures else None
+        self.files = write_report(out, texts, draw, writer="python: EvalResult.write()")
+        return self.files
 
 
 def _trained_dt(policy: Policy, env: Any, label: str) -> dict[str, float]:
@@ -393,20 +390,9 @@ def _evaluate_one(
 def plot_overlays(result: EvalResult, folder: Path) -> list[Path]:
     """Episode 0 per scenario x disturbance (:func:`.figures.plot_overlay`): ||e^f(t)|| on a log axis with
     the labelled tolerance and the TBG reference, and max_i |v_i(t)| (symlog), one line per policy."""
-    try:
-        from ptc_env.render import save_figure
-    except ImportError:  # pragma: no cover - render imports matplotlib lazily
+    if not have_matplotlib(announce=True):
         return []
-    try:
-        import matplotlib  # noqa: F401
-    except ImportError:
-        print("(matplotlib not installed: no figures; pip install 'ptc-env[plots]')")
-        return []
-    folder.mkdir(parents=True, exist_ok=True)
-    files = []
-    for (s, d), fig in overlay_figures(result).items():
-        files.append(save_figure(fig, folder / f"{figure_stem(f'{s}__{d}')}.png"))
-    return files
+    return save_figures(folder, ((figure_stem(f"{s}__{d}"), fig) for (s, d), fig in overlay_figures(result).items()))
 
 
 def overlay_figures(result: EvalResult) -> dict[tuple[str, str], Any]:

@@ -78,7 +78,8 @@ from ptc_env.scenarios import SCENARIOS, EnvConfig
 from .. import limits
 from ..outlock import out_lock
 from ..registry import POLICIES, fields_for, list_policies, make_policy
-from .io import write_csv
+from .io import csv_text
+from .report import write_report
 from .scoring import EpisodeScorer
 
 __all__ = [
@@ -445,15 +446,15 @@ def write_rows(rows: Sequence[Mapping[str, Any]], path: str | Path) -> Path:
     is locked while writing (:mod:`baselines.outlock`), so a sweep does not write into a folder that another
     command is filling."""
     path = Path(path)
+    if path.suffix != ".parquet":
+        return write_report(path.parent, {path.name: csv_text(rows)}, writer="sweep write_rows")[0]
     with out_lock(path.parent, "sweep write_rows"):
-        if path.suffix == ".parquet":
-            frame = to_frame(rows)
-            for col in frame.columns:  # a column mixing types (episode: k and "all") is stored as text
-                if frame[col].dtype == object and len({type(v) for v in frame[col] if v is not None}) > 1:
-                    frame[col] = frame[col].map(lambda v: v if v is None else str(v))
-            frame.to_parquet(path, index=False)
-            return path
-        return write_csv(path, rows)
+        frame = to_frame(rows)
+        for col in frame.columns:  # a column mixing types (episode: k and "all") is stored as text
+            if frame[col].dtype == object and len({type(v) for v in frame[col] if v is not None}) > 1:
+                frame[col] = frame[col].map(lambda v: v if v is None else str(v))
+        frame.to_parquet(path, index=False)
+    return path
 
 
 # --------------------------------------------------------------------------- Ray
