@@ -32,6 +32,7 @@ from ptc_env.tbg import tracking_error as tbg_tracking_error
 from ptc_env.trajectory import Trajectory
 
 if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
 __all__ = [
@@ -346,6 +347,104 @@ def format_number(x: float) -> str:
 V_LINTHRESH = 1e-3
 
 
+def _draw_runs(ax_e: Axes, ax_v: Axes, curves: Sequence[OverlayCurve], styles: dict[str, SeriesStyle]) -> None:
+    """Each run's error (top) and max_i |v_i| (bottom) in its own style; a leaderless run's error is its
+    disagreement and is labelled so, a diverged run is labelled so."""
+    for c in curves:
+        label = f"{c.label}: agreement error ‖d(t)‖" if c.objective == "agreement" else c.label
+        if c.diverged:
+            label += " (diverged)"
+        st = styles[c.label]
+        ax_e.plot(c.t, c.err, label=label, gid=f"error:{c.label}", lw=1.25, zorder=2, **st.line(c.t.size))
+        if c.t_v.size:
+            tv = np.append(c.t_v, c.t_end)  # v[k] acts on [t_k, t_k+1): close the last step at the end
+            ax_v.plot(tv, np.append(c.max_v, c.max_v[-1]), drawstyle="steps-post", gid=f"max_v:{c.label}", lw=1.25,
+                      zorder=2, **st.line(tv.size))  # fmt: skip
+
+
+def _error_limits(curves: Sequence[OverlayCurve], tol: float) -> tuple[float, float] | None:
+    """The log axis's range: every run's positive finite errors and the tolerance, with a factor 3 of room
+    either side; None where no run has a positive finite error (matplotlib's own range then)."""
+    positive = [ok for c in curves if (ok := c.err[np.isfinite(c.err) & (c.err > 0)]).size]
+    if not positive:
+        return None
+    lo = max(min(float(p.min()) for p in positive), 1e-16)
+    hi = max(float(p.max()) for p in positive)
+    return min(lo, tol) / 3.0, max(hi, tol) * 3.0
+
+
+def _draw_reference(ax_e: Axes, curves: Sequence[OverlayCurve], t_f: float, lo: float | None) -> None:
+    """The TBG reference ||H(t) e^f(0)|| of the first leader-objective run, dashed black over the runs (a
+    protocol that tracks it exactly does not hide it); nothing where no run has a leader objective. It falls
+    to 0 at t_f: it stops where the axis does (``lo``)."""
+    leader = [c for c in curves if c.objective == "leader" and c.e0.size]
+    if not leader:
+        return
+    tr = np.linspace(0.0, t_f, 1500, endpoint=False)
+    ref = reference_norm(tr, leader[0].e0, t_f)
+    if lo is not None:
+        ref = np.where(ref >= lo, ref, np.nan)
+    ax_e.plot(
+        tr,
+        ref,
+        color="black",
+        lw=1.7,
+        ls=(0, (5, 3)),
+        zorder=5,
+        label="TBG reference ‖H(t) e$^f$(0)‖ (leader)",
+        gid="tbg_reference",
+    )
+
+
+def _draw_tolerance(ax_e: Axes, tol: float) -> None:
+    """The tolerance as a dotted horizontal line, in the legend and written at the right end of the line."""
+    tol_label = f"tolerance {format_number(tol)}"
+    ax_e.axhline(tol, color="0.1", lw=1.3, ls=(0, (1, 1.2)), zorder=4, label=tol_label, gid="tolerance")
+    ax_e.annotate(
+        tol_label,
+        xy=(1.0, tol),
+        xycoords=("axes fraction", "data"),
+        xytext=(-4, 3),
+        textcoords="offset points",
+        ha="right",
+        va="bottom",
+        fontsize=8,
+        color="0.3",
+    )
+
+
+def _overlay_scales(ax_e: Axes, ax_v: Axes, limits: tuple[float, float] | None, error_label: str) -> None:
+    """The error's log axis (its range ``limits``) and the input's symmetric-log one (see
+    :func:`plot_overlay` for why), with their labels."""
+    ax_e.set_yscale("log")
+    if limits is not None:
+        ax_e.set_ylim(*limits)
+    ax_e.set_ylabel(f"{error_label} (log)")
+    ax_v.set_yscale("symlog", linthresh=V_LINTHRESH, linscale=0.4)
+    ax_v.set_ylim(bottom=0.0)
+    ax_v.set_ylabel(f"max$_i$ |v$_i$(t)| (symlog, linear below {format_number(V_LINTHRESH)})")
+    ax_v.set_xlabel("t [s]")
+
+
+def _overlay_time_axes(ax_e: Axes, ax_v: Axes, t_f: float, t_hi: float) -> None:
+    """The dotted line at t_f in both panels, labelled in place at the top (not in the legend), the grids,
+    and the time range [0, t_hi] with 1 % room."""
+    for ax in (ax_e, ax_v):
+        ax.axvline(t_f, color="0.2", lw=1.0, ls=":", zorder=4, gid="t_f")
+        ax.grid(True, which="major", lw=0.4, alpha=0.5)
+        ax.set_xlim(0.0, t_hi * 1.01)
+        ax.tick_params(labelsize=8)
+    ax_e.annotate(
+        f"$t_f$ = {t_f:g} s",
+        xy=(t_f, 1.0),
+        xycoords=("data", "axes fraction"),
+        xytext=(3, -12),
+        textcoords="offset points",
+        fontsize=8,
+        color="0.2",
+    )
+
+
 def plot_overlay(
     curves: Sequence[OverlayCurve],
     *,
@@ -381,77 +480,13 @@ def plot_overlay(
     styles = series_styles([c.label for c in curves], kinds=[2 if c.objective == "agreement" else 0 for c in curves])
     t_f = curves[0].t_f if curves else 1.0
     t_hi = max([c.t_end for c in curves] + [t_f])
-    positive = []
-    for c in curves:
-        leaderless = c.objective == "agreement"
-        label = f"{c.label}: agreement error ‖d(t)‖" if leaderless else c.label
-        if c.diverged:
-            label += " (diverged)"
-        st = styles[c.label]
-        ax_e.plot(c.t, c.err, label=label, gid=f"error:{c.label}", lw=1.25, zorder=2, **st.line(c.t.size))
-        if c.t_v.size:
-            tv = np.append(c.t_v, c.t_end)  # v[k] acts on [t_k, t_k+1): close the last step at the end
-            ax_v.plot(tv, np.append(c.max_v, c.max_v[-1]), drawstyle="steps-post", gid=f"max_v:{c.label}", lw=1.25,
-                      zorder=2, **st.line(tv.size))  # fmt: skip
-        ok = c.err[np.isfinite(c.err) & (c.err > 0)]
-        if ok.size:
-            positive.append(ok)
-    lo = hi = None
-    if positive:
-        lo = max(min(float(p.min()) for p in positive), 1e-16)
-        hi = max(float(p.max()) for p in positive)
-        lo, hi = min(lo, tol) / 3.0, max(hi, tol) * 3.0
-    leader = [c for c in curves if c.objective == "leader" and c.e0.size]
-    if reference and leader:
-        tr = np.linspace(0.0, t_f, 1500, endpoint=False)
-        ref = reference_norm(tr, leader[0].e0, t_f)
-        if lo is not None:
-            ref = np.where(ref >= lo, ref, np.nan)  # it falls to 0 at t_f: stop where the axis does
-        ax_e.plot(
-            tr,
-            ref,
-            color="black",
-            lw=1.7,
-            ls=(0, (5, 3)),
-            zorder=5,
-            label="TBG reference ‖H(t) e$^f$(0)‖ (leader)",
-            gid="tbg_reference",
-        )
-    tol_label = f"tolerance {format_number(tol)}"
-    ax_e.axhline(tol, color="0.1", lw=1.3, ls=(0, (1, 1.2)), zorder=4, label=tol_label, gid="tolerance")
-    ax_e.annotate(
-        tol_label,
-        xy=(1.0, tol),
-        xycoords=("axes fraction", "data"),
-        xytext=(-4, 3),
-        textcoords="offset points",
-        ha="right",
-        va="bottom",
-        fontsize=8,
-        color="0.3",
-    )
-    ax_e.set_yscale("log")
-    if lo is not None:
-        ax_e.set_ylim(lo, hi)
-    ax_e.set_ylabel(f"{error_label} (log)")
-    ax_v.set_yscale("symlog", linthresh=V_LINTHRESH, linscale=0.4)
-    ax_v.set_ylim(bottom=0.0)
-    ax_v.set_ylabel(f"max$_i$ |v$_i$(t)| (symlog, linear below {format_number(V_LINTHRESH)})")
-    ax_v.set_xlabel("t [s]")
-    for ax in (ax_e, ax_v):
-        ax.axvline(t_f, color="0.2", lw=1.0, ls=":", zorder=4, gid="t_f")  # labelled in place, not in the legend
-        ax.grid(True, which="major", lw=0.4, alpha=0.5)
-        ax.set_xlim(0.0, t_hi * 1.01)
-        ax.tick_params(labelsize=8)
-    ax_e.annotate(
-        f"$t_f$ = {t_f:g} s",
-        xy=(t_f, 1.0),
-        xycoords=("data", "axes fraction"),
-        xytext=(3, -12),
-        textcoords="offset points",
-        fontsize=8,
-        color="0.2",
-    )
+    _draw_runs(ax_e, ax_v, curves, styles)
+    limits = _error_limits(curves, tol)
+    if reference:
+        _draw_reference(ax_e, curves, t_f, None if limits is None else limits[0])
+    _draw_tolerance(ax_e, tol)
+    _overlay_scales(ax_e, ax_v, limits, error_label)
+    _overlay_time_axes(ax_e, ax_v, t_f, t_hi)
     legend_below(fig, *ax_e.get_legend_handles_labels())
     fig.suptitle(title, fontsize=11)
     return fig
