@@ -117,22 +117,28 @@ class LinkChannel:
         if rows <= 0:
             return
         u = np.empty((rows, n_links))
-        for b in ids:
-            self._rngs[b].random(out=u)
-            if self.recovery is None:
+        if self.recovery is None:
+            for b in ids:
+                self._rngs[b].random(out=u)
                 np.less(u, self.p, out=block[start:, :, b])
-            else:
-                self._outages(u, block[start:, :, b], b, fresh)
+            return
+        ids = list(ids)
+        draws = np.empty((rows, n_links, len(ids)))
+        for j, b in enumerate(ids):
+            self._rngs[b].random(out=u)
+            draws[:, :, j] = u
+        self._outages(draws, block, start, ids, fresh)
 
-    def _outages(self, u: np.ndarray, lost: np.ndarray, b: int, fresh: bool) -> None:
-        """Environment b's losses as the two-state chain: a working link fails if u < p, a failed one stays down
-        unless u < r. The chain goes on from the last row drawn for b, or from every link working (``fresh``)."""
+    def _outages(self, u: np.ndarray, block: np.ndarray, start: int, ids: list[int], fresh: bool) -> None:
+        """Rows ``start:`` of environments ``ids``' losses as the two-state chain, from their draws ``u``
+        ``(rows, links, len(ids))``: a working link fails if u < p, a failed one stays down unless u < r. Each
+        chain goes on from the last row drawn for its environment, or from every link working (``fresh``)."""
         p, r = self.p, self.recovery
-        prev = np.zeros(lost.shape[1], dtype=bool) if fresh else self._down[:, b].copy()
-        for m in range(u.shape[0]):
+        prev = np.zeros(u.shape[1:], dtype=bool) if fresh else self._down[:, ids]
+        for m in range(u.shape[0]):  # sequential in time, vectorized over links and environments
             prev = np.where(prev, u[m] >= r, u[m] < p)
-            lost[m] = prev
-        self._down[:, b] = prev
+            block[start + m][:, ids] = prev
+        self._down[:, ids] = prev
 
     def next_drops(self) -> np.ndarray:
         """This step's losses ``(links, B)`` bool (True: lost), counted per link."""
