@@ -26,8 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ptc_env.config import build_sim
 from ptc_env.core import BatchSim
-from ptc_env.scenarios import build_sim
 from ptc_env.tasks import get_task
 
 TASKS = ("consensus_nominal_v0", "consensus_disturbed_v0", "consensus_mismatch_v0", "consensus_multisine_v0",
@@ -35,7 +35,7 @@ TASKS = ("consensus_nominal_v0", "consensus_disturbed_v0", "consensus_mismatch_v
 
 FIRST_STEP = r"""
 import time, numpy as np
-from ptc_env.scenarios import build_sim
+from ptc_env.config import build_sim
 from ptc_env.tasks import get_task
 sim = build_sim(get_task("consensus_disturbed_v0").make_config(), n_envs=16)
 sim.reset()

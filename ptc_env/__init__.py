@@ -13,11 +13,11 @@ from typing import Any
 
 from . import metrics, tasks
 from .batch_env import BatchEnv
+from .config import EnvConfig, list_scenarios, make_config
 from .core import BatchSim
 from .env import ENV_NAME, PrescribedTimeConsensusEnv
 from .graphs import Graph
 from .rollout import rollout, rollouts
-from .scenarios import EnvConfig, list_scenarios, make_config
 from .tasks import Task, get_task, list_tasks
 from .tbg import TBG
 from .trajectory import Trajectory

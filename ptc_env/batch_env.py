@@ -30,10 +30,10 @@ from typing import Any
 
 import numpy as np
 
+from .config import EnvConfig, build_sim
 from .core import BatchSim
 from .observations import ObservationLayout, ObservationWriter
 from .reward import compute_reward, squared_norms
-from .scenarios import EnvConfig, build_sim
 from .sensors import MeasurementNoise
 
 __all__ = ["BatchEnv"]
@@ -42,7 +42,7 @@ _sum = np.add.reduce  # without ndarray.sum's Python wrapper: this runs every st
 
 
 class BatchEnv:
-    """B environments of one :class:`~ptc_env.scenarios.EnvConfig` under the episode rules (module docstring).
+    """B environments of one :class:`~ptc_env.config.EnvConfig` under the episode rules (module docstring).
 
     Args:
         config: the episode definition (``render_mode`` is ignored here: rendering belongs to the

@@ -64,9 +64,9 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from .batch_env import BatchEnv
+from .config import EnvConfig, make_config
 from .core import BatchSim
 from .graphs import Graph
-from .scenarios import EnvConfig, make_config
 from .trajectory import Trajectory
 
 if TYPE_CHECKING:  # pragma: no cover - typing only (matplotlib is imported at the first render)

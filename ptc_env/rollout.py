@@ -32,9 +32,9 @@ from typing import Any, TypeVar
 import numpy as np
 
 from .batch_env import BatchEnv
+from .config import EnvConfig
 from .env import PrescribedTimeConsensusEnv
 from .records import check_record, prefault, record
-from .scenarios import EnvConfig
 from .trajectory import BLOCK_ENTRIES, Trajectory
 
 __all__ = ["rollout", "rollouts", "Policy"]

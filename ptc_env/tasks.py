@@ -61,10 +61,10 @@ from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Any
 
+from .config import EnvConfig, make_config
 from .disturbances import BoundedRandom
 from .dynamics import AgentModels, paper_agents, with_mismatch
 from .metrics import BENCHMARK_EPS
-from .scenarios import EnvConfig, make_config
 from .validation import check_int
 
 __all__ = ["Task", "TASKS", "FREE_KEYS", "SPLITS", "get_task", "list_tasks", "register_task"]

@@ -27,8 +27,8 @@ from baselines.comparators import (
 )
 from ptc_env import metrics
 from ptc_env.chain import chain_matrices
+from ptc_env.config import PAPER_X0
 from ptc_env.observations import DEFAULT_FIELDS
-from ptc_env.scenarios import PAPER_X0
 
 LEADER = DEFAULT_FIELDS + ("leader_relative_state",)
 LEADERLESS = DEFAULT_FIELDS + ("disagreement", "leader_weight")

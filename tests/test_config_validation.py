@@ -12,15 +12,7 @@ from hypothesis import strategies as st
 
 import ptc_env
 from ptc_env import graphs
-from ptc_env.disturbances import Constant, Disturbance, PaperDisturbance
-from ptc_env.dynamics import (
-    FixedInitialState,
-    UniformInitialState,
-    integrator_chain,
-    paper_agents,
-    with_mismatch,
-)
-from ptc_env.scenarios import (
+from ptc_env.config import (
     MAX_COMM_DELAY,
     MAX_DIVERGENCE_BOUND,
     MAX_ORDER,
@@ -29,6 +21,14 @@ from ptc_env.scenarios import (
     EnvConfig,
     build_sim,
     make_config,
+)
+from ptc_env.disturbances import Constant, Disturbance, PaperDisturbance
+from ptc_env.dynamics import (
+    FixedInitialState,
+    UniformInitialState,
+    integrator_chain,
+    paper_agents,
+    with_mismatch,
 )
 from ptc_env.validation import (
     ConfigTypeError,
@@ -194,7 +194,7 @@ def test_subnormal_t_f_is_rejected(t_f):
 
 
 def test_smallest_normal_t_f_gives_finite_observations():
-    from ptc_env.scenarios import MIN_T_F
+    from ptc_env.config import MIN_T_F
 
     env = ptc_env.parallel_env(scenario="ring", n_followers=3, order=2, t_f=MIN_T_F, dt=MIN_T_F)
     obs, _ = env.reset(seed=0)

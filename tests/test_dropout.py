@@ -14,8 +14,8 @@ import scipy.sparse as sp
 import ptc_env
 from ptc_env import graphs, links
 from ptc_env.batch_env import BatchEnv
+from ptc_env.config import make_config
 from ptc_env.core import BatchSim
-from ptc_env.scenarios import make_config
 from ptc_env.validation import check_comm_dropout
 
 ERRORS = (ValueError, TypeError)

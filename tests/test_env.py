@@ -84,7 +84,7 @@ def test_observation_layout_and_values():
     lay = env.observation_layout
     assert list(lay.slices)[0] == "e" and lay["e"] == slice(0, 3)
     g = env.graph
-    x = ptc_env.scenarios.PAPER_X0
+    x = ptc_env.config.PAPER_X0
     xl = np.array([-1.0, 0.0, 0.0])
     e = g.adjacency @ x - g.beta[:, None] * x + g.leader_weights[:, None] * xl
     for i, a in enumerate(env.possible_agents):

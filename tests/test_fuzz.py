@@ -80,9 +80,9 @@ from baselines.rl.learned import read_learned_config
 from baselines.rl.runs import check_model_archive, load_normalization, repair_csv_tail
 from baselines.rl.train import train
 from ptc_env import metrics
+from ptc_env.config import SCENARIOS
 from ptc_env.dynamics import AgentModels, NormalForm
 from ptc_env.observations import FIELDS
-from ptc_env.scenarios import SCENARIOS
 
 ROOT = Path(__file__).resolve().parents[1]
 HANG_S = 5.0  # a case (build, reset, a few steps) takes milliseconds; 5 s on a loaded machine is a hang

@@ -8,9 +8,9 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from ptc_env import graphs
+from ptc_env.config import make_config
 from ptc_env.core import BatchSim
 from ptc_env.dynamics import paper_agents
-from ptc_env.scenarios import make_config
 
 
 def _sim(**kw) -> BatchSim:

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from ptc_env import graphs, kernel
+from ptc_env.config import build_sim
 from ptc_env.core import BatchSim
 from ptc_env.disturbances import (
     BoundedRandom,
@@ -18,7 +19,6 @@ from ptc_env.disturbances import (
     Sinusoid,
 )
 from ptc_env.dynamics import AgentModels, Leader, NormalForm, integrator_chain, paper_agents, with_mismatch
-from ptc_env.scenarios import build_sim
 from ptc_env.tasks import get_task, list_tasks
 
 compiled = pytest.mark.skipif(not kernel.available(), reason="numba is not installed")

@@ -10,8 +10,8 @@ import pytest
 
 import ptc_env
 from ptc_env import graphs, links
+from ptc_env.config import make_config
 from ptc_env.core import BatchSim
-from ptc_env.scenarios import make_config
 
 
 def _losses(p: float, r: float, steps: int, B: int = 4, seed: int = 0, delay: int = 1) -> np.ndarray:

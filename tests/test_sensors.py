@@ -12,7 +12,7 @@ import pytest
 import ptc_env
 from ptc_env import sensors
 from ptc_env.batch_env import BatchEnv
-from ptc_env.scenarios import make_config
+from ptc_env.config import make_config
 
 SIGMA = 0.02
 

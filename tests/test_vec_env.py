@@ -338,7 +338,7 @@ def test_blank_infos_survive_a_consumer_writing_into_them():
 def test_set_options_initial_state_as_parallel_env_reset_options():
     """set_options({"initial_state": x0}) fixes the next reset's states for every environment (a list fixes
     them per slot block), as the ParallelEnv's reset(options=...); the options are used once."""
-    x0 = 0.5 * ptc_env.scenarios.PAPER_X0
+    x0 = 0.5 * ptc_env.config.PAPER_X0
     vec = PTCVecEnv(n_envs=2, seed=0, scenario="paper_g2", dt=1e-3, obs_dtype="float64")
     env = ptc_env.parallel_env(scenario="paper_g2", dt=1e-3)
     ref_x0 = pz_obs(env.reset(seed=0, options={"initial_state": x0})[0], env)

@@ -121,7 +121,7 @@ def _gains(policy: str, scenario: str, overrides: dict[str, Any]) -> dict[str, A
     G1 has in-degree 3, so there c = 0.9 / 3 = 0.3 (c = 0.45 diverges on G1, measured)."""
     if policy != "specified_time_mp":
         return {}
-    from ptc_env.scenarios import make_config
+    from ptc_env.config import make_config
 
     deg = float(make_config(scenario, **overrides).graph.adjacency.sum(axis=1).max())
     return {} if 0.45 * deg < 1 else {"c": round(0.9 / deg, 6)}
@@ -454,7 +454,7 @@ def exp_f(runner: Any, num: Numerics, out: _Out) -> list[dict[str, Any]]:
 
 def _f_caption(num: Numerics, rows: list[dict[str, Any]]) -> str:
     """The caption of f_summary.md: numerics, what the rows and columns are, units, the tolerance."""
-    from ptc_env.scenarios import make_config
+    from ptc_env.config import make_config
 
     from .compare import describe_disturbance
     from .figures import format_number

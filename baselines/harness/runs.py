@@ -33,7 +33,7 @@ from tqdm.auto import tqdm
 
 import ptc_env
 from ptc_env import metrics
-from ptc_env.scenarios import make_config
+from ptc_env.config import make_config
 from ptc_env.trajectory import Trajectory
 
 from .._jsonable import json_default

@@ -16,7 +16,7 @@ it pickles to a worker and round-trips through JSON or YAML. Its keys (anything 
 ``scenario`` (default ``"paper_g2"``)
     a scenario preset (``ptc_env.list_scenarios()``).
 ``env`` (default ``{}``)
-    :class:`~ptc_env.scenarios.EnvConfig` overrides by field name: ``dt``, ``t_f``, ``n_followers``,
+    :class:`~ptc_env.config.EnvConfig` overrides by field name: ``dt``, ``t_f``, ``n_followers``,
     ``order``, ``graph`` (a preset name), ``disturbance`` (a name), ``comm_delay``, ``integrator``,
     ``initial_state`` (``"paper"``, ``"uniform"`` or an (N, n) nested list), ``leader_state`` (a list),
     ``reward`` (a dict of :class:`~ptc_env.reward.RewardConfig` weights), ... The observation fields the
@@ -72,8 +72,8 @@ from tqdm.auto import tqdm
 
 import ptc_env
 from ptc_env import metrics
+from ptc_env.config import SCENARIOS, EnvConfig
 from ptc_env.reward import RewardConfig
-from ptc_env.scenarios import SCENARIOS, EnvConfig
 
 from .. import limits
 from ..outlock import out_lock

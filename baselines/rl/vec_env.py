@@ -35,8 +35,8 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices,
 
 import ptc_env
 from ptc_env.batch_env import BatchEnv
+from ptc_env.config import EnvConfig
 from ptc_env.core import BatchSim
-from ptc_env.scenarios import EnvConfig
 
 __all__ = ["PTCVecEnv"]
 
