@@ -172,7 +172,7 @@ def test_batched_sweep_rows_equal_single_runs_for_any_workers(tmp_path: Path) ->
     """(c) runs its fixed initial states as one rollouts batch per policy, on worker processes: every row
     equals the row of the run simulated alone, in this process."""
     from baselines.harness.compare import run_policy
-    from baselines.harness.runs import Runner, run_metrics
+    from baselines.harness.reproduction_runs import Runner, run_metrics
     from ptc_env.config import make_config
 
     num = R.Numerics(dt_sweep=1e-2, x0_norms=(1.0, 10.0), quick=True)

@@ -8,7 +8,7 @@
   a controller of your own): its policy, observation fields, label and kind of row;
 * :mod:`.evaluate`: scripted, reference and learned policies on the same seeded episodes;
 * :mod:`.sweep`: grids of plain configurations, one metrics row per episode, on any executor;
-* :mod:`.reproduce`, :mod:`.runs`, :mod:`.figures`: the paper's Section 5 (experiments, the cached
+* :mod:`.reproduce`, :mod:`.reproduction_runs`, :mod:`.figures`: the paper's Section 5 (experiments, the cached
   runner and per-run metrics, the figures ``ptc_env.render`` does not draw);
 * :mod:`.measurements`: the tables behind docs/measurements.md (``python -m baselines.harness.measurements``);
 * :mod:`.pages`: the documentation site's generated pages, one per task and the results page, from the

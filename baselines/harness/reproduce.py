@@ -14,7 +14,7 @@ also written to ``numerics.json`` and ``README.md`` in the output folder and as 
 * (f) ``f_summary.*``: every scripted policy on G1 and G2, the paper's protocols with and without
   the disturbance, the comparators without.
 
-Every episode goes through :func:`ptc_env.rollouts` (via :class:`.runs.Runner`, which simulates each
+Every episode goes through :func:`ptc_env.rollouts` (via :class:`.reproduction_runs.Runner`, which simulates each
 distinct run once, batches the runs that differ only by policy, gains, seed or initial state - one
 environment each on one simulator - and runs independent batches on ``workers`` processes; the figures
 of (a) and (b), the only ones drawn from trajectories, are drawn where their runs are simulated, so that
@@ -139,7 +139,7 @@ def _run(
     import baselines  # noqa: F401 -- registers the policies (fields_for needs them)
     from baselines.registry import fields_for
 
-    from .runs import Run
+    from .reproduction_runs import Run
 
     if policy == "specified_time_mp":  # b_i lets it check c < 1 / in-degree exactly instead of warning
         overrides = {**overrides, "observation_fields": fields_for([policy]) + ("leader_weight",)}
@@ -536,7 +536,7 @@ def _reproduce(
     """:func:`reproduce` with its folders held: the runs, the experiments' files, numerics.json, README.md."""
     from functools import partial
 
-    from .runs import Runner
+    from .reproduction_runs import Runner
 
     sink = _Out(out, figures_dir)
     plans = {name: plan(num) for name, plan, _ in chosen}
