@@ -106,7 +106,7 @@ _FLAGS = {
 
 
 def _one_line(exc: BaseException) -> str:
-    from .rl.runs import RunFileError
+    from .rl.run_folder import RunFileError
 
     text = " ".join(str(exc).split()) or type(exc).__name__
     if isinstance(exc, RunFileError):  # already names its file and what it should be

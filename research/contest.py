@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from baselines.harness.io import write_csv
-from baselines.rl.runs import read_csv
+from baselines.rl.run_folder import read_csv
 
 TASKS = ("consensus_noisy_v0", "consensus_saturated_v0", "consensus_held_input_v0", "consensus_outage_v0")
 

@@ -196,7 +196,7 @@ def test_learned_policy_batched_equals_serial(tmp_path):
     """A torch policy on stacked rows: equal to its serial rollouts within float32 rounding (measured: exactly)."""
     pytest.importorskip("stable_baselines3")
     from baselines.rl.learned import LearnedPolicy
-    from baselines.rl.runs import load_run_config
+    from baselines.rl.run_folder import load_run_config
     from baselines.rl.train import train
 
     hp = {"n_envs": 2, "n_steps": 12, "batch_size": 48, "n_epochs": 1, "eval.every": 10**6, "eval.episodes": 2}

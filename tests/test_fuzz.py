@@ -77,7 +77,7 @@ from baselines.registry import POLICIES
 from baselines.rl import train as train_module
 from baselines.rl.hyperparams import load_hyperparams
 from baselines.rl.learned import read_learned_config
-from baselines.rl.runs import check_model_archive, load_normalization, repair_csv_tail
+from baselines.rl.run_folder import check_model_archive, load_normalization, repair_csv_tail
 from baselines.rl.train import train
 from ptc_env import metrics
 from ptc_env.config import SCENARIOS

@@ -23,7 +23,7 @@ from baselines import make_policy  # noqa: E402
 from baselines.rl import PTCVecEnv, ResidualVecEnv  # noqa: E402
 from baselines.rl.hyperparams import ALGOS, algo_class, load_hyperparams  # noqa: E402
 from baselines.rl.learned import LearnedPolicy  # noqa: E402
-from baselines.rl.runs import (  # noqa: E402
+from baselines.rl.run_folder import (  # noqa: E402
     env_config_from_kwargs,
     find_resume_point,
     find_run_files,
@@ -411,7 +411,7 @@ def test_normalization_is_json_and_pickles_load_only_on_request(run, tmp_path, m
     import pickle
     import shutil
 
-    from baselines.rl.runs import Normalization, convert_pickled_normalization
+    from baselines.rl.run_folder import Normalization, convert_pickled_normalization
 
     assert not list(run.rglob("*.pkl"))
     stats = load_normalization(run / "vecnormalize.json")
@@ -440,7 +440,7 @@ def test_normalization_is_json_and_pickles_load_only_on_request(run, tmp_path, m
 
 
 def test_atomic_writes_leave_the_old_file_on_failure(tmp_path):
-    from baselines.rl.runs import atomic_open, save_model
+    from baselines.rl.run_folder import atomic_open, save_model
 
     target = tmp_path / "model.zip"
     target.write_bytes(b"old")

@@ -26,7 +26,7 @@ yaml = pytest.importorskip("yaml")
 
 from baselines.cli import main  # noqa: E402
 from baselines.outlock import LOCK_NAME, OutFolderLocked, out_lock, read_lock  # noqa: E402
-from baselines.rl.runs import load_run_config  # noqa: E402
+from baselines.rl.run_folder import load_run_config  # noqa: E402
 from baselines.rl.train import train  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -206,7 +206,7 @@ def test_a_run_folder_records_no_absolute_path_of_itself(done, tmp_path):
         text = (done / name).read_text()
         assert str(done.parent) not in text, name
     assert "out='.'" in (done / "command.txt").read_text()
-    from baselines.rl.runs import relative_command
+    from baselines.rl.run_folder import relative_command
 
     run = tmp_path / "run"
     other = tmp_path / "hp.yaml"  # outside the run folder: kept as given
@@ -257,7 +257,7 @@ def test_a_damaged_run_file_is_a_one_line_error_naming_it(tmp_path, capsys, name
 def test_the_readers_raise_a_value_error_naming_the_file(tmp_path):
     import ptc_env
     from baselines.rl.learned import LearnedPolicy
-    from baselines.rl.runs import RunFileError, check_model_archive, load_normalization, read_json
+    from baselines.rl.run_folder import RunFileError, check_model_archive, load_normalization, read_json
 
     (tmp_path / "eval.json").write_text('{"final_eval": {"mean_return": 1.0,')
     with pytest.raises(RunFileError, match=r"eval\.json: not valid JSON; expected a final evaluation") as info:
@@ -354,7 +354,7 @@ def _read_learned(run: Path):
 
 
 def _read_statistics(run: Path):
-    from baselines.rl.runs import load_normalization
+    from baselines.rl.run_folder import load_normalization
 
     return load_normalization(run / "vecnormalize.json")
 
@@ -377,7 +377,7 @@ def _read_statistics(run: Path):
     ],
 )  # fmt: skip
 def test_a_damaged_run_file_raises_a_value_error_naming_it(tmp_path, name, damage, read, expected):
-    from baselines.rl.runs import RunFileError
+    from baselines.rl.run_folder import RunFileError
 
     run = tmp_path / "seed0"
     shutil.copytree(SHIPPED, run)
@@ -399,7 +399,7 @@ def test_a_damaged_run_file_raises_a_value_error_naming_it(tmp_path, name, damag
 )
 def test_a_damaged_benchmark_folder_raises_a_value_error_naming_the_file(tmp_path, name, damage, expected):
     from baselines.harness.benchmark import load_result, reaggregate
-    from baselines.rl.runs import RunFileError
+    from baselines.rl.run_folder import RunFileError
 
     out = tmp_path / "bench"
     shutil.copytree(BENCHMARK, out, ignore=shutil.ignore_patterns("figures"))
@@ -413,7 +413,7 @@ def test_a_damaged_benchmark_folder_raises_a_value_error_naming_the_file(tmp_pat
 
 def test_a_damaged_hyperparameter_or_search_space_file_is_one_line(tmp_path, capsys):
     from baselines.rl.hyperparams import load_hyperparams
-    from baselines.rl.runs import RunFileError
+    from baselines.rl.run_folder import RunFileError
 
     hp = tmp_path / "ppo.yaml"
     hp.write_text("version: 1\nscenarios: {}\n")
@@ -454,7 +454,7 @@ def test_a_resume_mends_what_a_hard_kill_left_and_marks_it(tmp_path):
 
 
 def test_a_resume_of_a_config_with_wrong_sections_names_the_file(done, tmp_path):
-    from baselines.rl.runs import RunFileError
+    from baselines.rl.run_folder import RunFileError
 
     run = tmp_path / "run"
     shutil.copytree(done, run)

@@ -14,7 +14,7 @@ ray = pytest.importorskip("ray")
 tune = pytest.importorskip("ray.tune")
 pytest.importorskip("stable_baselines3")
 
-from baselines.rl.runs import env_config_from_kwargs, find_run_files, load_run_config  # noqa: E402
+from baselines.rl.run_folder import env_config_from_kwargs, find_run_files, load_run_config  # noqa: E402
 from baselines.rl.tune import (  # noqa: E402
     TRIAL_KEYS,
     _train_kwargs,

@@ -87,7 +87,7 @@ def _complete(rows: list[list[str]]) -> list[list[str]]:
 
 
 def newest_checkpoint(out: Path) -> tuple[int, Path] | None:
-    from baselines.rl.runs import list_checkpoints
+    from baselines.rl.run_folder import list_checkpoints
 
     ckpts = list_checkpoints(out)
     return ckpts[-1] if ckpts else None
@@ -97,7 +97,7 @@ def check_loadable(out: Path, saved_on_exit: bool = True) -> dict[str, Any]:
     """The newest checkpoint loads, with statistics of the same step count; where the run saved on its way
     out (``saved_on_exit``: a signal), model.zip loads too and no temporary file is left."""
     from baselines.rl.hyperparams import algo_class
-    from baselines.rl.runs import find_run_files, load_normalization
+    from baselines.rl.run_folder import find_run_files, load_normalization
 
     leftovers = [p.name for p in out.rglob("*.tmp")]
     newest = newest_checkpoint(out)
@@ -147,7 +147,7 @@ def log_problems(out: Path) -> tuple[list[str], Counter, list[int]]:
     """The rows of logs/progress.csv that follow the one before by anything but one rollout without a
     ``resume/*`` marker row saying why (a missing or a repeated row), the markers by what they say, and the
     steps the resumed runs started from, in order."""
-    from baselines.rl.runs import read_csv
+    from baselines.rl.run_folder import read_csv
 
     rows = read_csv(out / "logs" / "progress.csv", "the training log", columns=("time/total_timesteps",))
     problems: list[str] = []

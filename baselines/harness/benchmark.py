@@ -59,7 +59,7 @@ from .. import limits
 from .._jsonable import json_default
 from ..outlock import out_lock, out_lock_if
 from ..registry import POLICIES
-from ..rl.runs import is_real
+from ..rl.run_folder import is_real
 from .figures import SeriesStyle, figure_stem, legend_below, series_styles
 from .io import csv_text
 from .report import have_matplotlib, json_text, write_report
@@ -527,7 +527,7 @@ def task_figure(result: BenchmarkResult) -> Figure | None:
 
 def _evaluations(run: Path) -> dict[str, np.ndarray]:
     """A run's evaluations.csv as columns of floats (inf where it never settled; nan where a cell is empty)."""
-    from ..rl.runs import read_csv
+    from ..rl.run_folder import read_csv
 
     rows = read_csv(run / "evaluations.csv", "the periodic evaluations of ptc-env train", numbers=True)
     keys = rows[0].keys() if rows else []
@@ -584,7 +584,7 @@ def learning_figure(method_folder: str | Path, eps: float = 1e-2, label: str | N
 
     A T_s of inf (never settled) has no height: it is a hollow marker on the panel's top edge, and a panel
     where every T_s is inf says "never settled" in words instead of being an empty axis."""
-    from ..rl.runs import load_run_config
+    from ..rl.run_folder import load_run_config
 
     fig = _figure(15.0, 5.0)
     if fig is None:
@@ -693,7 +693,7 @@ def _csv_rows(
     """The rows :func:`.io.csv_text` wrote: numbers back as the int or float they were (``text_columns``
     stay text), so that writing them again gives the same file; a damaged file raises RunFileError naming
     it (``what`` says what it should be)."""
-    from ..rl.runs import read_csv
+    from ..rl.run_folder import read_csv
 
     def value(key: str, text: str) -> Any:
         if key in text_columns or text == "":
@@ -727,7 +727,7 @@ SUMMARY_TYPES = {
 def read_summary(path: str | Path) -> dict[str, Any]:
     """summary.json of a benchmark folder, checked: valid JSON whose :data:`SUMMARY_TYPES` sections have
     their types; else RunFileError naming the file."""
-    from ..rl.runs import read_json, require_types
+    from ..rl.run_folder import read_json, require_types
 
     data = read_json(path, "a benchmark summary of ptc-env evaluate --task")
     require_types(data, path, "the benchmark summary", SUMMARY_TYPES)
@@ -739,7 +739,7 @@ def load_result(out: str | Path) -> BenchmarkResult:
     the episodes of episodes.csv and, where the folder has curves.csv, the curves of the figure. Writing it
     again gives the same summary.md, summary.csv, summary.json and episodes.csv. A damaged or foreign file
     raises RunFileError naming it."""
-    from ..rl.runs import RunFileError
+    from ..rl.run_folder import RunFileError
 
     out = Path(out)
     data = read_summary(out / "summary.json")

@@ -210,7 +210,7 @@ def _split_row(line: str) -> list[str]:
 
 def _summary(headline_dir: Path, name: str) -> dict[str, Any]:
     """The caption, header, rows (cell strings) and JSON rows of a task's shipped summary."""
-    from ..rl.runs import RunFileError
+    from ..rl.run_folder import RunFileError
     from .benchmark import read_summary
 
     folder = headline_dir / name

@@ -161,7 +161,7 @@ def training_task(spec: PolicyLike) -> str | None:
     trained on a scenario."""
     if spec_kind(spec) != "learned":
         return None
-    from ..rl.runs import RunFileError, load_run_config
+    from ..rl.run_folder import RunFileError, load_run_config
 
     _, runs = resolve_policy(spec)
     path = Path(runs[0]) / "config.yaml"  # type: ignore[arg-type]

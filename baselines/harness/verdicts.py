@@ -128,7 +128,7 @@ def _scores(episodes: Sequence[Mapping[str, Any]], policy: str, key: str) -> np.
 def time_to_solve(evaluations: str | Path, eps_name: str = "1e-2", level: float = SOLVED) -> tuple[float, float]:
     """``(timesteps, wall_s)`` of a run's evaluations.csv at the first evaluation whose success(eps) is at
     least ``level``; ``(inf, inf)`` if none is."""
-    from ..rl.runs import read_csv
+    from ..rl.run_folder import read_csv
 
     keys = (f"success_{eps_name}", "timesteps", "wall_s")
     for r in read_csv(evaluations, "the periodic evaluations of ptc-env train", columns=keys, numbers=keys):

@@ -6,7 +6,7 @@ PPO / SAC / TD3 on it (:mod:`baselines.rl.train`), ``LearnedPolicy(env, run_fold
 model through the scripted policies' interface (:mod:`baselines.rl.learned`).
 
 Modules: :mod:`.vec_env` (the VecEnv), :mod:`.residual` (the residual action and its settings),
-:mod:`.learned` (a trained run as a policy), :mod:`.runs` (run folders, config.yaml, the env configuration's
+:mod:`.learned` (a trained run as a policy), :mod:`.run_folder` (run folders, config.yaml, the env configuration's
 YAML round trip), :mod:`.hyperparams` (the hyperparameter files), :mod:`.evaluation` (deterministic
 evaluation of a model), :mod:`.callbacks` (the SB3 callbacks; imports SB3), :mod:`.run_config` (what a
 training run is, resolved and checked from ``train()``'s arguments or a run's config.yaml), :mod:`.train`

@@ -18,7 +18,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import CSVOutputFormat
 
 from .evaluation import evaluate_model
-from .runs import Normalization, checkpoint_paths, read_csv, repair_csv_tail, save_model
+from .run_folder import Normalization, checkpoint_paths, read_csv, repair_csv_tail, save_model
 
 __all__ = [
     "ProgressBar",

@@ -76,7 +76,7 @@ def nest(flat: Mapping[str, Any]) -> dict:
 def read_hyperparams_file(file: str | Path) -> dict[str, Any]:
     """A hyperparameter file, checked: YAML with ``version`` and a ``default`` mapping, its ``scenarios`` and
     ``tasks`` (if any) mappings of mappings; else RunFileError naming the file and the section."""
-    from .runs import RunFileError, read_yaml, require_sections
+    from .run_folder import RunFileError, read_yaml, require_sections
 
     what = "a hyperparameter file (version, default, scenarios, tasks)"
     doc = read_yaml(file, what)

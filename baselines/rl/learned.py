@@ -21,7 +21,7 @@ import numpy as np
 from ..policy import Policy
 from .hyperparams import ALGOS, algo_class
 from .residual import ResidualAction, ResidualConfig
-from .runs import (
+from .run_folder import (
     RunFileError,
     check_model_archive,
     find_run_files,

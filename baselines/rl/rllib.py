@@ -81,7 +81,7 @@ def _parallel_env(config: Mapping[str, Any]):
     """The ParallelEnv of a plain config dict: make_config keyword arguments, or ``task`` and its free keys."""
     import ptc_env
 
-    from .runs import env_config_from_kwargs
+    from .run_folder import env_config_from_kwargs
 
     kwargs = {k: v for k, v in config.items() if k not in _NOT_ENV_KEYS}
     if "task" in kwargs:

@@ -23,7 +23,7 @@ from typing import Any, NamedTuple
 from .._jsonable import plain
 from .hyperparams import ALGOS, deep_merge, load_hyperparams, nest
 from .residual import ResidualConfig
-from .runs import (
+from .run_folder import (
     RunFileError,
     find_resume_point,
     kwargs_for_yaml,
@@ -80,7 +80,7 @@ class RunFlags:
 
 
 class ResumePoint(NamedTuple):
-    """The files a resumed run continues from (:func:`baselines.rl.runs.find_resume_point`)."""
+    """The files a resumed run continues from (:func:`baselines.rl.run_folder.find_resume_point`)."""
 
     checkpoint: Path
     statistics: Path

@@ -20,7 +20,7 @@ as in the paper).
 Hyperparameters come from the versioned ``hyperparams/<algo>.yaml`` (``default`` section, then the
 scenario's section, then ``hyperparams=...``, then the env keyword arguments); the resolved values, the
 rebuildable env keyword arguments, the observation layout and the package versions go into the run's
-``config.yaml``. The run folder's layout is in :mod:`baselines.rl.runs`; one folder holds one run (and its
+``config.yaml``. The run folder's layout is in :mod:`baselines.rl.run_folder`; one folder holds one run (and its
 resumptions): a non-empty ``out`` is refused unless resuming it or ``overwrite=True``, and the folder is
 locked while training (:mod:`baselines.outlock`), so a second writer is refused.
 
@@ -70,7 +70,7 @@ from .evaluation import evaluate_model
 from .hyperparams import algo_class, algo_kwargs
 from .residual import ResidualConfig
 from .run_config import RunConfig, RunFlags, TrainRequest, blame_config, build_run_config
-from .runs import (
+from .run_folder import (
     RUN_DIRS,
     RUN_FILES,
     RunFileError,
@@ -117,7 +117,7 @@ def _refuse_a_file(out: Path) -> None:
 def prepare_out(out: Path, *, resuming_here: bool = False, overwrite: bool = False) -> None:
     """Make ``out`` ready for a run: created if missing; a non-empty folder is refused (FileExistsError)
     unless the run resumes there or ``overwrite`` (which removes the run files and folders of
-    :mod:`baselines.rl.runs` first and keeps anything else)."""
+    :mod:`baselines.rl.run_folder` first and keeps anything else)."""
     _refuse_a_file(out)
     if out.is_dir() and any(not is_lock_file(p) for p in out.iterdir()) and not resuming_here:
         if not overwrite:
@@ -557,7 +557,7 @@ def save_interrupted(training: Training, why: str) -> None:
     """A checkpoint of the interrupted run (and model.zip + vecnormalize.json while the folder holds no finished
     run), and the command that continues it, printed."""
     from .callbacks import save_checkpoint
-    from .runs import Normalization, save_model
+    from .run_folder import Normalization, save_model
 
     run, model, out = training.run, training.model, training.run.out
     ckpt = save_checkpoint(model, out)
@@ -580,7 +580,7 @@ def finish(training: Training, started: float) -> None:
     """The final evaluation, a last checkpoint, and the final model.zip / vecnormalize.json / eval.json (a
     resumed run that finishes keeps the previous ones as ``*.prev.*``)."""
     from .callbacks import save_checkpoint
-    from .runs import Normalization, save_model
+    from .run_folder import Normalization, save_model
 
     run, model, venv, out = training.run, training.model, training.venv, training.run.out
     eval_seed = int(dict(run.hyperparams.get("eval") or {}).get("seed", 10_000))

@@ -18,7 +18,7 @@ The same space as plain values (a YAML or JSON file: ``scenario: {grid_search: [
 :func:`load_space`.
 
 A trial's configuration names :func:`train` arguments (:data:`TRIAL_KEYS`); each trial calls ``train()``
-with them, writes its run folder to ``<trial dir>/run`` (the layout of :mod:`baselines.rl.runs`: model.zip,
+with them, writes its run folder to ``<trial dir>/run`` (the layout of :mod:`baselines.rl.run_folder`: model.zip,
 vecnormalize.json, config.yaml, eval.json, ...; ``ptc-env evaluate --policy <it>`` loads it), and
 reports the final evaluation (``mean_return``, ``median_e_tf``, ``diverged``, ...) to Tune once, at the end:
 ``train()`` has no per-iteration hook, so early-stopping schedulers (ASHA, PBT) have nothing to act on;
@@ -93,7 +93,7 @@ def search_space(plain: Mapping[str, Any]) -> dict[str, Any]:
 def load_space(path: str | Path) -> dict[str, Any]:
     """:func:`search_space` of a YAML (``.yaml``, ``.yml``) or JSON file; a file that does not parse, or is
     no mapping, raises RunFileError naming it."""
-    from .runs import RunFileError, read_json, read_yaml
+    from .run_folder import RunFileError, read_json, read_yaml
 
     path = Path(path)
     what = f"a search space: a mapping of train() arguments ({', '.join(TRIAL_KEYS)})"
@@ -120,7 +120,7 @@ def run_trial(config: dict[str, Any]) -> None:
     directory (``<trial dir>/run``, which Tune then keeps under ``out``); reports the final evaluation."""
     from ray import tune
 
-    from .runs import read_json
+    from .run_folder import read_json
     from .train import train
 
     out = Path(tune.get_context().get_trial_dir()) / "run"
@@ -231,7 +231,7 @@ def _summary_row(result: Any) -> dict[str, Any]:
 
 
 def _write_rows(rows: list[dict[str, Any]], path: Path) -> None:
-    from .runs import atomic_open
+    from .run_folder import atomic_open
 
     columns: list[str] = []
     for r in rows:
