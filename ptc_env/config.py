@@ -33,9 +33,9 @@ from .dynamics import (
     paper_agents,
 )
 from .graphs import Graph
-from .grid import sample_index
 from .observations import DEFAULT_FIELDS, ObservationLayout
 from .reward import RewardConfig
+from .time_grid import sample_index
 from .validation import (
     GIB,
     MAX_COMM_DELAY,

@@ -26,7 +26,7 @@ from collections.abc import Iterable, Mapping, Sequence
 import numpy as np
 
 from ptc_env.graphs import disagreement as graph_disagreement
-from ptc_env.grid import TIME_RTOL, time_threshold
+from ptc_env.time_grid import TIME_RTOL, time_threshold
 from ptc_env.trajectory import BLOCK_ENTRIES, Trajectory
 
 __all__ = [

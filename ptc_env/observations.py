@@ -13,7 +13,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from .core import BatchSim
-from .grid import common_time
+from .time_grid import common_time
 
 __all__ = ["FIELDS", "DEFAULT_FIELDS", "ObservationLayout", "ObservationWriter", "field_value"]
 

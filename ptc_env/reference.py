@@ -12,7 +12,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from .core import BatchSim
-from .grid import sample_index
+from .time_grid import sample_index
 
 __all__ = ["solve_ivp_reference", "chain_feedback"]
 

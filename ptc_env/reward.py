@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .grid import common_time, time_threshold
+from .time_grid import common_time, time_threshold
 
 __all__ = ["RewardConfig", "compute_reward", "squared_norms"]
 

@@ -20,7 +20,7 @@ from functools import cache
 
 import numpy as np
 
-from .grid import common_time
+from .time_grid import common_time
 
 __all__ = ["TBG", "tbg_coefficients", "tracking_error", "tracking_terms"]
 

@@ -41,8 +41,8 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ptc_env.chain import chain_matrices, zoh
-from ptc_env.grid import sample_index
 from ptc_env.tbg import TBG
+from ptc_env.time_grid import sample_index
 
 from ..registry import register
 from ._common import TBGProtocol

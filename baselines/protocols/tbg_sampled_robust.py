@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from ptc_env.chain import zoh, zoh_residual
-from ptc_env.grid import sample_index
+from ptc_env.time_grid import sample_index
 from ptc_env.validation import check_int
 
 from ..gains import flag

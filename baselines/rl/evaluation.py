@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from ptc_env import metrics
-from ptc_env.grid import sample_index
+from ptc_env.time_grid import sample_index
 
 __all__ = ["evaluate_model"]
 
