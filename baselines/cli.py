@@ -807,6 +807,46 @@ def _add_tasks_parser(sub: argparse._SubParsersAction[_Parser]) -> None:
     p.set_defaults(func=cmd_tasks)
 
 
+def _add_benchmark_parser(sub: argparse._SubParsersAction[_Parser]) -> None:
+    """``ptc-env benchmark``: the headline pipeline (:mod:`baselines.harness.headline`)."""
+    p = sub.add_parser(
+        "benchmark",
+        help="the headline benchmark: every task, scripted and learned rows (train first with --train)",
+        description="Evaluate the shipped runs (or retrain them) and every scripted row on every task's test "
+        "episodes; tables, figures, and in the shipped results folder the docs pages and the README's results.",
+    )
+    p.add_argument(
+        "--tasks", nargs="+", choices=list_tasks(), metavar="TASK", help="only these tasks (default: every task)"
+    )
+    p.add_argument("--train", action="store_true", help="(re)train the methods of the training plan first")
+    p.add_argument("--methods", nargs="+", help="with --train: only these methods of the training plan")
+    p.add_argument("--seeds", nargs="+", type=_SEED, help="with --train: only these seeds (default 0 1 2)")
+    p.add_argument("--no-eval", action="store_true", help="with --train: train only, evaluate nothing")
+    p.add_argument("--quick", action="store_true", help="one seed, small budgets, 20 episodes, the disturbed task")
+    p.add_argument("--runs", default="benchmarks/results/runs", help="the run folders (default: the shipped ones)")
+    p.add_argument("--out", default="results/benchmark", help="results folder (default results/benchmark)")
+    p.add_argument("--overwrite", action="store_true", help="replace the results in a non-empty --out")
+    p.add_argument("--replot", action="store_true", help="only draw the figures and write the tables of --out again")
+    p.set_defaults(func=cmd_benchmark)
+
+
+def cmd_benchmark(args: argparse.Namespace) -> int:
+    from .harness import headline
+
+    unknown = sorted(set(args.methods or ()) - set(headline.known_methods()))
+    if unknown:
+        raise _OptionError(f"--methods: unknown {unknown}; choose from {headline.known_methods()}")
+    if (args.methods or args.seeds or args.no_eval) and not args.train:
+        raise _OptionError("--methods, --seeds and --no-eval choose what --train trains: give --train too")
+    if not args.replot and not args.no_eval:  # --replot rewrites the folder's own files
+        _check_out(args)
+    headline.run(
+        tasks=args.tasks, out=Path(args.out), runs=Path(args.runs), train=args.train, methods=args.methods,
+        seeds=args.seeds, evaluate=not args.no_eval, quick=args.quick, replot_only=args.replot,
+    )  # fmt: skip
+    return 0
+
+
 # The subcommands in the order ``ptc-env --help`` lists them.
 _SUBCOMMANDS = (
     _add_simulate_parser,
@@ -814,6 +854,7 @@ _SUBCOMMANDS = (
     _add_reproduce_parser,
     _add_train_parser,
     _add_evaluate_parser,
+    _add_benchmark_parser,
     _add_tune_parser,
     _add_tasks_parser,
 )

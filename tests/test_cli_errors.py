@@ -36,6 +36,10 @@ def _run(argv, capsys):
         (["evaluate", "--task", "consensus_delayed_v0", "--policy", "tbg_sampled_delay:min_horizon=0"], "min_horizon"),
         (["evaluate", "--task", "consensus_delayed_v0", "--policy", "tbg_sampled_delay:min_horizon"], "gain=value"),
         (["simulate", "--policy", "tbg_linear", "--scenario", "nope"], "--scenario"),
+        (["benchmark", "--train", "--methods", "no_such_method"], "--methods"),
+        (["benchmark", "--seeds", "1"], "--train"),
+        (["benchmark", "--tasks", "no_such_task"], "--tasks"),
+        (["benchmark", "--train", "--seeds", "-1"], "--seeds"),
         # a spec value that is no YAML value, or no real number where a gain must be one
         (["evaluate", "--policy", "tbg_sampled:K_fr=[1,2", "--dt", "0.1"], "K_fr='[1,2'"),
         (["simulate", "--scenario", "ring:initial_range=[1,2"], "initial_range='[1,2'"),

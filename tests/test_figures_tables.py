@@ -9,7 +9,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import load_script
 
 pytest.importorskip("matplotlib")
 
@@ -245,7 +244,9 @@ def test_every_markdown_table_the_harness_writes_is_valid(every_protocol, every_
 
 
 def _example():
-    return load_script("examples/train_and_compare.py")
+    import baselines.harness.headline as headline
+
+    return headline  # the headline pipeline's module
 
 
 def test_the_shipped_headline_is_what_the_code_writes_from_its_files(tmp_path):

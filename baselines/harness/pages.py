@@ -730,7 +730,7 @@ def _reproduce_text(task: Task, spec: str) -> list[str]:
         "# one policy (a spec with gains works too)",
         f"ptc-env evaluate --task {name} --policy {spec} --out results/{name}_best",
         "# this table, with the shipped learned models (and this page)",
-        f"python examples/train_and_compare.py --tasks {name} --out {HEADLINE_DIR}",
+        f"ptc-env benchmark --tasks {name} --out {HEADLINE_DIR} --overwrite",
         "```",
         "",
         "## Definition",
@@ -813,9 +813,9 @@ def results_page(headline_dir: str | Path = HEADLINE_DIR, docs_dir: str | Path =
         f"`{HEADLINE_DIR}/` (`headline.md` has the same tables); edit those, not this page.",
         "",
         "Every TBG protocol, every comparator that runs on local information and the learned methods, on "
-        "each frozen task's evaluation episodes, produced by `python examples/train_and_compare.py --out "
-        f"{HEADLINE_DIR}` (it evaluates the shipped runs under `benchmarks/results/runs/`; `--train` retrains "
-        "them). How the rows, metrics and intervals are made, and what the numbers say: "
+        "each frozen task's evaluation episodes, produced by `ptc-env benchmark --out "
+        f"{HEADLINE_DIR} --overwrite` (it evaluates the shipped runs under `benchmarks/results/runs/`; `--train` "
+        "retrains them). How the rows, metrics and intervals are made, and what the numbers say: "
         "[Benchmark methodology](benchmark.md). Each task's definition: [Benchmark tasks](tasks/index.md).",
         "",
     ]
@@ -871,7 +871,7 @@ def readme_results(headline_dir: str | Path = HEADLINE_DIR) -> str:
     shipped table prints them, every other row and task linked."""
     hd = Path(headline_dir)
     lines = [
-        "Each task learning is trained on, on its 100 frozen test episodes (`python examples/train_and_compare.py`, "
+        "Each task learning is trained on, on its 100 frozen test episodes (`ptc-env benchmark`, "
         f"outputs under `{HEADLINE_DIR}/`): the strongest scripted row, chosen on the validation episodes, against "
         "the best learned method (three training seeds), 95 % intervals in brackets. Δ‖e^f(t_f)‖/tol is the "
         "paired difference of the final error in units of the task's tolerance (negative: learning is better); "
