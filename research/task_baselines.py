@@ -10,7 +10,7 @@ as the periods to go shrink, and every unplanned input a failed link holds reach
 disturbance); on the held input, ``tbg_sampled_robust``'s residual estimator (its intra-period shape
 terms and its input-gain adaptation: the drift of f_i within the period is a matched residual the
 estimator removes). Writes ``<task>.csv`` (one row per candidate) and ``picks.json`` under ``--out`` and
-prints the tables; the picks are the tuned rows of ``examples/train_and_compare.py``.
+prints the tables; the picks are the tuned rows of ``baselines.harness.headline.TUNED``.
 """
 
 from __future__ import annotations
