@@ -161,6 +161,122 @@ def _groups(policies: Sequence[Any], N: int) -> list[tuple[Any, list[int], np.nd
     return out
 
 
+class _Recorder:
+    """The record of one batch of episodes, written step by step.
+
+    Step k's values are written time-major, into a block of steps that is moved into the environment-major
+    record a block at a time (one contiguous write per step instead of B scattered rows). With one
+    environment both layouts are the same, and the block is the record itself. What cannot change needs
+    no copy per step: the clock is k dt (a product, as the simulator's), a zero disturbance stays zero, a
+    leader without input or velocity stays where it is."""
+
+    def __init__(self, batch: BatchEnv, T: int) -> None:
+        cfg, sim = batch.config, batch.sim
+        B, N, n = batch.n_envs, batch.n_followers, cfg.order
+        check_record(B, T, N, n)
+        self.B, self.T = B, T
+        self.t = record(B, T + 1)
+        self.x = record(B, T + 1, N, n)
+        self.xl = record(B, T + 1, n)
+        self.e = record(B, T + 1, N, n)
+        self.v = record(B, T, N)
+        self.rho = record(B, T, N, zeros=sim.disturbance.is_zero)  # a zero disturbance's is never written
+        self.rewards = record(B, T, N)
+        self.u = record(B, T, N)  # written after the loop (_physical_input)
+        recs = [self.x, self.e, self.v, self.rewards, self.u, self.xl, self.t]
+        self.populating = prefault(recs + ([] if sim.disturbance.is_zero else [self.rho]))
+        self.x[:, 0], self.xl[:, 0], self.e[:, 0] = sim.x, sim.x_leader, sim.e
+        self.t[:] = np.arange(T + 1) * cfg.dt
+        still = not sim.leader_moves
+        if still:
+            self.xl[:] = self.xl[:, :1]
+        # name -> (record, offset): step k's value goes to record[:, k + offset]
+        self.records = {"v": (self.v, 0), "rewards": (self.rewards, 0), "x": (self.x, 1), "e": (self.e, 1)}
+        if not sim.disturbance.is_zero:
+            self.records["rho"] = (self.rho, 0)
+        if not still:
+            self.records["xl"] = (self.xl, 1)
+        if B == 1:
+            self.C = max(T, 1)
+            self.stages = {name: rec[:, off : off + T].swapaxes(0, 1) for name, (rec, off) in self.records.items()}
+        else:
+            self.C = max(1, min(T, 256, (1 << 22) // (B * N * n)))  # a block of at most 4 M state entries
+            self.stages = {name: np.empty((self.C, B) + rec.shape[2:]) for name, (rec, _) in self.records.items()}
+        st = self.stages
+        self._sv, self._sr, self._sx, self._se = st["v"], st["rewards"], st["x"], st["e"]
+        self._s_rho, self._s_xl = st.get("rho"), st.get("xl")
+        self.k0 = 0  # the first step of the block
+
+    def write(self, k: int, sim: Any, r: np.ndarray) -> None:
+        """Step k's inputs, rewards and the states after it."""
+        j = k - self.k0
+        self._sv[j], self._sr[j], self._sx[j], self._se[j] = sim.v, r, sim.x, sim.e
+        if self._s_rho is not None:
+            self._s_rho[j] = sim.rho
+        if self._s_xl is not None:
+            self._s_xl[j] = sim.x_leader
+        if j == self.C - 1:
+            self.flush(k + 1)
+            self.k0 = k + 1
+
+    def flush(self, k_end: int) -> None:
+        """Steps k0 .. k_end - 1 into the record."""
+        if self.B > 1 and k_end > self.k0:
+            for name, (rec, off) in self.records.items():
+                rec[:, self.k0 + off : k_end + off] = self.stages[name][: k_end - self.k0].swapaxes(0, 1)
+
+    def trajectories(self, sim: Any, cfg: EnvConfig, length: np.ndarray, diverged: np.ndarray) -> list[Trajectory]:
+        """One :class:`Trajectory` per environment, cut at its length, with the physical inputs filled in."""
+        T, N = self.T, sim.n_followers
+        agents = tuple(f"follower_{i}" for i in range(N))
+        _physical_input(sim, self.x[:, :T], self.v, self.u)
+        if self.populating is not None:  # long done: the loop takes far longer than populating its record
+            self.populating.join()
+        out = []
+        for b in range(self.B):
+            m = int(length[b])
+            out.append(
+                Trajectory(
+                    t=self.t[b, : m + 1],
+                    x=self.x[b, : m + 1],
+                    x_leader=self.xl[b, : m + 1],
+                    e=self.e[b, : m + 1],
+                    v=self.v[b, :m],
+                    rho=self.rho[b, :m],
+                    rewards=self.rewards[b, :m],
+                    t_f=cfg.t_f,
+                    dt=cfg.dt,
+                    agents=agents,
+                    diverged=bool(diverged[b]),
+                    u=self.u[b, :m],
+                )  # fmt: skip
+            )
+        return out
+
+
+def _prepare_policies(policy: Any, B: int, N: int, seeds: Sequence[int] | None) -> tuple[list, Any]:
+    """The policy groups of a batch (:func:`_groups`), reset and seeded per episode, and the single policy
+    of the batch if there is one (None: several, each acting on its rows)."""
+    groups = _groups(policy if isinstance(policy, list) else [policy] * B, N)
+    for p, ids, _ in groups:
+        if hasattr(p, "reset"):
+            p.reset()
+        if seeds is not None and hasattr(p, "seed_episodes"):
+            p.seed_episodes([seeds[b] for b in ids])
+    return groups, (groups[0][0] if len(groups) == 1 else None)
+
+
+def _act(obs: np.ndarray, single: Any, groups: list, B: int, N: int) -> np.ndarray:
+    """Every agent's action ``(B, N)`` from the observations ``(B, N, d)``."""
+    flat = obs.reshape(B * N, obs.shape[-1])
+    if single is not None:
+        return np.asarray(single.predict(flat, deterministic=True)[0], dtype=float).reshape(B, N)
+    a = np.empty(B * N)
+    for p, _, rows in groups:
+        a[rows] = np.asarray(p.predict(flat[rows], deterministic=True)[0], dtype=float).reshape(-1)
+    return a.reshape(B, N)
+
+
 def _run(
     batch: BatchEnv,
     policy: Any,
@@ -173,60 +289,11 @@ def _run(
     """Episodes of every environment of ``batch`` under an array policy (or one per environment), recorded at
     every control step."""
     cfg, sim = batch.config, batch.sim
-    B, N, n, d = batch.n_envs, batch.n_followers, cfg.order, batch.obs_dim
-    if already_reset:
-        obs = batch.observe()
-    else:
-        obs = _reset(batch, seeds, x0s)
-    groups = _groups(policy if isinstance(policy, list) else [policy] * B, N)
-    for p, ids, _ in groups:
-        if hasattr(p, "reset"):
-            p.reset()
-        if seeds is not None and hasattr(p, "seed_episodes"):
-            p.seed_episodes([seeds[b] for b in ids])
-    single = groups[0][0] if len(groups) == 1 else None
+    B, N = batch.n_envs, batch.n_followers
+    obs = batch.observe() if already_reset else _reset(batch, seeds, x0s)
+    groups, single = _prepare_policies(policy, B, N, seeds)
     T = cfg.max_steps if max_steps is None else min(int(max_steps), cfg.max_steps)
-    check_record(B, T, N, n)
-    t = record(B, T + 1)
-    x = record(B, T + 1, N, n)
-    xl = record(B, T + 1, n)
-    e = record(B, T + 1, N, n)
-    v = record(B, T, N)
-    rho = record(B, T, N, zeros=sim.disturbance.is_zero)  # a zero disturbance's is never written
-    rewards = record(B, T, N)
-    u = record(B, T, N)  # written after the loop (_physical_input)
-    populating = prefault([x, e, v, rewards, u, xl, t] + ([] if sim.disturbance.is_zero else [rho]))
-    x[:, 0], xl[:, 0], e[:, 0] = sim.x, sim.x_leader, sim.e
-    # What cannot change needs no copy per step: the clock is k dt (a product, as the simulator's), a zero
-    # disturbance stays zero (the record above), a leader without input or velocity stays where it is.
-    t[:] = np.arange(T + 1) * cfg.dt
-    still = not sim.leader_moves
-    if still:
-        xl[:] = xl[:, :1]
-    # Step k's values are written time-major, into a block of steps that is moved into the environment-major
-    # record a block at a time (one contiguous write per step instead of B scattered rows). With one
-    # environment both layouts are the same, and the block is the record itself.
-    # name -> (record, offset): step k's value goes to record[:, k + offset]
-    records = {"v": (v, 0), "rewards": (rewards, 0), "x": (x, 1), "e": (e, 1)}
-    if not sim.disturbance.is_zero:
-        records["rho"] = (rho, 0)
-    if not still:
-        records["xl"] = (xl, 1)
-    if B == 1:
-        C = max(T, 1)
-        stages = {name: rec[:, off : off + T].swapaxes(0, 1) for name, (rec, off) in records.items()}
-    else:
-        C = max(1, min(T, 256, (1 << 22) // (B * N * n)))  # a block of at most 4 M state entries
-        stages = {name: np.empty((C, B) + rec.shape[2:]) for name, (rec, _) in records.items()}
-    sv, sr, sx, se = stages["v"], stages["rewards"], stages["x"], stages["e"]
-    s_rho, s_xl = stages.get("rho"), stages.get("xl")
-    k0 = 0  # the first step of the block
-
-    def flush(k_end: int) -> None:  # steps k0 .. k_end - 1 into the record
-        if B > 1 and k_end > k0:
-            for name, (rec, off) in records.items():
-                rec[:, k0 + off : k_end + off] = stages[name][: k_end - k0].swapaxes(0, 1)
-
+    rec = _Recorder(batch, T)
     length = np.full(B, T)
     diverged = np.zeros(B, dtype=bool)
     done = np.zeros(B, dtype=bool)
@@ -234,26 +301,11 @@ def _run(
     last = cfg.max_steps - 1  # the step after which every episode is truncated
     k = -1
     for k in range(T):
-        flat = obs.reshape(B * N, d)
-        if single is not None:
-            a = np.asarray(single.predict(flat, deterministic=True)[0], dtype=float).reshape(B, N)
-        else:
-            a = np.empty(B * N)
-            for p, _, rows in groups:
-                a[rows] = np.asarray(p.predict(flat[rows], deterministic=True)[0], dtype=float).reshape(-1)
-            a = a.reshape(B, N)
+        a = _act(obs, single, groups, B, N)
         if any_done:  # finished environments idle until the batch ends; their record is complete
             a = np.where(done[:, None], 0.0, a)
         obs, r, term, trunc = batch.step(a)
-        j = k - k0
-        sv[j], sr[j], sx[j], se[j] = sim.v, r, sim.x, sim.e
-        if s_rho is not None:
-            s_rho[j] = sim.rho
-        if s_xl is not None:
-            s_xl[j] = sim.x_leader
-        if j == C - 1:
-            flush(k + 1)
-            k0 = k + 1
+        rec.write(k, sim, r)
         if not (batch.any_diverged or k >= last):
             continue
         ends = (term | trunc) & ~done
@@ -267,31 +319,8 @@ def _run(
             restart = np.flatnonzero(term & ends)
             if restart.size:  # keep a diverged environment finite while the others run on
                 obs = batch.reset(restart)
-    flush(k + 1)
-    agents = tuple(f"follower_{i}" for i in range(N))
-    _physical_input(sim, x[:, :T], v, u)
-    if populating is not None:  # long done: the loop takes far longer than populating its record
-        populating.join()
-    out = []
-    for b in range(B):
-        m = int(length[b])
-        out.append(
-            Trajectory(
-                t=t[b, : m + 1],
-                x=x[b, : m + 1],
-                x_leader=xl[b, : m + 1],
-                e=e[b, : m + 1],
-                v=v[b, :m],
-                rho=rho[b, :m],
-                rewards=rewards[b, :m],
-                t_f=cfg.t_f,
-                dt=cfg.dt,
-                agents=agents,
-                diverged=bool(diverged[b]),
-                u=u[b, :m],
-            )
-        )
-    return out
+    rec.flush(k + 1)
+    return rec.trajectories(sim, cfg, length, diverged)
 
 
 def _physical_input(sim: Any, x: np.ndarray, v: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
