@@ -21,6 +21,10 @@ def load_script(relative: str) -> ModuleType:
     return module
 
 
+#: The smallest training env the learning tests use: 3 single integrators on a ring, 12 control steps.
+TINY = dict(n_followers=3, order=1, dt=0.1, t_f=1.0, horizon=1.2, integrator="exact", initial_range=(-2.0, 2.0))
+
+
 @pytest.fixture(scope="module")
 def local_ray():
     """A local Ray of one CPU for the module's tests: started if none runs, and then shut down."""

@@ -18,6 +18,8 @@ pytestmark = pytest.mark.xdist_group("rl")  # one worker builds the module fixtu
 pytest.importorskip("stable_baselines3")
 yaml = pytest.importorskip("yaml")
 
+from conftest import TINY  # noqa: E402
+
 import ptc_env  # noqa: E402
 from baselines import make_policy  # noqa: E402
 from baselines.rl import PTCVecEnv, ResidualVecEnv  # noqa: E402
@@ -32,7 +34,6 @@ from baselines.rl.run_folder import (  # noqa: E402
 )
 from baselines.rl.train import evaluate_model, train  # noqa: E402
 
-TINY = dict(n_followers=3, order=1, dt=0.1, t_f=1.0, horizon=1.2, integrator="exact", initial_range=(-2.0, 2.0))
 HP = {
     "n_envs": 8,
     "n_steps": 24,

@@ -24,13 +24,14 @@ pytestmark = pytest.mark.xdist_group("rl")
 pytest.importorskip("stable_baselines3")
 yaml = pytest.importorskip("yaml")
 
+from conftest import TINY  # noqa: E402
+
 from baselines.cli import main  # noqa: E402
 from baselines.outlock import LOCK_NAME, OutFolderLocked, out_lock, read_lock  # noqa: E402
 from baselines.rl.run_folder import load_run_config  # noqa: E402
 from baselines.rl.train import train  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-TINY = dict(n_followers=3, order=1, dt=0.1, t_f=1.0, horizon=1.2, integrator="exact", initial_range=(-2.0, 2.0))
 SMALL = {
     "n_envs": 8,
     "n_steps": 12,
