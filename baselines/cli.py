@@ -833,9 +833,10 @@ def _add_benchmark_parser(sub: argparse._SubParsersAction[_Parser]) -> None:
 def cmd_benchmark(args: argparse.Namespace) -> int:
     from .harness import headline
 
-    unknown = sorted(set(args.methods or ()) - set(headline.known_methods()))
-    if unknown:
-        raise _OptionError(f"--methods: unknown {unknown}; choose from {headline.known_methods()}")
+    try:
+        headline.check_methods(args.methods)  # the library's one check, in the option's name
+    except ValueError as exc:
+        raise _OptionError(f"--{exc}") from None
     if (args.methods or args.seeds or args.no_eval) and not args.train:
         raise _OptionError("--methods, --seeds and --no-eval choose what --train trains: give --train too")
     if not args.replot and not args.no_eval:  # --replot rewrites the folder's own files

@@ -243,12 +243,6 @@ def test_every_markdown_table_the_harness_writes_is_valid(every_protocol, every_
 # ----------------------------------------------------------------------------------- files, round trip
 
 
-def _example():
-    import baselines.harness.headline as headline
-
-    return headline  # the headline pipeline's module
-
-
 def test_the_shipped_headline_is_what_the_code_writes_from_its_files(tmp_path):
     """Every shipped task folder rebuilt (load_result) and written again gives its files byte for byte, and
     headline.md is its tables in the registry's order: the tables and the figure's curves are current."""
@@ -259,7 +253,9 @@ def test_the_shipped_headline_is_what_the_code_writes_from_its_files(tmp_path):
         for name in ("summary.md", "summary.csv", "summary.json", "episodes.csv", "curves.csv"):
             assert (tmp_path / folder.name / name).read_bytes() == (folder / name).read_bytes(), (folder.name, name)
     assert all(f.name in TASKS for f in folders)
-    assert _example().write_headline(tmp_path).read_text() == (HEADLINE / "headline.md").read_text()
+    from baselines.harness.headline import write_headline
+
+    assert write_headline(tmp_path).read_text() == (HEADLINE / "headline.md").read_text()
 
 
 def test_every_shipped_learned_row_has_its_verdict_against_a_scripted_row_chosen_on_validation():

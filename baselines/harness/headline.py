@@ -28,7 +28,7 @@ from .benchmark import default_policies, replot, run_benchmark
 from .pages import HEADLINE_DIR, write_pages
 
 __all__ = ["TRAIN_PLAN", "TUNED", "ALSO_FROM", "SEEDS", "QUICK_STEPS", "RUNS", "methods_for", "known_methods",
-           "train_methods", "evaluate_tasks", "write_headline", "publish", "run"]  # fmt: skip
+           "check_methods", "train_methods", "evaluate_tasks", "write_headline", "publish", "run"]  # fmt: skip
 
 #: task -> method name -> train() keyword arguments (the rest comes from the hyperparameter file's task section)
 TRAIN_PLAN: dict[str, dict[str, dict]] = {
@@ -155,6 +155,13 @@ def known_methods() -> list[str]:
     return sorted({m for plan in TRAIN_PLAN.values() for m in plan})
 
 
+def check_methods(methods: Sequence[str] | None) -> None:
+    """A ValueError naming the methods that :data:`TRAIN_PLAN` does not have, before anything trains."""
+    unknown = sorted(set(methods or ()) - set(known_methods()))
+    if unknown:
+        raise ValueError(f"methods: unknown {unknown}; choose from {known_methods()}")
+
+
 def methods_for(task_name: str, runs: Path) -> list[str]:
     """The learned method folders under ``runs`` trained on ``task_name``'s training task (and on the tasks of
     :data:`ALSO_FROM`)."""
@@ -245,9 +252,7 @@ def run(
     tasks = list(tasks or ([QUICK_TASK] if quick else TASKS))
     for name in tasks:
         get_task(name)  # a clear error for a wrong name before anything runs
-    unknown = sorted(set(methods or ()) - set(known_methods()))
-    if unknown:
-        raise ValueError(f"methods: unknown {unknown}; choose from {known_methods()}")
+    check_methods(methods)
     if replot_only:
         for name in tasks:
             if (out / name / "summary.json").is_file():

@@ -884,18 +884,20 @@ def readme_results(headline_dir: str | Path = HEADLINE_DIR) -> str:
     ]
     header = ("task", "strongest scripted", "success(1e-2)", "IQM ‖e^f(t_f)‖", "best learned", "success(1e-2)",
               "IQM ‖e^f(t_f)‖", "Δ‖e^f(t_f)‖/tol", "verdict")  # fmt: skip
-    table = [_verdict_row(name, _summary(hd, name)) for name in list_tasks() if get_task(name).headline]
+    names = [name for name in list_tasks() if get_task(name).headline]
+    table = [_verdict_row(name, _summary(hd, name)) for name in names]
     lines.append(markdown_table(header, table, left=2))
-    lines += ["", _verdict_sentence(table)]
+    lines += ["", _verdict_sentence(names, table)]
     return "\n".join(lines)
 
 
-def _verdict_sentence(table: list[list[str]]) -> str:
-    """The verdict column in words: the tasks where the best learned method wins, ties and loses."""
+def _verdict_sentence(names: list[str], table: list[list[str]]) -> str:
+    """The verdict column in words: the tasks (``names``, one per row of ``table``) where the best learned
+    method wins, ties and loses."""
     groups: dict[str, list[str]] = {"wins": [], "ties": [], "loses": []}
-    for row in table:
+    for name, row in zip(names, table, strict=True):
         if row[-1] in groups:
-            task = row[0].split("]")[0].lstrip("[")
+            task = f"`{name}`"
             groups[row[-1]].append(f"{task} ({row[4]}, Δ/tol {row[-2]})" if row[-1] == "wins" else task)
     words = {k: ", ".join(v) if v else "none" for k, v in groups.items()}
     return (
