@@ -26,35 +26,13 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from . import kernel
+from . import kernel, validation
 from .chain import zoh
 from .disturbances import Disturbance, NoDisturbance
-from .dynamics import (
-    AgentModels,
-    FixedInitialState,
-    Leader,
-    UniformInitialState,
-    default_leader,
-    integrator_chain,
-)
+from .dynamics import AgentModels, FixedInitialState, Leader, UniformInitialState, default_leader, integrator_chain
 from .graphs import Graph, disagreement, product
 from .links import LinkChannel, link_matrix
-from .validation import (
-    ACTION_MODES,
-    INTEGRATORS,
-    MAX_ENVS,
-    check_action_bound,
-    check_action_mode,
-    check_comm_delay,
-    check_comm_dropout,
-    check_comm_recovery,
-    check_input_hold,
-    check_int,
-    check_integrator,
-    check_order,
-    check_real,
-    check_substeps,
-)
+from .validation import ACTION_MODES, INTEGRATORS
 
 __all__ = ["BatchSim", "INTEGRATORS", "ACTION_MODES"]
 
@@ -81,17 +59,17 @@ class _Settings(NamedTuple):
 def _checked_settings(**kw: object) -> _Settings:
     """The scalar arguments, each checked in this order (a ValueError names the first bad one), and together."""
     s = _Settings(
-        order=check_order(kw["order"]),
-        substeps=check_substeps(kw["substeps"]),
-        dt=check_real("dt", kw["dt"], 0.0, lo_open=True),
-        integrator=check_integrator(kw["integrator"]),
-        action_mode=check_action_mode(kw["action_mode"]),
-        comm_delay=check_comm_delay(kw["comm_delay"]),
-        action_bound=check_action_bound(kw["action_bound"]),
-        comm_dropout=check_comm_dropout(kw["comm_dropout"]),
-        comm_recovery=check_comm_recovery(kw["comm_recovery"]),
-        input_hold=check_input_hold(kw["input_hold"]),
-        n_envs=check_int("n_envs", kw["n_envs"], 1, MAX_ENVS),
+        order=validation.check_order(kw["order"]),
+        substeps=validation.check_substeps(kw["substeps"]),
+        dt=validation.check_real("dt", kw["dt"], 0.0, lo_open=True),
+        integrator=validation.check_integrator(kw["integrator"]),
+        action_mode=validation.check_action_mode(kw["action_mode"]),
+        comm_delay=validation.check_comm_delay(kw["comm_delay"]),
+        action_bound=validation.check_action_bound(kw["action_bound"]),
+        comm_dropout=validation.check_comm_dropout(kw["comm_dropout"]),
+        comm_recovery=validation.check_comm_recovery(kw["comm_recovery"]),
+        input_hold=validation.check_input_hold(kw["input_hold"]),
+        n_envs=validation.check_int("n_envs", kw["n_envs"], 1, validation.MAX_ENVS),
     )
     if s.comm_delay == 0 and s.action_mode != "v":
         raise ValueError("comm_delay=0 (the loop solved exactly) needs action_mode='v'")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import TINY
 
 import ptc_env
 from baselines.harness.evaluate import evaluate, parse_scenario
@@ -143,27 +144,10 @@ def test_learned_policy_runs_in_the_harness_on_the_same_episodes_and_on_another_
     pytest.importorskip("stable_baselines3")
     from baselines.rl.train import train
 
-    tiny = dict(n_followers=3, order=1, dt=0.1, t_f=1.0, horizon=1.2, integrator="exact")
-    hp = {
-        "n_envs": 4,
-        "n_steps": 12,
-        "batch_size": 144,
-        "n_epochs": 1,
-        "eval.every": 10**6,
-        "eval.episodes": 2,
-        "checkpoint_every": 0,
-    }
-    run = train(
-        "ppo",
-        scenario="ring",
-        timesteps=200,
-        seed=0,
-        out=tmp_path / "ppo",
-        hyperparams=hp,
-        progress=False,
-        verbose=0,
-        **tiny,
-    )
+    hp = {"n_envs": 4, "n_steps": 12, "batch_size": 144, "n_epochs": 1, "eval.every": 10**6, "eval.episodes": 2}
+    hp["checkpoint_every"] = 0
+    run = train("ppo", scenario="ring", timesteps=200, seed=0, out=tmp_path / "ppo", hyperparams=hp, progress=False,
+                verbose=0, **TINY)  # fmt: skip
     res = evaluate(
         ["tbg_linear", "zero", str(run)],
         scenario=[RING, "ring:n_followers=200,order=1"],

@@ -10,14 +10,7 @@ import pytest
 from ptc_env import graphs, kernel
 from ptc_env.config import build_sim
 from ptc_env.core import BatchSim
-from ptc_env.disturbances import (
-    BoundedRandom,
-    Constant,
-    FunctionDisturbance,
-    NoDisturbance,
-    PaperDisturbance,
-    Sinusoid,
-)
+from ptc_env.disturbances import BoundedRandom, Constant, FunctionDisturbance, NoDisturbance, PaperDisturbance, Sinusoid
 from ptc_env.dynamics import AgentModels, Leader, NormalForm, integrator_chain, paper_agents, with_mismatch
 from ptc_env.tasks import get_task, list_tasks
 

@@ -143,16 +143,10 @@ class PrescribedTimeTVG(_TVGBase):
     required_fields = ("leader_relative_state", "t")
 
     def __init__(
-        self,
-        env_or_spec: Any,
-        *,
-        a: Sequence[float] | None = None,
-        roots: Sequence[float] | None = None,
-        s_min: float | None = None,
-        v_max: float | None = None,
-        u_l: Callable[[np.ndarray], np.ndarray] | None = None,
+        self, env_or_spec: Any, *, u_l: Callable[[np.ndarray], np.ndarray] | None = None, **gains: Any
     ) -> None:
-        super().__init__(env_or_spec, a=a, roots=roots, s_min=s_min, v_max=v_max)
+        """``gains``: ``a`` / ``roots``, ``s_min``, ``v_max``, as for every variant (class docstring)."""
+        super().__init__(env_or_spec, **gains)
         self.u_l = feedforward("u_l", u_l)
 
     def act(self, obs: np.ndarray) -> np.ndarray:

@@ -217,11 +217,7 @@ class OwnPolicy(Policy):
                 raise self._fail(f"seed_episodes() raised {_one_line(exc)}") from exc
 
     def predict(
-        self,
-        observation: np.ndarray,
-        state: Any = None,
-        episode_start: np.ndarray | None = None,
-        deterministic: bool = True,
+        self, observation: Any, state: Any = None, episode_start: np.ndarray | None = None, deterministic: bool = True
     ) -> tuple[np.ndarray, Any]:
         if isinstance(observation, Mapping):
             return self(observation), state

@@ -396,6 +396,8 @@ class Normalization:
 
     FORMAT = "ptc-env/vecnormalize"
     VERSION = 1
+    REALS = ("clip_obs", "clip_reward", "gamma", "epsilon")  # VecNormalize's settings, in its own names
+    FLAGS = ("norm_obs", "norm_reward")
 
     @classmethod
     def from_vec_normalize(cls, vn: Any) -> Normalization:
@@ -408,27 +410,18 @@ class Normalization:
             ret_mean=float(vn.ret_rms.mean),
             ret_var=float(vn.ret_rms.var),
             ret_count=float(vn.ret_rms.count),
-            clip_obs=float(vn.clip_obs),
-            clip_reward=float(vn.clip_reward),
-            gamma=float(vn.gamma),
-            epsilon=float(vn.epsilon),
-            norm_obs=bool(vn.norm_obs),
-            norm_reward=bool(vn.norm_reward),
+            **cls._settings_of(lambda k: getattr(vn, k)),
         )
+
+    @classmethod
+    def _settings_of(cls, get: Any) -> dict[str, Any]:
+        """VecNormalize's constructor settings, each read by ``get(name)``, as floats and bools."""
+        return {k: float(get(k)) for k in cls.REALS} | {k: bool(get(k)) for k in cls.FLAGS}
 
     def to_vec_normalize(self, venv: Any, training: bool = True) -> Any:
         from stable_baselines3.common.vec_env import VecNormalize
 
-        vn = VecNormalize(
-            venv,
-            training=training,
-            norm_obs=self.norm_obs,
-            norm_reward=self.norm_reward,
-            clip_obs=self.clip_obs,
-            clip_reward=self.clip_reward,
-            gamma=self.gamma,
-            epsilon=self.epsilon,
-        )
+        vn = VecNormalize(venv, training=training, **{k: getattr(self, k) for k in (*self.FLAGS, *self.REALS)})
         if vn.obs_rms.mean.shape != self.obs_mean.shape:
             raise ValueError(
                 f"normalization statistics of shape {self.obs_mean.shape} for observations of shape "
@@ -454,7 +447,7 @@ class Normalization:
             "version": self.VERSION,
             "obs_rms": {"mean": self.obs_mean.tolist(), "var": self.obs_var.tolist(), "count": self.obs_count},
             "ret_rms": {"mean": self.ret_mean, "var": self.ret_var, "count": self.ret_count},
-            **{k: getattr(self, k) for k in ("clip_obs", "clip_reward", "gamma", "epsilon", "norm_obs", "norm_reward")},
+            **{k: getattr(self, k) for k in (*self.REALS, *self.FLAGS)},
         }
 
     @classmethod
@@ -467,9 +460,9 @@ class Normalization:
         o, r = doc["obs_rms"], doc["ret_rms"]
         vectors = (o["mean"], o["var"])
         numbers = {"obs_rms.count": o["count"], **{f"ret_rms.{k}": r[k] for k in ("mean", "var", "count")}}
-        numbers |= {k: doc[k] for k in ("clip_obs", "clip_reward", "gamma", "epsilon")}
+        numbers |= {k: doc[k] for k in cls.REALS}
         bad = [k for k, v in numbers.items() if not is_real(v)]
-        bad += [k for k in ("norm_obs", "norm_reward") if not isinstance(doc[k], bool)]
+        bad += [k for k in cls.FLAGS if not isinstance(doc[k], bool)]
         bad += [f"obs_rms.{k}" for k, v in zip(("mean", "var"), vectors) if not _is_reals(v)]
         if bad:
             raise ValueError(f"{bad[0]} is {repr(_section(doc, bad[0]))[:40]}: of the wrong type")
@@ -484,12 +477,7 @@ class Normalization:
             ret_mean=float(r["mean"]),
             ret_var=float(r["var"]),
             ret_count=float(r["count"]),
-            clip_obs=float(doc["clip_obs"]),
-            clip_reward=float(doc["clip_reward"]),
-            gamma=float(doc["gamma"]),
-            epsilon=float(doc["epsilon"]),
-            norm_obs=bool(doc["norm_obs"]),
-            norm_reward=bool(doc["norm_reward"]),
+            **cls._settings_of(doc.__getitem__),
         )
 
     def save(self, path: str | Path) -> Path:
