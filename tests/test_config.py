@@ -20,9 +20,6 @@ from ptc_env.dynamics import (
     with_mismatch,
 )
 
-ERRORS = (ValueError, TypeError)
-
-
 # --- accepted values: numpy numbers and booleans, the smallest t_f, the largest order
 
 
@@ -136,7 +133,7 @@ def test_make_config_paper_defaults_give_way():
         make_config("paper_g2", order=2, initial_state="paper")
     with pytest.raises(ValueError, match="third-order"):
         make_config("paper_g2", order=2, agents="paper")
-    with pytest.raises(ERRORS, match="n_followers"):
+    with pytest.raises((ValueError, TypeError), match="n_followers"):
         make_config("paper_g2", n_followers=np.array([8, 8]))  # no "truth value is ambiguous"
 
 
@@ -172,5 +169,5 @@ def test_samplers_and_mismatch_plants_pickle():
         np.testing.assert_array_equal(a, b)
     cfg = make_config("paper_g2", plant=plant, initial_state=np.zeros((8, 3)))
     _same_config(pickle.loads(pickle.dumps(cfg)), cfg)
-    with pytest.raises(ERRORS, match="g_scale"):
+    with pytest.raises((ValueError, TypeError), match="g_scale"):
         with_mismatch(integrator_chain(2), g_scale="2")
