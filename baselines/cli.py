@@ -607,7 +607,7 @@ def _add_reproduce_parser(sub: argparse._SubParsersAction[_Parser]) -> None:
         description="The paper's Section 5 (Simulations), reproduced: ``ptc-env reproduce --out DIR [--quick]``.",
     )
     p.add_argument("--out", default="results/reproduce", help="output folder, created (default results/reproduce)")
-    p.add_argument("--quick", action="store_true", help="dt = 1e-3 and three points per sweep (smoke test, ~1 min)")
+    p.add_argument("--quick", action="store_true", help="dt = 1e-3 and three points per sweep (a smoke test)")
     p.add_argument("--only", nargs="+", choices=[e[0] for e in EXPERIMENTS], help="run only these experiments")
     p.add_argument("--figures-dir", help="also write the key figures here (e.g. docs/figures)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar and no file list")

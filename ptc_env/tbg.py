@@ -93,7 +93,7 @@ def _deflate(poly: list[Fraction], m: int) -> list[Fraction]:
 @cache
 def _factored_derivatives(n: int) -> tuple[tuple[tuple[Fraction, ...], ...], ...]:
     """q[j][k] with phi_k^{(j)}(s) = (1 - s)^{n+1-j} q_{k,j}(s), deg q = n: the factored form is well
-    conditioned near s = 1, where the power basis loses digits to cancellation (about 1e-6 at n = 6)."""
+    conditioned near s = 1, where the power basis loses digits to cancellation (docs/measurements.md)."""
     out = []
     for j in range(n + 1):
         row = []

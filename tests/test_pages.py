@@ -9,6 +9,7 @@ exactly one protocol-family page. No episode is simulated here.
 from __future__ import annotations
 
 import json
+import re
 import shutil
 from pathlib import Path
 
@@ -120,3 +121,18 @@ def test_the_animation_policy_is_a_best_scripted_row() -> None:
         scripted = [r for r in rows if r["kind"] == "scripted"]
         chosen = next(r for r in scripted if r["spec"] == pages.animation_policy(name, HEADLINE))
         assert chosen["success_1e-2"] == max(r["success_1e-2"] for r in scripted)
+
+
+def test_the_notes_quote_the_studies_outputs(tmp_path) -> None:
+    """Each ``{fact}`` of a task's notes is read from its study's files: change a file, the page follows."""
+    research = tmp_path / "research"
+    shutil.copytree(pages.RESEARCH_DIR, research)
+    facts = pages.research_facts(research)
+    assert set(facts) == set().union(*(re.findall(r"\{(\w+)\}", t) for t in pages.TASK_NOTES.values()))
+    summary = research / "saturation" / "summary.json"
+    doc = json.loads(summary.read_text())
+    next(r for r in doc["rows"] if r["policy"] == "bounded plan exists")["success_1e-2"] = 0.314
+    summary.write_text(json.dumps(doc))
+    assert pages.research_facts(research)["saturation_feasible"] == "31 %"
+    assert "in only 31 % of the validation episodes" in pages.task_notes("consensus_saturated_v0", research)
+    assert "{" not in "".join(pages.task_notes(name) for name in list_tasks())

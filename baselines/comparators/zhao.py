@@ -151,7 +151,7 @@ class SpecifiedTimeMP(Policy):
     ``discretization`` (``"euler"`` default, ``"zoh"`` or ``"continuous"``, module docstring) and
     ``evaluate`` (``"mid"`` default or ``"left"``, for ``"continuous"`` only).
 
-    Inputs are large (max|v| ~ 2e5 on paper_g2 with the Table 1 states): an env with a finite
+    Inputs are large (max_abs_v in the main job's table, results/compare/summary.md): an env with a finite
     ``action_bound`` below that clips the plan, and the clipped plan diverges.
     """
 

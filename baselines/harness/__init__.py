@@ -10,7 +10,6 @@
 * :mod:`.sweep`: grids of plain configurations, one metrics row per episode, on any executor;
 * :mod:`.reproduce`, :mod:`.reproduction_runs`, :mod:`.figures`: the paper's Section 5 (experiments, the cached
   runner and per-run metrics, the figures ``ptc_env.render`` does not draw);
-* :mod:`.measurements`: the tables behind docs/measurements.md (``python -m baselines.harness.measurements``);
 * :mod:`.pages`: the documentation site's generated pages, one per task and the results page, from the
   tasks and the shipped benchmark files (``python -m baselines.harness.pages``);
 * :mod:`.report`: results folders: the non-empty-output rule, and the one writer of a report's tables,

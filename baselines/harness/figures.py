@@ -460,7 +460,7 @@ def plot_overlay(
       reference ||H(t) e^f(0)|| (from the first leader-objective curve) dashed black on top of the runs,
       so that a protocol that tracks it exactly does not hide it;
     * bottom: max_i |v_i(t)| on a symmetric-log axis (linear below :data:`V_LINTHRESH`): the peaks span
-      five decades between protocols (about 4 for the TBG ones, 1e5 for the specified-time comparator),
+      several decades between protocols (max_abs_v in the comparison's summary table),
       which a linear axis would flatten to zero, and several protocols switch the input off exactly
       (v = 0 from t_f on), which a log axis would not draw at all;
     * a dotted vertical line at t_f in both, labelled;

@@ -142,7 +142,8 @@ TUNED: dict[str, tuple[str, ...]] = {
 #: explicit cross-task evaluations: models of another training task, labelled with it in the table
 ALSO_FROM: dict[str, tuple[str, ...]] = {"consensus_nominal_v0": ("consensus_disturbed_v0",)}
 SEEDS = (0, 1, 2)
-#: --quick's training budget per algorithm (SAC's one gradient step per transition is ~80x slower per step)
+#: --quick's training budget per algorithm (SAC's gradient step per transition makes a step far slower:
+#: docs/measurements.md)
 QUICK_STEPS = {"ppo": 60_000, "sac": 6_000, "td3": 6_000, "recurrent_ppo": 30_000}
 #: the shipped run folders, relative to the repository root
 RUNS = Path("benchmarks/results/runs")

@@ -27,6 +27,7 @@ its front matter (``policies: [...]``), which is how a table row links to its pa
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import math
 import re
@@ -48,6 +49,9 @@ __all__ = [
     "DOCS_DIR",
     "EPISODE_GIF",
     "TASK_NOTES",
+    "RESEARCH_DIR",
+    "research_facts",
+    "task_notes",
     "COMPACT_COLUMNS",
     "task_page",
     "tasks_index_page",
@@ -75,7 +79,8 @@ EPISODE_GIF = ("consensus_nominal_v0", "tbg_sampled_robust", "figures/episode.gi
 
 FIGURE_ALT = "the median relative error over time, and accuracy against effort"
 
-#: What each task tests, in words (its numbers come from the task and the shipped files).
+#: What each task tests, in words. Its numbers come from the task, the shipped files and, as ``{name}``, from
+#: the outputs of the studies that chose the task's parameters (:func:`research_facts`).
 TASK_NOTES: dict[str, str] = {
     "consensus_nominal_v0": (
         "The base every other task varies: the paper's directed graph (the `paper_g2` stand-in) and its "
@@ -141,23 +146,24 @@ TASK_NOTES: dict[str, str] = {
         "A broken assumption: exact measurements. Every channel an agent measures (its error, every "
         "component of the chain, and so its reading of e_i(0)) carries Gaussian noise, drawn per sample "
         "from the episode's seed; the physics, the reward and the metrics use the true errors. The noise "
-        "is a two-hundredth of the initial-state range, and the tolerance of success(1e-2) is about 1.6 "
-        "times the norm of one sample's noise over the eight agents: a protocol that acts on raw samples "
+        "is a two-hundredth of the initial-state range, and the tolerance of success(1e-2) is of the order "
+        "of the norm of one sample's noise over the eight agents: a protocol that acts on raw samples "
         "sits at the noise floor, one that averages them can go below it. Protocols whose gains grow as "
         "t → t_f amplify the noise, near t_f into inputs beyond the actuator bound; the textbook remedy is a "
         "filter on the agent's own error model (`tbg_sampled_kf`). Why σ = 0.01: on the validation episodes "
-        "(`python research/noise.py`) it is the smallest of the levels swept (0.002, 0.005, 0.01, 0.02) at which "
+        "(`python research/noise.py`) it is the smallest of the levels swept ({noise_levels}) at which "
         "the best protocol without a filter (`linear_consensus`, the asymptotic one) fails a meaningful share "
-        "of the episodes, while every prescribed-time protocol without a filter fails nearly all."
+        "of the episodes ({noise_best_fails}), while every prescribed-time protocol without a filter fails "
+        "{noise_planned_fail} or more."
     ),
     "consensus_saturated_v0": (
         "A broken assumption: an actuator that delivers any input. |v_i| is bounded below what the TBG "
         "plans ask for on the upper part of the initial-state range, so in some episodes the prescribed "
         "time is out of reach and a clipped plan, whose end-game gains grow as t → t_f, ends farther from "
         "consensus than it started. It tests planning within the bound: what a protocol does with inputs "
-        "it cannot apply. Why 3: unclipped, the TBG plans need at most about 3.6 on this state range; at 3 a "
+        "it cannot apply. Why 3: unclipped, the TBG plans need more at the top of this state range; at 3 a "
         "centralized linear program over a whole episode (`python research/saturation.py`) finds a plan that "
-        "lands at t_f inside the bound in only about half of the validation episodes, so no controller, "
+        "lands at t_f inside the bound in only {saturation_feasible} of the validation episodes, so no controller, "
         "local or not, can succeed on every episode. The bound clips the agent's action and the solved "
         "input alike."
     ),
@@ -166,7 +172,8 @@ TASK_NOTES: dict[str, str] = {
         "the actuator computes u_i at the sample and holds it over a control period twice as long as the "
         "disturbed task's, so f_i(x_i) and g_i(x_i) drift away from their sampled values within the "
         "period, on top of the paper's disturbance: the chain no longer sees v_i exactly. At a period of "
-        "0.05 s the hold alone moves `tbg_sampled`'s error at t_f from the rounding floor to about 5e-5; at "
+        "0.05 s the hold alone moves `tbg_sampled`'s error at t_f off the rounding floor by orders of "
+        "magnitude (`tests/test_input_hold.py`); at "
         "0.1 s, with the disturbance, every protocol without a disturbance estimate fails, and the residual "
         "estimator of `tbg_sampled_robust` is what absorbs it (`python research/task_baselines.py`)."
     ),
@@ -177,8 +184,8 @@ TASK_NOTES: dict[str, str] = {
         "the held values of the failed links: an agent's input reaches its neighbours' errors as "
         "something they did not plan for, for as long as the outage lasts. Why p = 0.05 and r = 0.1: outages "
         "of 10 periods (0.5 s) on average, each link down a third of the time; there the best protocol, "
-        "`tbg_sampled_delay` with its end-game horizon tuned on the validation episodes, succeeds in about "
-        "two thirds of them (`python research/task_baselines.py`)."
+        "`tbg_sampled_delay` with its end-game horizon tuned on the validation episodes, succeeds in "
+        "{outage_best_succeeds} of them (`python research/task_baselines.py`)."
     ),
 }
 
@@ -198,6 +205,49 @@ _FIELD_MEANING = {
 
 # --------------------------------------------------------------------------------------------------------
 # reading the shipped files
+
+
+#: the shipped outputs of the studies in ``research/`` (each regenerated by the command its README gives)
+RESEARCH_DIR = Path(__file__).resolve().parents[2] / "research" / "results"
+#: the prescribed-time protocols of the noise study that have no filter
+_UNFILTERED = ("tbg_sampled", "tbg_sampled_robust", "prescribed_time_tvg_distributed", "tbg_linear")
+
+
+def _percent(share: float) -> str:
+    return f"{round(100 * share)} %"
+
+
+def research_facts(research_dir: str | Path = RESEARCH_DIR) -> dict[str, str]:
+    """The numbers :data:`TASK_NOTES` quote, each read from the output of the study that measured it."""
+    rd = Path(research_dir)
+    with open(rd / "noise" / "rows.csv", newline="") as fh:
+        noise = list(csv.DictReader(fh))
+    sigma = get_task("consensus_noisy_v0").make_config().measurement_noise
+    fails = {r["policy"]: 1.0 - float(r["success_1e-2"]) for r in noise if float(r["sigma"]) == sigma}
+    lp = [
+        r
+        for r in json.loads((rd / "saturation" / "summary.json").read_text())["rows"]
+        if r["policy"] == "bounded plan exists"
+    ]
+    pick = json.loads((rd / "task_baselines" / "picks.json").read_text())["consensus_outage_v0"]["policy"]
+    with open(rd / "task_baselines" / "consensus_outage_v0.csv", newline="") as fh:
+        outage = {r["policy"]: float(r["success_1e-2"]) for r in csv.DictReader(fh)}
+    return {
+        "noise_levels": ", ".join(sorted({r["sigma"] for r in noise}, key=float)),
+        "noise_best_fails": _percent(fails["linear_consensus"]),
+        "noise_planned_fail": _percent(min(fails[p] for p in _UNFILTERED)),
+        "saturation_feasible": _percent(lp[0]["success_1e-2"]),
+        "outage_best_succeeds": _percent(outage[pick]),
+    }
+
+
+def task_notes(name: str, research_dir: str | Path = RESEARCH_DIR) -> str:
+    """:data:`TASK_NOTES` of ``name`` with its ``{fact}`` fields filled from :func:`research_facts`."""
+    text = TASK_NOTES.get(name, get_task(name).description)
+    if "{" not in text:
+        return text
+    facts = research_facts(research_dir)
+    return re.sub(r"\{(\w+)\}", lambda m: facts[m.group(1)], text)
 
 
 def _split_row(line: str) -> list[str]:
@@ -636,7 +686,7 @@ def task_page(name: str, headline_dir: str | Path = HEADLINE_DIR, docs_dir: str 
         "",
         "## What it tests",
         "",
-        TASK_NOTES.get(name, task.description),
+        task_notes(name),
         "",
         "## Dynamics, graph and disturbance",
         "",

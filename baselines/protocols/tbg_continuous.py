@@ -24,7 +24,7 @@ With the paper's numerics keeping it gives the smaller error at t_f on both pape
 without the disturbance, at the same max|v|, so the default is ``True``; at coarser steps the picture
 is mixed (on the undirected ring with the buffer, keeping it can diverge where dropping it does not).
 The sign term makes these errors sensitive to rounding. Numbers: docs/measurements.md
-(``python -m baselines.harness.measurements keep_linear``).
+(``python research/measurements.py keep_linear``).
 
 Step size: the fractional powers alpha < 1 have unbounded slope at 0 and the gains are large (80),
 so with the one-step buffer on graphs with cycles the sampled loop needs a fine step (paper_g1 is

@@ -15,7 +15,7 @@ buffer the neighbours' chattering inputs re-enter through sum_j a_ij v_j. So the
 order dt rather than 0, but it barely changes under the disturbance (where the linear protocol's does),
 at a larger max|v| than the linear protocol's; the chattering does not stop at t_f, and most of the
 error is the buffer (it drops several-fold with comm_delay = 0). Numbers: docs/measurements.md
-(``python -m baselines.harness.measurements paper``).
+(``python research/measurements.py paper``).
 """
 
 from __future__ import annotations

@@ -30,7 +30,7 @@ remains, and under Euler integration the model (Phi, Gamma) is wrong unless ``di
 
 In its design case (exact integrator, ``comm_delay=0``) the error at t_f is at the floating-point
 floor at every dt; the buffer and a mismatched model leave an error that shrinks with dt. The numbers
-per case are in docs/measurements.md (``python -m baselines.harness.measurements sampled``).
+per case are in docs/measurements.md (``python research/measurements.py sampled``).
 """
 
 from __future__ import annotations

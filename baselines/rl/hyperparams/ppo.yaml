@@ -6,9 +6,9 @@
 version: 2
 default:
   default_scenario: paper_g2
-  timesteps: 6000000          # ~10 min at the measured ~10-12 k slot-steps/s on 2 cores
+  timesteps: 6000000          # training speed: docs/performance.md
   n_envs: 16                  # B; num_envs = B * N slots
-  torch_threads: 1            # measured faster than 2 on this 2-core machine (the simulator wants the other)
+  torch_threads: 1            # faster than 2 on a 2-core machine, the simulator wants the other (docs/measurements.md)
   # Training episodes: coarse control (60 steps), finite actuator bound so actions can be normalized.
   env:
     dt: 0.1

@@ -39,8 +39,7 @@ scenarios:
 tasks:
   # The disturbance-gain residual on tbg_sampled (train --residual tbg_sampled): a gain on the agent's own
   # one-step disturbance estimates, scheduled by a network of tau alone.
-  # Budget: 150 k slot-steps (about 15-20 min per run with a second run on the other core: one gradient
-  # step per transition).
+  # Budget: 150 k slot-steps (one gradient step per transition; training times: docs/benchmark.md).
   consensus_disturbed_v0:
     timesteps: 150000
     n_envs: 4

@@ -1,9 +1,9 @@
 """The numbers behind the protocols' design choices (docs/measurements.md) and the project's report.
 
-``python -m baselines.harness.measurements [paper|dt|sampled|keep_linear|all]`` prints Markdown
+``python research/measurements.py [paper|dt|sampled|keep_linear|all]`` prints Markdown
 tables. Every run builds the policy from the env's public :class:`~baselines.policy.PolicySpec`
 and uses :func:`ptc_env.rollout`; ``e_tf`` is ||e^f(t_f)|| (:func:`ptc_env.metrics.summarize`, through
-:class:`.scoring.EpisodeScorer`).
+:class:`baselines.harness.scoring.EpisodeScorer`).
 The paper's numerics are Euler, dt = 1e-4, one-step buffer (comm_delay = 1), Table 1 states.
 """
 
@@ -12,10 +12,9 @@ from __future__ import annotations
 import sys
 from typing import Any
 
+from baselines.harness.compare import run_policy
+from baselines.harness.scoring import EpisodeScorer
 from ptc_env import metrics
-
-from .compare import run_policy
-from .scoring import EpisodeScorer
 
 __all__ = ["run", "paper_table", "dt_table", "sampled_table", "keep_linear_study", "main"]
 
@@ -26,7 +25,7 @@ def run(
     name: str, scenario: str = "paper_g2", seed: int = 0, gains: dict[str, Any] | None = None, **config: Any
 ) -> dict[str, float]:
     """The metrics of one episode of policy ``name`` on ``scenario`` with ``config`` overrides, on the leader
-    (:class:`.scoring.EpisodeScorer`)."""
+    (:class:`baselines.harness.scoring.EpisodeScorer`)."""
     return EpisodeScorer()(run_policy(name, seed=seed, gains=gains, scenario=scenario, **config))
 
 
