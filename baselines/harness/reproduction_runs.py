@@ -40,7 +40,7 @@ from .._jsonable import json_default
 from ..policy import Policy
 from ..registry import fields_for, make_policy
 from .compare import parallel_map
-from .scoring import objective, objective_error
+from .scoring import EpisodeScorer, objective
 
 __all__ = ["Run", "Runner", "run_metrics"]
 
@@ -86,13 +86,15 @@ class Run:
 
 
 def run_metrics(traj: Trajectory, run: Run, adjacency: np.ndarray) -> dict[str, Any]:
-    """One CSV row: identification and numerics, the benchmark's metrics, and the objective's verdict."""
+    """One CSV row: identification and numerics, the benchmark's metrics (:class:`.scoring.EpisodeScorer` on the
+    leader) and the rows of the objective the policy is judged on, at the run's tolerance and at 1e-2."""
     cfg = make_config(**run.config())
-    base = metrics.summarize(traj, tol=1e-4)
+    base = EpisodeScorer()(traj)
     v = np.asarray(traj.v, dtype=float)
-    obj = objective_error(traj, run.policy, adjacency)
-    own = metrics.summarize(obj, tol=run.tol)
-    own_loose = metrics.summarize(obj, tol=1e-2)
+    scorer = EpisodeScorer.of(run.policy, adjacency, tol=run.tol)
+    obj = scorer.judged(traj)
+    own = scorer(traj, obj)
+    own_loose = dataclasses.replace(scorer, tol=1e-2)(traj, obj)
     d_norm = metrics.overall_error_norm(metrics.as_agreement(traj, adjacency))
     try:
         k_f = metrics.index_at(traj, traj.t_f)
