@@ -139,7 +139,7 @@ def plan(
     return KernelPlan(_INTEGRATORS[integrator], mode, models, dist[0], dist[1], dist[2]), "numba"
 
 
-def advance(
+def advance(  # many parameters by design: a compiled kernel takes plain arrays and scalars, no objects
     p: KernelPlan, S: np.ndarray, rows: int, B: int, n: int, V: np.ndarray, U: np.ndarray, P: np.ndarray,
     t0: np.ndarray, k: np.ndarray, dt: float, substeps: int, Phi: np.ndarray, Gamma: np.ndarray, work: np.ndarray,
 ) -> None:  # fmt: skip
@@ -283,6 +283,7 @@ def _times(code, c, t0, k, dt, s, substeps, times, trig):  # noqa: ANN001, ANN20
             trig[q, 0, b], trig[q, 1, b] = _env_trig(code, c, times[q, b])
 
 
+# Compiled (nopython): the state, inputs and scratch arrive as plain arrays, one parameter each.
 def _input(W, q, S, Y, i, B, n, V, U, P, mode, m, code, c, tq, times, trig, R, reuse):  # noqa: ANN001, ANN202
     """W[q] = x_n' = w + rho of agent i in every environment, at the state (q = 0: ``S``'s row i) or at RK4
     stage q's (``Y[q]``); ``R`` keeps this call's rho (``reuse``: take it from the last call, the same time).
@@ -303,6 +304,7 @@ def _input(W, q, S, Y, i, B, n, V, U, P, mode, m, code, c, tq, times, trig, R, r
         W[q, b] = w
 
 
+# Compiled (nopython): the whole control step's data as plain arrays and scalars (advance's arguments).
 def _loop(S, rows, B, n, V, U, P, t0, k, dt, substeps, integ, mode, models, code, c, Phi, Gamma, work):  # noqa: ANN001, ANN202
     """The substep loop of BatchSim.step, substep by substep and agent by agent, each over all environments
     at once (the contiguous axis of ``S``: x_{i,j} of environment b is ``S[i, j * B + b]``, so the arithmetic

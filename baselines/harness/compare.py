@@ -310,7 +310,7 @@ def _compare_run(job: _CompareJob) -> list[tuple[dict[str, float], list[Path], T
     return out
 
 
-def compare(
+def compare(  # one keyword per option of ptc-env compare (and the env's own, in config)
     policies: Sequence[str] | None = None,
     *,
     scenario: str = "paper_g2",

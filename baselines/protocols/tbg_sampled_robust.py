@@ -139,7 +139,7 @@ class TBGSampledRobust(Policy):
 
     required_fields = ("e", "e0", "t", "leader_feedforward", "beta")
 
-    def __init__(
+    def __init__(  # one keyword per gain of the protocol (docs/protocols/sampled.md)
         self,
         spec: Any,
         slopes: int = 3,

@@ -310,7 +310,7 @@ def _resumed_run(request: TrainRequest, flags: RunFlags) -> RunConfig:
     )  # fmt: skip
 
 
-def _complete(
+def _complete(  # the parts of one RunConfig, each resolved by its own step of train()
     algo: str,
     seed: int,
     n_envs: int,
@@ -346,7 +346,7 @@ def _flag(name: str) -> str:
     return {"hyperparams": "--hp", "residual_gains": "residual_gains"}.get(name, "--" + name.replace("_", "-"))
 
 
-def resume_conflicts(
+def resume_conflicts(  # one keyword per option train() takes, named as train() names it
     saved: Mapping[str, Any],
     run_dir: Path,
     *,

@@ -264,7 +264,7 @@ def make_train_env(config, n_envs: int, seed: int | None, residual: ResidualConf
     return venv
 
 
-def train(
+def train(  # the public entry: one keyword per option of ptc-env train, validated once into a RunConfig
     algo: str | None = None,
     scenario: str | None = None,
     timesteps: int | None = None,

@@ -136,7 +136,7 @@ def run_trial(config: dict[str, Any]) -> None:
     )
 
 
-def tune_train(
+def tune_train(  # one keyword per option of ptc-env tune, most of them Tune's own
     param_space: Mapping[str, Any],
     *,
     out: str | Path = "runs/tune",
