@@ -105,9 +105,8 @@ def test_save_load_round_trip_gives_identical_actions(run):
     final = json.loads((run / "eval.json").read_text())["final_eval"]
     cfg = load_run_config(run)
     model = algo_class("ppo").load(run / "model.zip", device="cpu")
-    raw = PTCVecEnv(env_config_from_kwargs(cfg["env"]["kwargs"]), n_envs=final["episodes"])
-    vn = load_normalization(run / "vecnormalize.json").to_vec_normalize(PTCVecEnv(raw.config, n_envs=1), False)
-    again = evaluate_model(model, raw, vn, final["seed"])
+    config, vn = env_config_from_kwargs(cfg["env"]["kwargs"]), load_normalization(run / "vecnormalize.json")
+    again = evaluate_model(model, config, vn, final["seed"], final["episodes"])
     assert again["returns"] == final["returns"]
 
     # LearnedPolicy = normalize with the saved statistics, deterministic action, times the training bound.
@@ -401,10 +400,10 @@ def test_a_non_empty_out_is_refused_unless_overwrite(tmp_path, capsys):
     assert load_run_config(out)["seed"] == 1
     # best_model.zip is run 2's best: replaying it gives the best return of evaluations.csv
     cfg = load_run_config(out)
-    raw = PTCVecEnv(env_config_from_kwargs(cfg["env"]["kwargs"]), n_envs=4)
+    config = env_config_from_kwargs(cfg["env"]["kwargs"])
     best = algo_class("ppo").load(out / "best_model.zip", device="cpu")
     stats = load_normalization(out / "best_vecnormalize.json")
-    again = evaluate_model(best, raw, stats, cfg["hyperparams"]["eval"]["seed"])
+    again = evaluate_model(best, config, stats, cfg["hyperparams"]["eval"]["seed"], 4)
     assert again["mean_return"] == max(float(r["mean_return"]) for r in rows)
 
 
@@ -521,3 +520,17 @@ def test_the_float32_learning_path_has_float32_spaces_and_no_sb3_dtype_warning(r
                                    action_bound=10.0), n_steps=8, batch_size=8, device="cpu")  # fmt: skip
     env64 = ptc_env.parallel_env(scenario="ring", **TINY)
     assert env64.action_space("follower_0").dtype == np.float64  # the exact configuration keeps float64
+
+
+def test_the_training_evaluation_is_the_harness_evaluation(run):
+    """eval.json's final evaluation (the model and statistics in memory) and the harness's evaluation of the
+    saved run folder on the same seeds agree episode for episode, bit for bit."""
+    import json
+
+    from baselines.harness.evaluate import evaluate
+
+    final = json.loads((run / "eval.json").read_text())["final_eval"]
+    scenario = {**load_run_config(run)["env"]["kwargs"], "label": "training"}
+    res = evaluate([str(run)], scenario=scenario, episodes=final["episodes"], seed=final["seed"], progress=False)
+    assert [e["return"] for e in res.episodes] == final["returns"]
+    assert [e["e_tf"] for e in res.episodes] == final["e_tf"]

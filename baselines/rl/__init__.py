@@ -6,11 +6,12 @@ PPO / SAC / TD3 on it (:mod:`baselines.rl.train`), ``LearnedPolicy(env, run_fold
 model through the scripted policies' interface (:mod:`baselines.rl.learned`).
 
 Modules: :mod:`.vec_env` (the VecEnv), :mod:`.residual` (the residual action and its settings),
-:mod:`.learned` (a trained run as a policy), :mod:`.run_folder` (run folders, config.yaml, the env configuration's
-YAML round trip), :mod:`.hyperparams` (the hyperparameter files), :mod:`.evaluation` (deterministic
-evaluation of a model), :mod:`.callbacks` (the SB3 callbacks; imports SB3), :mod:`.run_config` (what a
-training run is, resolved and checked from ``train()``'s arguments or a run's config.yaml), :mod:`.train`
-(``train()``). Nothing here imports the harness or the CLI.
+:mod:`.learned` (a trained run as a policy), :mod:`.run_folder` (run folders, config.yaml, the env
+configuration's YAML round trip), :mod:`.hyperparams` (the hyperparameter files), :mod:`.evaluation` (a
+model's deterministic evaluation: the LearnedPolicy the harness evaluates, through ``ptc_env.rollouts``),
+:mod:`.callbacks` (the SB3 callbacks; imports SB3), :mod:`.run_config` (what a training run is, resolved and
+checked from ``train()``'s arguments or a run's config.yaml), :mod:`.train` (``train()``). Nothing here
+imports the harness or the CLI.
 
 The exports are resolved lazily (PEP 562): importing this package does not import torch or
 stable-baselines3, so ``ptc-env`` starts fast; the first access to ``PTCVecEnv`` does.

@@ -106,16 +106,19 @@ class PTCEval(BaseCallback):
     """Every ``every`` timesteps (and at the start): deterministic episodes on fixed seeds, with the
     training normalization statistics; rows appended to evaluations.csv; best model kept."""
 
-    def __init__(self, raw_env: Any, seed: int, every: int, out: Path, verbose: int = 1) -> None:
+    def __init__(
+        self, config: Any, residual: Any, episodes: int, seed: int, every: int, out: Path, verbose: int = 1
+    ) -> None:
         super().__init__(verbose)
-        self.raw_env, self.seed, self.every, self.out = raw_env, seed, max(int(every), 1), out
+        self.config, self.residual, self.episodes, self.seed = config, residual, int(episodes), int(seed)
+        self.every, self.out = max(int(every), 1), out
         self.best = -math.inf
         self._next = 0
         self.history: list[dict[str, Any]] = []
 
     def _evaluate(self) -> None:
         vecnorm = self.model.get_vec_normalize_env()
-        res = evaluate_model(self.model, self.raw_env, vecnorm, self.seed)
+        res = evaluate_model(self.model, self.config, vecnorm, self.seed, self.episodes, self.residual)
         row = {
             "timesteps": int(self.num_timesteps),
             "wall_s": round(time.time() - self._t0, 2),

@@ -1,4 +1,9 @@
-"""Deterministic evaluation of a model during and after training, on fixed seeds."""
+"""Deterministic evaluation of a model during and after training, on fixed seeds.
+
+The model acts as the :class:`~baselines.rl.learned.LearnedPolicy` every table of the harness evaluates, its
+episodes are run by :func:`ptc_env.rollouts` and each is scored by :func:`ptc_env.metrics.summarize`: a
+training curve and a harness table measure a run the same way, episode for episode.
+"""
 
 from __future__ import annotations
 
@@ -7,49 +12,46 @@ from typing import Any
 
 import numpy as np
 
-from ptc_env import metrics
-from ptc_env.time_grid import sample_index
+from ptc_env import metrics, rollouts
+from ptc_env.config import EnvConfig
+from ptc_env.env import PrescribedTimeConsensusEnv
 
-__all__ = ["evaluate_model"]
+from .learned import LearnedPolicy
+from .residual import ResidualConfig
+from .run_folder import Normalization
+
+__all__ = ["evaluate_model", "evaluate_policy"]
 
 
-def evaluate_model(model: Any, raw_env: Any, vecnorm: Any | None, seed: int) -> dict[str, Any]:
-    """Deterministic episodes of ``model`` on ``raw_env`` (B = episodes environments, replayed from ``seed``).
+def evaluate_model(
+    model: Any,
+    config: EnvConfig,
+    vecnorm: Any | None,
+    seed: int,
+    episodes: int,
+    residual: ResidualConfig | None = None,
+) -> dict[str, Any]:
+    """:func:`evaluate_policy` of ``model`` on the env of ``config`` it trains on, with the normalization
+    statistics ``vecnorm`` (an SB3 ``VecNormalize``, its :class:`Normalization`, or None), not updated, and for
+    a residual run the protocol ``residual`` describes under the network's correction."""
+    if vecnorm is not None and not isinstance(vecnorm, Normalization):
+        vecnorm = Normalization.from_vec_normalize(vecnorm)
+    policy = LearnedPolicy.from_model(PrescribedTimeConsensusEnv(config), model, vecnorm, residual)
+    return evaluate_policy(policy, config, seed, episodes)
 
-    Observations are normalized with ``vecnorm``'s current statistics (not updated). Per episode: the
-    return summed over agents (as :func:`ptc_env.metrics.episode_return`), ||e^f(t_f)||, divergence, and the
-    benchmark's T_s(eps) and success(eps) for eps in :data:`ptc_env.metrics.BENCHMARK_EPS` (the metrics'
-    own definitions on the recorded ||e^f(t_k)||: :func:`~ptc_env.metrics.settling_of_norms`,
-    :func:`~ptc_env.metrics.success_of_norms`)."""
-    N = raw_env.config.n_followers
-    B = raw_env.num_envs // N
-    cfg = raw_env.config
-    k_f = sample_index(cfg.t_f, cfg.dt)  # the sample of t_f, as the metrics read it
-    T = cfg.max_steps
-    raw_env.seed(seed)
-    obs = raw_env.reset()
-    ret = np.zeros(B)
-    alive = np.ones(B, dtype=bool)
-    norms = np.full((T + 1, B), np.inf)  # ||e^f(t_k)||; a diverged episode stays inf from its end on
-    norms[0] = _norm(raw_env.sim.e)
-    state, starts = None, np.ones(raw_env.num_envs, dtype=bool)  # a recurrent policy's memory, per slot
-    for k in range(T):
-        o = vecnorm.normalize_obs(obs) if vecnorm is not None and vecnorm.norm_obs else obs
-        a, state = model.predict(o, state=state, episode_start=starts, deterministic=True)
-        obs, r, done, infos = raw_env.step(a)
-        starts = np.asarray(done, dtype=bool)
-        ret += np.where(alive, r.reshape(B, N).sum(axis=1), 0.0)
-        done_env = done.reshape(B, N)[:, 0]
-        now = _norm(raw_env.sim.e)  # a finished env has been reset: read its episode-end infos instead
-        for b in np.flatnonzero(done_env):
-            now[b] = math.sqrt(sum(infos[b * N + i]["error_norm"] ** 2 for i in range(N)))
-        norms[k + 1] = np.where(alive, now, np.inf)
-        alive &= ~(done_env & (k + 1 < T))  # done before the horizon: diverged
-    diverged = ~alive
-    e_tf = np.where(diverged, np.inf, norms[k_f])
-    t = np.arange(T + 1) * cfg.dt
+
+def evaluate_policy(policy: Any, config: EnvConfig, seed: int, episodes: int) -> dict[str, Any]:
+    """Episodes ``seed + k``, k < ``episodes``, of ``policy`` on ``config``, run as one batch.
+
+    Per episode: the return summed over agents, ||e^f(t_f)|| (inf for an episode that diverged: infinitely
+    far), divergence, and the benchmark's T_s(eps) and success(eps) for eps in
+    :data:`ptc_env.metrics.BENCHMARK_EPS`; their means and medians over the episodes."""
+    rows = rollouts(config, policy, range(seed, seed + episodes), max_batch=episodes, reduce=metrics.summarize)
+    ret = np.array([r["return"] for r in rows])
+    diverged = np.array([r["diverged"] for r in rows]) > 0
+    e_tf = np.where(diverged, math.inf, [r["e_tf"] for r in rows])
     out = {
-        "episodes": B,
+        "episodes": episodes,
         "seed": seed,
         "mean_return": float(ret.mean()),
         "std_return": float(ret.std()),
@@ -57,16 +59,10 @@ def evaluate_model(model: Any, raw_env: Any, vecnorm: Any | None, seed: int) -> 
         "median_e_tf": float(np.median(e_tf)),
         "diverged": float(diverged.mean()),
     }
-    with np.errstate(invalid="ignore"):
-        for eps in metrics.BENCHMARK_EPS:
-            name = metrics.eps_name(eps)
-            t_s = np.where(diverged, np.inf, metrics.settling_of_norms(t, norms, eps))
-            out[f"success_{name}"] = float(np.mean(metrics.success_of_norms(t, norms, eps, cfg.t_f, diverged)))
-            out[f"median_T_s_{name}"] = float(np.median(t_s))
+    for eps in metrics.BENCHMARK_EPS:
+        name = metrics.eps_name(eps)
+        out[f"success_{name}"] = float(np.mean([r[f"success_{name}"] for r in rows]))
+        out[f"median_T_s_{name}"] = float(np.median([r[f"T_s_{name}"] for r in rows]))
     out["returns"] = ret.tolist()
     out["e_tf"] = e_tf.tolist()
     return out
-
-
-def _norm(e: np.ndarray) -> np.ndarray:
-    return np.sqrt((e * e).sum(axis=(1, 2)))

@@ -22,6 +22,7 @@ from ..policy import Policy
 from .hyperparams import ALGOS, algo_class
 from .residual import ResidualAction, ResidualConfig
 from .run_folder import (
+    Normalization,
     RunFileError,
     check_model_archive,
     find_run_files,
@@ -83,25 +84,39 @@ class LearnedPolicy(Policy):
                 f"Build the env with observation_fields={list(trained)} and order="
                 f"{self.run_config['env']['resolved']['order']}"
             )
-        self.algo = self.run_config["algo"]
-        self.model = _load_model(self.algo, model_path)
-        self.vecnorm = load_normalization(vecnorm_path, allow_pickle)  # the statistics, not updated
-        seen = tuple(getattr(self.model.observation_space, "shape", ()) or ())
-        if self.vecnorm.norm_obs and self.vecnorm.obs_mean.shape != seen:
+        model = _load_model(self.run_config["algo"], model_path)
+        vecnorm = load_normalization(vecnorm_path, allow_pickle)  # the statistics, not updated
+        seen = tuple(getattr(model.observation_space, "shape", ()) or ())
+        if vecnorm.norm_obs and vecnorm.obs_mean.shape != seen:
             raise RunFileError(
-                f"{vecnorm_path}: normalization statistics of shape {self.vecnorm.obs_mean.shape} for the model's "
+                f"{vecnorm_path}: normalization statistics of shape {vecnorm.obs_mean.shape} for the model's "
                 f"observations of shape {seen}; expected the statistics of this run"
             )
-        self.deterministic = bool(deterministic)
         resolved = self.run_config["env"]["resolved"]
-        self.train_bound = float(resolved["action_bound"])
-        self.residual: ResidualAction | None = None
-        if self.run_config.get("residual"):
-            self.residual = ResidualAction.from_config(_residual_of(config_path, self.run_config), self.spec,
-                                                       self.train_bound)  # fmt: skip
+        residual = _residual_of(config_path, self.run_config) if self.run_config.get("residual") else None
         # Not checked against this env's dt: a learned policy is a map of observations, but it was tuned to
         # one control period; the evaluation harness reports train_dt next to the evaluation dt.
-        self.train_dt = float(resolved["dt"])
+        self._take(model, vecnorm, float(resolved["action_bound"]), float(resolved["dt"]), residual, deterministic)
+
+    @classmethod
+    def from_model(
+        cls, env_or_spec: Any, model: Any, vecnorm: Normalization | None, residual: ResidualConfig | None = None
+    ) -> LearnedPolicy:
+        """The policy of a model in memory (training's own evaluations), on the env it trains on: its action
+        bound and control period are the training ones; ``vecnorm`` None: observations not normalized."""
+        self = cls.__new__(cls)
+        Policy.__init__(self, env_or_spec)
+        self.path, self.run_config = None, None
+        self._take(model, vecnorm, self.spec.action_bound, self.spec.dt, residual, True)
+        return self
+
+    def _take(
+        self, model: Any, vecnorm: Normalization | None, bound: float, dt: float, residual: ResidualConfig | None,
+        deterministic: bool,
+    ) -> None:  # fmt: skip
+        self.model, self.vecnorm, self.deterministic = model, vecnorm, bool(deterministic)
+        self.train_bound, self.train_dt = bound, dt
+        self.residual = None if residual is None else ResidualAction.from_config(residual, self.spec, bound)
         # A recurrent model's hidden state per row (None: every row at its start); unused by the others.
         self._state: Any = None
         self._starts: np.ndarray | None = None
@@ -118,11 +133,12 @@ class LearnedPolicy(Policy):
         """The network's action a in [-1, 1] for raw observation rows ``(M, d)``, flat ``(M * action_dim,)``."""
         if self.residual is not None:
             obs = self.residual.observe(obs)
-        o = self.vecnorm.normalize_obs(np.asarray(obs, dtype=np.float64)) if self.vecnorm.norm_obs else obs
+        if self.vecnorm is not None and self.vecnorm.norm_obs:
+            obs = self.vecnorm.normalize_obs(np.asarray(obs, dtype=np.float64))
         if self._starts is None or self._starts.shape[0] != obs.shape[0]:  # new rows: every memory starts
             self._state, self._starts = None, np.ones(obs.shape[0], dtype=bool)
         a, self._state = self.model.predict(
-            np.asarray(o, dtype=np.float32), state=self._state, episode_start=self._starts,
+            np.asarray(obs, dtype=np.float32), state=self._state, episode_start=self._starts,
             deterministic=self.deterministic,
         )  # fmt: skip
         self._starts[:] = False

@@ -381,7 +381,7 @@ class Training:
     model: Any
     planned: int = 0  # where learning stops (planned_timesteps)
     note: str = ""
-    evaluator: Any = None  # the PTCEval callback, on its own env
+    evaluator: Any = None  # the PTCEval callback
     start_steps: int = 0
     train_seconds: float = 0.0
 
@@ -526,9 +526,8 @@ def learn(training: Training) -> bool:
     run, model = training.run, training.model
     hp, stop = run.hyperparams, run.flags.stop_requested
     ev = dict(hp.get("eval") or {})
-    eval_raw = make_train_env(training.env, int(ev.get("episodes", 16)), None, run.residual)
-    training.evaluator = PTCEval(eval_raw, int(ev.get("seed", 10_000)), int(float(ev.get("every", 250_000))), run.out,
-                                 run.flags.verbose)  # fmt: skip
+    training.evaluator = PTCEval(training.env, run.residual, int(ev.get("episodes", 16)), int(ev.get("seed", 10_000)),
+                                 int(float(ev.get("every", 250_000))), run.out, run.flags.verbose)  # fmt: skip
     callbacks: list[Any] = [training.evaluator]
     if stop is not None:
         callbacks.insert(0, StopOnRequest(stop))
@@ -583,8 +582,8 @@ def finish(training: Training, started: float) -> None:
     from .run_folder import Normalization, save_model
 
     run, model, venv, out = training.run, training.model, training.venv, training.run.out
-    eval_seed = int(dict(run.hyperparams.get("eval") or {}).get("seed", 10_000))
-    final = evaluate_model(model, training.evaluator.raw_env, venv, eval_seed)
+    ev = training.evaluator
+    final = evaluate_model(model, training.env, venv, ev.seed, ev.episodes, run.residual)
     summary = {
         "final_eval": final,
         "history": training.evaluator.history,
