@@ -269,6 +269,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
         figures=not args.no_figures,
         per_run_figures=args.per_run_figures,
         save_trajectories=args.trajectories,
+        overwrite=args.overwrite,
         **scenario_config(args),
     )
     print(result.table())
@@ -289,6 +290,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         only=args.only,
         figures_dir=None if args.figures_dir is None else Path(args.figures_dir),
         workers=args.workers,
+        overwrite=args.overwrite,
     )
     if args.no_progress:  # with progress on, reproduce() has already listed the files
         print(f"wrote {len(files)} files under {args.out}/ (f_summary.md, numerics.json, README.md, *.csv, *.png)")
@@ -467,7 +469,7 @@ def cmd_evaluate_task(args: argparse.Namespace, tasks: list[str] | None = None) 
         where = out / name if len(tasks) > 1 else out
         result = run_benchmark(
             name, args.policy, out=where, figures=not args.no_figures, allow_pickle=args.trust_pickle,
-            split=args.split,
+            split=args.split, overwrite=args.overwrite,
         )  # fmt: skip
         print(result.caption() + "\n\n" + result.markdown() + "\n")
         print(
@@ -535,6 +537,7 @@ def _evaluate_scenarios(args: argparse.Namespace, *, episodes: int, seed: int) -
         out=Path(args.out),
         figures=not args.no_figures,
         allow_pickle=args.trust_pickle,
+        overwrite=args.overwrite,
         **cfg,
     )
     print(result.markdown())
@@ -844,6 +847,7 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
     headline.run(
         tasks=args.tasks, out=Path(args.out), runs=Path(args.runs), train=args.train, methods=args.methods,
         seeds=args.seeds, evaluate=not args.no_eval, quick=args.quick, replot_only=args.replot,
+        overwrite=args.overwrite,
     )  # fmt: skip
     return 0
 

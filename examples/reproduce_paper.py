@@ -20,9 +20,10 @@ def main() -> None:
     p.add_argument("--out", default="results/reproduce")
     p.add_argument("--quick", action="store_true")
     p.add_argument("--figures-dir", default=None, help="also write the key figures here (docs/figures)")
+    p.add_argument("--overwrite", action="store_true", help="replace the results in a non-empty --out")
     args = p.parse_args()
     figures_dir = None if args.figures_dir is None else Path(args.figures_dir)
-    reproduce(Path(args.out), quick=args.quick, figures_dir=figures_dir)
+    reproduce(Path(args.out), quick=args.quick, figures_dir=figures_dir, overwrite=args.overwrite)
 
 
 if __name__ == "__main__":

@@ -587,3 +587,31 @@ def test_an_import_error_of_something_else_is_not_blamed_on_an_extra() -> None:
 
     assert missing_dependency(ModuleNotFoundError("No module named 'my_pkg'", name="my_pkg")) is None
     assert "ptc-env[plots]" in missing_dependency(ModuleNotFoundError("x", name="matplotlib.pyplot"))
+
+
+# --- results folders given to a library call: a non-empty one is refused before any work, unless overwrite
+@pytest.mark.parametrize("name", ["compare", "evaluate", "reproduce", "run_benchmark"])
+def test_a_library_writer_refuses_a_folder_with_results_before_it_runs(name, tmp_path):
+    import time
+
+    from baselines.harness import benchmark, compare, evaluate, reproduce
+
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "summary.md").write_text("earlier results")
+    calls = {
+        "compare": lambda **kw: compare.compare(["tbg_linear"], scenario="ring", disturbances=["none"], out=out,
+                                                dt=0.1, workers=1, progress=False, figures=False, **kw),
+        "evaluate": lambda **kw: evaluate.evaluate(["zero"], scenario="ring", episodes=1, out=out, dt=0.1,
+                                                   progress=False, figures=False, **kw),
+        "reproduce": lambda **kw: reproduce.reproduce(out, quick=True, only=["f"], progress=False, workers=1, **kw),
+        "run_benchmark": lambda **kw: benchmark.run_benchmark("consensus_nominal_v0", ["zero"], out=out,
+                                                              progress=False, figures=False, **kw),
+    }  # fmt: skip
+    t0 = time.perf_counter()
+    with pytest.raises(ValueError, match=f"out {out} is not empty; pass overwrite=True to replace its results"):
+        calls[name]()
+    assert time.perf_counter() - t0 < 1.0 and [p.name for p in out.iterdir()] == ["summary.md"]
+    assert (out / "summary.md").read_text() == "earlier results"
+    calls[name](overwrite=True)
+    assert len(list(out.iterdir())) > 1

@@ -284,12 +284,12 @@ def _writer(name: str, out: Path):
     from baselines.harness.evaluate import evaluate
     from baselines.harness.reproduce import reproduce
 
-    quiet = dict(progress=False, figures=False)
+    quiet = dict(progress=False, figures=False, overwrite=True)  # the folder rule is tests/test_errors.py's
     return {
         "compare": lambda: compare(["tbg_linear"], scenario="ring", disturbances=["none"], out=out, dt=0.1,
                                    workers=1, **quiet),
         "evaluate": lambda: evaluate(["zero"], scenario="ring", episodes=1, out=out, dt=0.1, **quiet),
-        "reproduce": lambda: reproduce(out, quick=True, only=["f"], progress=False, workers=1),
+        "reproduce": lambda: reproduce(out, quick=True, only=["f"], progress=False, workers=1, overwrite=True),
         "run_benchmark": lambda: run_benchmark("consensus_nominal_v0", ["zero"], out=out, **quiet),
     }[name]  # fmt: skip
 

@@ -62,7 +62,7 @@ from ..registry import POLICIES
 from ..rl.run_folder import is_real
 from .figures import SeriesStyle, figure_stem, legend_below, series_styles
 from .io import csv_text
-from .report import have_matplotlib, json_text, write_report
+from .report import checked_out, have_matplotlib, json_text, write_report
 from .scoring import EpisodeScorer
 from .specs import (
     PolicyLike,
@@ -367,12 +367,13 @@ def run_benchmark(
     n_resamples: int = 2000,
     split: str = "test",
     compare: bool = True,
+    overwrite: bool = False,
 ) -> BenchmarkResult:
     """Evaluate ``policies`` (default: :func:`default_policies`; specs as in the module docstring, a factory of
     your own included) on ``task``'s ``split`` (``test``: what is reported; ``validation``: for choices);
-    write the files to ``out`` if given. With learned rows on the test split and ``compare``, the scripted
-    rows also run the validation episodes (validation.csv), to choose the row each learned one is compared
-    with (:func:`add_comparisons`)."""
+    write the files to ``out`` if given (a non-empty one only with ``overwrite``). With learned rows on the
+    test split and ``compare``, the scripted rows also run the validation episodes (validation.csv), to
+    choose the row each learned one is compared with (:func:`add_comparisons`)."""
     from tqdm.auto import tqdm
 
     task = get_task(task) if isinstance(task, str) else task
@@ -385,6 +386,7 @@ def run_benchmark(
     size = estimate(task, sum(len(r) for _, r in resolved), split)  # an unknown split or too many episodes fail here
     if size.episodes > limits.LARGE_EPISODES:
         limits.announce(f"{task.name}: a large benchmark", size)
+    out = checked_out(out, overwrite)
     result = BenchmarkResult(task=task, split=split)
     eps_names = [metrics.eps_name(x) for x in task.eps]
     with out_lock_if(out, "python: run_benchmark()"):

@@ -38,7 +38,7 @@ from ..outlock import out_lock_if
 from ..registry import POLICIES, fields_for, make_policy
 from .figures import OverlayCurve, format_number, overlay_curve, plot_overlay
 from .io import csv_text
-from .report import have_matplotlib, json_text, save_figures, write_report
+from .report import checked_out, have_matplotlib, json_text, save_figures, write_report
 from .scoring import EpisodeScorer
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -324,6 +324,7 @@ def compare(  # one keyword per option of ptc-env compare (and the env's own, in
     save_trajectories: bool = False,
     figures: bool = True,
     per_run_figures: bool = False,
+    overwrite: bool = False,
     **config: Any,
 ) -> CompareResult:
     """Every policy x disturbance on ``scenario`` with the same seed; metrics per run, files under ``out``.
@@ -335,6 +336,7 @@ def compare(  # one keyword per option of ptc-env compare (and the env's own, in
     ``per_run_figures`` also draws each run on its own (``figures/<policy>__<disturbance>.png``), and
     ``save_trajectories`` writes each run's record (``trajectories/<policy>__<disturbance>.npz``).
     ``keep_trajectories`` also returns every trajectory (in memory: 8 (2 N n + n + 1 + 4 N) bytes a step).
+    A non-empty ``out`` is refused before anything runs unless ``overwrite`` (:func:`.report.checked_out`);
     ``out`` is locked while the runs simulate and write (:func:`baselines.outlock.out_lock_if`: another
     writer of that folder is refused); a comparison whose trajectories would exceed
     :data:`baselines.limits.MAX_BYTES` is refused before it runs (:func:`check_compare_size`).
@@ -350,6 +352,7 @@ def compare(  # one keyword per option of ptc-env compare (and the env's own, in
     n_workers = default_workers() if workers is None else int(workers)
     cfg = ptc_env.make_config(scenario, **config)
     check_compare_size(len(names), len(disturbances), cfg, keep)
+    out = checked_out(out, overwrite)
     # Every disturbance's policies split into as many batches as there are workers: each batch is one
     # simulator, and the writing of files is shared out too.
     parts = max(1, min(n_workers, len(names)))

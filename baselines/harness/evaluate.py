@@ -54,7 +54,7 @@ from ..policy import Policy
 from .compare import describe_disturbance, describe_numerics
 from .figures import figure_stem, format_number, overlay_curve, plot_overlay
 from .io import csv_text
-from .report import have_matplotlib, json_text, save_figures, write_report
+from .report import checked_out, have_matplotlib, json_text, save_figures, write_report
 from .scoring import EpisodeScorer
 from .specs import PolicyLike, check_gains, make_eval_policy, policy_fields, spec_label, spec_text
 
@@ -292,6 +292,7 @@ def evaluate(
     figures: bool = True,
     progress: bool = True,
     allow_pickle: bool = False,
+    overwrite: bool = False,
     **config: Any,
 ) -> EvalResult:
     """Run every policy on episodes ``seed + k``, k < ``episodes``, of every scenario (x disturbance).
@@ -307,6 +308,7 @@ def evaluate(
         tol: consensus / settling tolerance on ||e^f||.
         out: write the tables and figures there; the folder is locked from the first episode to the last
             file (:func:`baselines.outlock.out_lock_if`), so another writer of it is refused.
+        overwrite: replace the results in a non-empty ``out`` (else refused before anything runs).
         allow_pickle: let learned runs with pickled normalization statistics (older run folders) load;
             only for runs from a trusted source.
         config: env options common to every scenario (``dt``, ``t_f``, ``action_bound``, ``integrator``, ...);
@@ -333,6 +335,7 @@ def evaluate(
     size = estimate(specs, dists, len(policies), episodes, {**config, "disturbance": dists[0]})
     if size.episodes > limits.LARGE_EPISODES:
         limits.announce("evaluate: a large evaluation", size)
+    out = checked_out(out, overwrite)
     result = EvalResult(tol=tol)
     with out_lock_if(out, "python: evaluate()"):
         with tqdm(total=size.episodes, desc="evaluate", unit="ep", disable=not progress) as bar:

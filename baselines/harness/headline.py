@@ -26,6 +26,7 @@ from ptc_env.tasks import TASKS, get_task
 
 from .benchmark import default_policies, replot, run_benchmark
 from .pages import HEADLINE_DIR, write_pages
+from .report import checked_out
 
 __all__ = ["TRAIN_PLAN", "TUNED", "ALSO_FROM", "SEEDS", "QUICK_STEPS", "RUNS", "methods_for", "known_methods",
            "check_methods", "train_methods", "evaluate_tasks", "write_headline", "publish", "run"]  # fmt: skip
@@ -203,15 +204,16 @@ def train_methods(
                 )
 
 
-def evaluate_tasks(tasks: Sequence[str], runs: Path, out: Path, quick: bool = False) -> None:
+def evaluate_tasks(tasks: Sequence[str], runs: Path, out: Path, quick: bool = False, overwrite: bool = False) -> None:
     """Every policy of each task (the defaults, its tuned rows, its learned methods) on its test episodes
-    (20 with ``quick``), written to ``<out>/<task>/`` and printed."""
+    (20 with ``quick``), written to ``<out>/<task>/`` (replacing what is there only with ``overwrite``) and
+    printed."""
     for name in tasks:
         task = get_task(name)
         if quick:
             task = dataclasses.replace(task, episodes=20)
         policies = default_policies() + list(TUNED.get(task.train_task, ())) + methods_for(name, runs)
-        result = run_benchmark(task, policies, out=out / name)
+        result = run_benchmark(task, policies, out=out / name, overwrite=overwrite)
         print(f"## {name}\n\n{result.caption()}\n\n{result.markdown()}\n")
 
 
@@ -244,16 +246,20 @@ def publish(out: Path, quick: bool = False) -> None:
 def run(
     *, tasks: Sequence[str] | None = None, out: Path = Path("results/benchmark"), runs: Path = RUNS,
     train: bool = False, methods: Sequence[str] | None = None, seeds: Sequence[int] | None = None,
-    evaluate: bool = True, quick: bool = False, replot_only: bool = False,
+    evaluate: bool = True, quick: bool = False, replot_only: bool = False, overwrite: bool = False,
 ) -> None:  # fmt: skip
     """The headline pipeline (module docstring); one keyword per ``ptc-env benchmark`` option. ``tasks``
-    default: every task (``--quick``: the disturbed one); ``quick`` trains into ``<out>/runs``."""
+    default: every task (``--quick``: the disturbed one); ``quick`` trains into ``<out>/runs``. An ``out``
+    with results already is refused before anything runs unless ``overwrite`` (``replot_only`` rewrites the
+    folder's own files)."""
     if quick:
         runs = out / "runs"
     tasks = list(tasks or ([QUICK_TASK] if quick else TASKS))
     for name in tasks:
         get_task(name)  # a clear error for a wrong name before anything runs
     check_methods(methods)
+    if evaluate and not replot_only:
+        checked_out(out, overwrite)
     if replot_only:
         for name in tasks:
             if (out / name / "summary.json").is_file():
@@ -267,6 +273,6 @@ def run(
     if not evaluate:
         print(f"training {t1 - t0:.0f} s; runs under {runs}")
         return
-    evaluate_tasks(tasks, runs, out, quick=quick)
+    evaluate_tasks(tasks, runs, out, quick=quick, overwrite=overwrite)
     print(f"training {t1 - t0:.0f} s, evaluation {time.time() - t1:.0f} s")
     publish(out, quick=quick)

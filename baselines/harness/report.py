@@ -1,12 +1,12 @@
 """Results folders: what may be written where, and the one way a table, its data and its figures are written.
 
-A results folder given on the command line must be a folder, writable and empty (lock files aside) unless
-the user asks to replace what is there (:func:`check_out_folder`); that is what keeps the tables of two
-runs from being mixed. A report (:func:`write_report`) is its text files (Markdown tables, CSV, JSON,
-written in the order given) and then its figures, all under one lock of the folder
-(:func:`baselines.outlock.out_lock`), so a second writer is refused rather than interleaved. Figures need
-matplotlib (the ``plots`` extra); without it the tables are written and a line says why there are no
-figures (:func:`have_matplotlib`).
+A results folder, given on the command line or to a library call, must be a folder, writable and empty
+(lock files aside) unless the user asks to replace what is there (:func:`check_out_folder`,
+:func:`checked_out`: checked before any work); that is what keeps the tables of two runs from being mixed.
+A report (:func:`write_report`) is its text files (Markdown tables, CSV, JSON, written in the order given)
+and then its figures, all under one lock of the folder (:func:`baselines.outlock.out_lock`), so a second
+writer is refused rather than interleaved. Figures need matplotlib (the ``plots`` extra); without it the
+tables are written and a line says why there are no figures (:func:`have_matplotlib`).
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ if TYPE_CHECKING:  # pragma: no cover
 __all__ = [
     "OutFolderError",
     "check_out_folder",
+    "checked_out",
     "json_text",
     "have_matplotlib",
     "save_figures",
@@ -55,6 +56,12 @@ def check_out_folder(out: str | Path, *, overwrite: bool, option: str = "--out",
     except OSError as exc:
         raise OutFolderError(f"{option} {out} is not writable ({exc.strerror or exc})") from None
     return out
+
+
+def checked_out(out: str | Path | None, overwrite: bool) -> Path | None:
+    """A library call's ``out`` made ready as :func:`check_out_folder` does, the refusal in the call's own names
+    (``out``, ``overwrite=True``); None (no files) stays None."""
+    return None if out is None else check_out_folder(out, overwrite=overwrite, option="out", replace="overwrite=True")
 
 
 def json_text(data: Any) -> str:

@@ -35,6 +35,7 @@ from pathlib import Path
 from typing import Any
 
 from ..outlock import out_lock, out_lock_if
+from .report import checked_out
 
 __all__ = ["Numerics", "X_STAR", "KEY_FIGURES", "EXPERIMENTS", "reproduce"]
 
@@ -510,6 +511,7 @@ def reproduce(
     only: Sequence[str] | None = None,
     figures_dir: Path | None = None,
     workers: int | None = None,
+    overwrite: bool = False,
 ) -> list[Path]:
     """Run the experiments (a)-(f) (``only`` picks some), write CSV/Markdown/PNG under ``out``; return the files.
 
@@ -518,13 +520,13 @@ def reproduce(
     processes simulating independent runs (default two where there are two cores; 1 runs in-process);
     the files do not depend on it (but for the ``wall_s`` columns and the timings). ``out`` (and
     ``figures_dir``) are locked while the experiments run and write (:mod:`baselines.outlock`): another
-    writer of them is refused.
+    writer of them is refused. A non-empty ``out`` is refused before anything runs unless ``overwrite``.
     """
     import baselines  # noqa: F401 -- registers the policies
 
     num = numerics or (Numerics.quick_numerics() if quick else Numerics())
     chosen = [e for e in EXPERIMENTS if only is None or e[0] in only]
-    out = Path(out)
+    out = checked_out(out, overwrite)
     figures_dir = None if figures_dir is None else Path(figures_dir)
     with out_lock(out, "python: reproduce()"), out_lock_if(figures_dir, "python: reproduce() key figures"):
         return _reproduce(out, num, chosen, figures_dir, workers, progress)
