@@ -18,7 +18,8 @@ from ptc_env import metrics
 
 __all__ = ["run", "paper_table", "dt_table", "sampled_table", "keep_linear_study", "main"]
 
-TBG_PROTOCOLS = ("tbg_linear", "tbg_robust", "tbg_continuous")
+#: the paper's own protocols: Theorem 1, Theorem 2 and the continuous robust variant
+PAPER_TBG = ("tbg_linear", "tbg_robust", "tbg_continuous")
 
 
 def run(
@@ -29,7 +30,7 @@ def run(
     return EpisodeScorer()(run_policy(name, seed=seed, gains=gains, scenario=scenario, **config))
 
 
-def paper_table(protocols: tuple[str, ...] = TBG_PROTOCOLS) -> dict[str, dict[str, float]]:
+def paper_table(protocols: tuple[str, ...] = PAPER_TBG) -> dict[str, dict[str, float]]:
     """e_tf and max|v| on paper_g1 / paper_g2, the paper's numerics, with and without the paper's disturbance."""
     rows: dict[str, dict[str, float]] = {}
     for name in protocols:
@@ -44,7 +45,7 @@ def paper_table(protocols: tuple[str, ...] = TBG_PROTOCOLS) -> dict[str, dict[st
 
 
 def dt_table(
-    protocols: tuple[str, ...] = TBG_PROTOCOLS + ("tbg_sampled",), dts: tuple[float, ...] = (1e-2, 1e-3, 1e-4)
+    protocols: tuple[str, ...] = PAPER_TBG + ("tbg_sampled",), dts: tuple[float, ...] = (1e-2, 1e-3, 1e-4)
 ) -> dict[str, dict[str, float]]:
     """e_tf versus dt, integrator (euler / exact) and comm_delay (1 / 0), no disturbance, paper_g2."""
     rows: dict[str, dict[str, float]] = {}
