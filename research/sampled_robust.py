@@ -48,7 +48,7 @@ PHYSICS_STEP = 1e-3
 #: Relative slack of the total-variation check (equal inputs differ by rounding only).
 TV_RTOL = 1e-9
 SETTINGS = ("paper", "constant", "g0.9", "none")
-#: The issue's per-episode targets for tbg_sampled_robust (relative to ||e^f(0)||; absolute for none/constant).
+#: The design's per-episode targets for tbg_sampled_robust (relative to ||e^f(0)||; absolute for none/constant).
 TARGETS = {
     ("paper", 0.05): {"e_tf_rel": 1e-4, "hold_rel": 1e-3},
     ("paper", 0.01): {"e_tf_rel": 1e-6, "hold_rel": 1e-5},

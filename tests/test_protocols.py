@@ -3,11 +3,8 @@
 Tolerances at t_f. The TBG protocols of Theorems 1-2 are continuous-time designs run at the control
 period dt: xi_1 has no feedback, so the sampling error made over [0, t_f] is never corrected and
 ||e^f(t_f)|| = C dt + o(dt) (checked below: halving dt halves it). C depends on the protocol, the
-graph and the initial state; we measured e_tf / dt at dt = 1e-3 and 2e-3 (Euler, one-step buffer,
-seed 0) on the graphs used here and allow twice the largest value:
-
-    tbg_linear 6.9 -> 15,  tbg_robust 33 -> 70,  tbg_continuous 0.48 -> 1.5 (dt = 1e-3 only),
-    tbg_sampled 2.0 -> 5 (it is exact only with comm_delay = 0 and the exact integrator).
+graph and the initial state; each bound allows about twice the largest C measured on the graphs used here
+(docs/measurements.md, "The protocol tests").
 """
 
 from __future__ import annotations

@@ -1,13 +1,11 @@
 """tbg_sampled_robust and tbg_sampled_delay: the nominal case against tbg_sampled and the closed form, the
 target cells with measured margins, and the policy contract (copies, pickles, reset(rows), batching).
 
-The target cells are the issue's: paper_g2, Table 1 states, seed 3, RK4 at h = 1e-3, t_f = 5, horizon
-1.2 t_f, ``comm_delay=0``. Measured here (robust / tbg_sampled): Delta = 0.05, paper disturbance:
-e_tf 4.5e-5 / 3.8e-2, hold 4.5e-4 / 0.63, total variation 105 / 148; Delta = 0.01: e_tf 5.3e-9 / 8.6e-3,
-hold 9.9e-6 / 0.61; constant disturbance (0.05): 1.5e-15 / 2.5e-2, hold 1.5e-15 / 0.24; g x 0.9 (0.05):
-4.4e-6 / 1.7e-2, hold 6.5e-6; none (0.05): 3.7e-15 / 1.5e-15. Each bound below is the issue's target
-(the sketch's number) or, where that is far away, about 3x the measured value, so that a regression fails.
-The 100-episode statistics are in research/sampled_robust.py and docs/sampled_robust.md.
+The target cells are the design's: paper_g2, Table 1 states, seed 3, RK4 at h = 1e-3, t_f = 5, horizon
+1.2 t_f, ``comm_delay=0``. Each bound below is the design target (the sketch's number) or, where that is far
+away, about 3x the measured value, so that a regression fails; the measured values are in
+docs/measurements.md ("The sampled-data robust tests"), the 100-episode statistics in
+research/sampled_robust.py and docs/sampled_robust.md.
 """
 
 from __future__ import annotations
