@@ -290,7 +290,7 @@ def train(  # the public entry: one keyword per option of ptc-env train, validat
     """Train ``algo`` on ``scenario`` and write the run folder ``out``; returns ``out``.
 
     Args:
-        algo: ``ppo``, ``sac`` or ``td3``.
+        algo: ``ppo``, ``sac``, ``td3`` or ``recurrent_ppo`` (sb3-contrib).
         scenario: a ptc-env scenario (default: the hyperparameter file's ``default_scenario``).
         timesteps: total slot-steps (SB3 timesteps = control steps x B x N; default: the file's). When
             resuming: a new total to reach, recorded in ``timesteps_history``; default: the run's own target
