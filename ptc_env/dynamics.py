@@ -29,6 +29,7 @@ __all__ = [
     "Leader",
     "integrator_chain",
     "paper_agents",
+    "paper_f",
     "with_mismatch",
     "MismatchedF",
     "MismatchedG",
@@ -158,14 +159,16 @@ def integrator_chain(n_followers: int) -> AgentModels:
     return AgentModels((NormalForm(),), np.zeros(n_followers, dtype=int), name="integrator")
 
 
-def _paper_f(x: np.ndarray) -> np.ndarray:
+def paper_f(x: np.ndarray) -> np.ndarray:
+    """The paper's drift of its nonlinear followers (Section 5), f(x) = x1 x2 sin(x3) + 0.1 x1 x3; the compiled
+    physics knows it by identity (:mod:`ptc_env.kernel`)."""
     return x[0] * x[1] * np.sin(x[2]) + 0.1 * x[0] * x[2]
 
 
 def paper_agents(n_followers: int = 8) -> AgentModels:
     """The paper's third-order agents (Section 5): followers 1, 3, 5, ... (1-based) have
     f = x1 x2 sin(x3) + 0.1 x1 x3 and g = -2; followers 2, 4, 6, ... have f = 0 and g = 1."""
-    models = (NormalForm(_paper_f, -2.0, name="paper_nonlinear"), NormalForm(name="integrator"))
+    models = (NormalForm(paper_f, -2.0, name="paper_nonlinear"), NormalForm(name="integrator"))
     return AgentModels(models, np.arange(n_followers) % 2, name="paper")
 
 

@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from .disturbances import BoundedRandom, Constant, Disturbance, NoDisturbance, PaperDisturbance, Sinusoid
-from .dynamics import AgentModels, MismatchedF, MismatchedG, NormalForm, _paper_f
+from .dynamics import AgentModels, MismatchedF, MismatchedG, NormalForm, paper_f
 
 __all__ = ["BACKENDS", "KernelPlan", "available", "plan", "advance", "free_chain", "lu_solve", "warm_up", "work_size"]
 
@@ -75,7 +75,7 @@ def _model_constants(model: NormalForm) -> tuple[int, float, float, float] | Non
         if callable(g.model.g):
             return None
         g = float(g.scale) * g.model.g  # MismatchedG's scale * g, the same product
-    if callable(g) or not (f is None or f is _paper_f):
+    if callable(g) or not (f is None or f is paper_f):
         return None
     return (_F_ZERO if f is None else _F_PAPER), scale, offset, float(g)
 
