@@ -7,10 +7,10 @@ import json
 
 import numpy as np
 import pytest
+from conftest import load_script
 
 import ptc_env
 from baselines.cli import main
-from baselines.harness.benchmark import main as benchmark_main
 from baselines.harness.benchmark import reaggregate, run_benchmark
 from baselines.harness.specs import resolve_policy
 from baselines.harness.stats import iqm
@@ -123,7 +123,8 @@ def test_reaggregating_a_folder_from_its_episodes_writes_the_same_summaries(meth
         ("ppo_residual", 2),
     ]
     assert {n: (tmp_path / n).read_bytes() for n in names} == written
-    assert benchmark_main(["--reaggregate", str(tmp_path)]) == 0  # the default 2,000 resamples: other bootstrap ends
+    tool = load_script("tools/benchmark_files.py")
+    assert tool.main(["--reaggregate", str(tmp_path)]) == 0  # the default 2,000 resamples: other bootstrap ends
     assert json.loads((tmp_path / "summary.json").read_text())["rows"][2]["e_tf"] == data["rows"][2]["e_tf"]
 
 

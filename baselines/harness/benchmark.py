@@ -29,7 +29,7 @@ to solve are the learned rows' last columns (:mod:`.verdicts`). Policies that wo
 label (two run folders both named ``seed0``) are told apart by their paths (:func:`distinct_labels`).
 
 The figures and summary.md are drawn again from the files, without evaluating anything
-(:func:`replot`): ``python -m baselines.harness.benchmark --replot DIR [DIR ...]``; the rows' statistics
+(:func:`replot`; ``python tools/benchmark_files.py --replot DIR [DIR ...]``); the rows' statistics
 are computed again from episodes.csv with :func:`reaggregate` (``--reaggregate DIR [DIR ...]``), by the
 same :func:`aggregate_row` that made them, the comparisons from episodes.csv, validation.csv and the runs'
 evaluations.csv. ``--validation DIR [DIR ...]`` writes validation.csv of a folder (simulating its scripted
@@ -894,30 +894,3 @@ def validation_rows(
         lines.append(_flat_row({"policy": r["policy"], "spec": r["spec"], "split": "validation",
                                 "first_seed": first, "episodes": n, **stats}))  # fmt: skip
     return lines
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m baselines.harness.benchmark --replot DIR [DIR ...]``: :func:`replot` each folder;
-    ``--reaggregate DIR [DIR ...]``: :func:`reaggregate` each (then ``--replot`` for its figures)."""
-    import argparse
-
-    ap = argparse.ArgumentParser(prog="python -m baselines.harness.benchmark", description=main.__doc__)
-    what = ap.add_mutually_exclusive_group(required=True)
-    what.add_argument("--replot", nargs="+", metavar="DIR", help="benchmark folders (summary.json)")
-    what.add_argument("--reaggregate", nargs="+", metavar="DIR", help="benchmark folders (summary.json, episodes.csv)")
-    what.add_argument("--validation", nargs="+", metavar="DIR", help="write validation.csv (scripted rows, simulated)")
-    ap.add_argument("--allow-pickle", action="store_true", help="let old runs' pickled statistics load (trusted)")
-    args = ap.parse_args(argv)
-    for folder in args.validation or ():
-        print(f"{folder}: wrote {write_validation(folder)}", flush=True)
-    for folder in args.reaggregate or ():
-        result = reaggregate(folder)
-        print(f"{folder}: wrote {', '.join(str(f) for f in result.files)}")
-    for folder in args.replot or ():
-        result = replot(folder, allow_pickle=args.allow_pickle)
-        print(f"{folder}: wrote {', '.join(str(f) for f in result.files)}")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
