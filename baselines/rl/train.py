@@ -292,11 +292,9 @@ def train(  # the public entry: one keyword per option of ptc-env train, validat
     Args:
         algo: ``ppo``, ``sac``, ``td3`` or ``recurrent_ppo`` (sb3-contrib).
         scenario: a ptc-env scenario (default: the hyperparameter file's ``default_scenario``).
-        timesteps: total slot-steps (SB3 timesteps = control steps x B x N; default: the file's). When
-            resuming: a new total to reach, recorded in ``timesteps_history``; default: the run's own target
-            (the run continues from the checkpoint's count; nothing is done if it is reached).
-            Learning ends at the first whole rollout at or past it (:func:`planned_timesteps`): printed at the
-            start, and recorded in config.yaml as ``timesteps_planned`` and ``timesteps_note``.
+        timesteps: total slot-steps (SB3 timesteps = control steps x B x N; default: the file's; resuming: a
+            new total, recorded in ``timesteps_history``, default the run's own). Learning ends at the first
+            whole rollout at or past it (:func:`planned_timesteps`, recorded in config.yaml).
         n_envs: B (default from the file).
         seed: seeds torch / numpy / SB3 (``set_random_seed``) and the envs (env b gets seed + b); default 0.
         out: the run folder (default ``runs/<algo>_<scenario>``; when resuming, the checkpoint's run, and no
@@ -307,23 +305,17 @@ def train(  # the public entry: one keyword per option of ptc-env train, validat
         hyperparams: overrides, nested (``{"algo": {"n_steps": 64}}``) or flat / dotted
             (``{"n_steps": 64, "eval.every": 1000}``); plain names go to the SB3 constructor.
         resume: a checkpoint (``checkpoints/rl_model_X_steps.zip``) or run folder (its newest checkpoint):
-            load the model and its normalization and continue ``learn(reset_num_timesteps=False)``; the
-            setup comes from the saved config.yaml, and any other argument that differs from it raises
-            ValueError naming it (see :func:`~baselines.rl.run_config.resume_conflicts`). logs/progress.csv
-            and evaluations.csv are appended to; the final model.zip / vecnormalize.json / eval.json are
-            replaced only when the resumed run finishes, the previous ones kept as model.prev.zip /
-            vecnormalize.prev.json / eval.prev.json. The model.zip is SB3's format, which holds cloudpickle
-            data: resume only from a trusted source.
+            continue it with the setup of its config.yaml (an argument that differs raises ValueError naming
+            it: :func:`~baselines.rl.run_config.resume_conflicts`); the logs are appended to and the final
+            files replaced when it finishes (the previous ones kept as ``*.prev.*``, :func:`finish`). The
+            model.zip holds cloudpickle data: resume only from a trusted source.
         overwrite: remove the run files of a non-empty ``out`` first (see :func:`prepare_out`).
         allow_pickle: when resuming, read an older run's ``vecnormalize.pkl`` (a pickle; with a warning).
-        stop_requested: polled every step; once true, learning stops and the run saves a checkpoint (and
-            model.zip + vecnormalize.json while the folder holds no finished run), without a final
-            evaluation.
+        stop_requested: polled every step; once true, learning stops and the run saves a checkpoint
+            (:func:`save_interrupted`), without a final evaluation.
         tensorboard: also log to ``out/logs`` for TensorBoard (skipped with a message if not installed).
-        task: a benchmark task (:mod:`ptc_env.tasks`) to train on instead of a scenario: its frozen env
-            configuration is used as is; the file's ``env`` section and ``env_config`` may set only what a
-            learner chooses (:data:`ptc_env.tasks.FREE_KEYS`: observation fields and dtype, the reward,
-            ``normalize_actions``). The run's config.yaml records the task.
+        task: a benchmark task (:mod:`ptc_env.tasks`) instead of a scenario, its env as frozen, recorded in
+            config.yaml; the file's ``env`` and ``env_config`` may set only :data:`ptc_env.tasks.FREE_KEYS`.
         features: residual runs only: features of the agent's own history appended to what the network
             sees (:data:`baselines.rl.residual.FEATURES`; default: the file's ``residual_features``).
         env_config: env options on top of the file's ``env`` section (``dt``, ``action_bound``,
