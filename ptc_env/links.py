@@ -107,11 +107,11 @@ class LinkChannel:
         self.held[:, ids] = 0.0
         self.count[:, ids] = 0
         self.last[:, ids] = False
-        self._refill(ids, self._pos, fresh=True)
+        self._down[:, ids] = False  # an outage chain begins its episode with every link working
+        self._refill(ids, self._pos)
 
-    def _refill(self, ids: Sequence[int] | np.ndarray, start: int, fresh: bool = False) -> None:
-        """Rows ``start:`` of the draw block for environments ``ids``, each from its own generator in order
-        (``fresh``: at an episode's start, where an outage chain begins with every link working)."""
+    def _refill(self, ids: Sequence[int] | np.ndarray, start: int) -> None:
+        """Rows ``start:`` of the draw block for environments ``ids``, each from its own generator in order."""
         block = self._block
         rows, n_links = block.shape[0] - start, block.shape[1]
         if rows <= 0:
@@ -127,14 +127,14 @@ class LinkChannel:
         for j, b in enumerate(ids):
             self._rngs[b].random(out=u)
             draws[:, :, j] = u
-        self._outages(draws, block, start, ids, fresh)
+        self._outages(draws, block, start, ids)
 
-    def _outages(self, u: np.ndarray, block: np.ndarray, start: int, ids: list[int], fresh: bool) -> None:
+    def _outages(self, u: np.ndarray, block: np.ndarray, start: int, ids: list[int]) -> None:
         """Rows ``start:`` of environments ``ids``' losses as the two-state chain, from their draws ``u``
         ``(rows, links, len(ids))``: a working link fails if u < p, a failed one stays down unless u < r. Each
-        chain goes on from the last row drawn for its environment, or from every link working (``fresh``)."""
+        chain goes on from the last row drawn for its environment (all working after its reset)."""
         p, r = self.p, self.recovery
-        prev = np.zeros(u.shape[1:], dtype=bool) if fresh else self._down[:, ids]
+        prev = self._down[:, ids]
         for m in range(u.shape[0]):  # sequential in time, vectorized over links and environments
             prev = np.where(prev, u[m] >= r, u[m] < p)
             block[start + m][:, ids] = prev

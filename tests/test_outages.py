@@ -57,6 +57,28 @@ def test_every_link_starts_an_episode_working():
     assert first.mean() < 0.12
 
 
+@pytest.mark.parametrize("steps", [5, 1023, 1024, 1025, 2048])
+def test_a_reseeded_episode_repeats_whatever_the_draw_block_position(steps):
+    """A reset with a seed replays that seed's losses wherever the block of draws stands, at its last row
+    included (the next refill then starts the new episode's chain with every link working)."""
+
+    def sim():
+        s = BatchSim(graph=graphs.paper_g1(), order=2, dt=1e-2, comm_delay=1, comm_dropout=0.3, comm_recovery=0.05,
+                     n_envs=1)  # fmt: skip
+        s.reset(seeds=[3])
+        return s
+
+    used, fresh = sim(), sim()
+    for _ in range(steps):
+        used.step(np.zeros((1, 8)))
+    used.reset(seeds=[7])
+    fresh.reset(seeds=[7])
+    for _ in range(40):
+        used.step(np.zeros((1, 8)))
+        fresh.step(np.zeros((1, 8)))
+        assert np.array_equal(used.dropped, fresh.dropped)
+
+
 def test_independent_losses_are_unchanged_by_the_recovery_field():
     """comm_recovery=None is the independent model, bit for bit: the draws are the documented ones."""
     a = _losses(0.3, None, 50)  # type: ignore[arg-type]
