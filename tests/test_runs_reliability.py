@@ -485,6 +485,10 @@ def test_a_resume_sets_the_evaluations_of_redone_steps_aside(tmp_path):
     assert set_aside_evaluations(tmp_path, 288) == 2  # a second resume appends to the discarded rows
     discarded = (tmp_path / "evaluations.discarded.csv").read_text().splitlines()
     assert discarded == [header.strip(), *(r.strip() for r in rows[2:]), "288,1.5,-4.0", "576,9.9,-2.0"]
+    (tmp_path / "evaluations.csv").write_text(header + rows[0] + "\n" + rows[1] + rows[2])  # a blank line between
+    assert set_aside_evaluations(tmp_path, 576) == 1
+    assert (tmp_path / "evaluations.csv").read_text() == header + "".join(rows[:2])
+    assert (tmp_path / "evaluations.discarded.csv").read_text().splitlines()[-1] == rows[2].strip()
     (tmp_path / "evaluations.csv").write_text(header + "0,0.1\n")  # a torn file is named, not rewritten
     with pytest.raises(ValueError, match="evaluations.csv"):
         set_aside_evaluations(tmp_path, 0)

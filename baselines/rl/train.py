@@ -209,12 +209,12 @@ def set_aside_evaluations(out: Path, steps: int) -> int:
     if not path.exists() or path.stat().st_size == 0:
         return 0
     rows = read_csv(path, "the periodic evaluations of ptc-env train", columns=("timesteps",), numbers=("timesteps",))
-    lines = path.read_text(encoding="utf-8").splitlines(keepends=True)  # rows as written: 1 header + rows
+    header, *body = path.read_text(encoding="utf-8").splitlines(keepends=True)  # rows as written
+    body = [line for line in body if line.strip()]  # read_csv's rows: blank lines skipped, as csv does
     later = {k for k, r in enumerate(rows) if r["timesteps"] >= steps}
     if not later:
         return 0
     aside = out / "evaluations.discarded.csv"
-    header, body = lines[0], lines[1:]
     with atomic_open(aside) as fh:
         previous = aside.read_text(encoding="utf-8") if aside.exists() else header
         fh.write(previous + "".join(body[k] for k in sorted(later)))
