@@ -427,7 +427,6 @@ def residual_vec_env_class() -> type:
             obs_space = spaces.Box(-np.inf, np.inf, (residual.n_inputs(box.shape[0]),), np.float32)
             act_space = spaces.Box(-1.0, 1.0, (residual.action_dim,), np.float32)
             super().__init__(venv, observation_space=obs_space, action_space=act_space)
-            self.config = cfg
             self.residual = residual
             self._obs: np.ndarray | None = None
             # v / bound, as Policy._to_action: the env's a * bound then rounds exactly as for the protocol alone
@@ -437,10 +436,6 @@ def residual_vec_env_class() -> type:
         def from_config(cls, venv: Any, config: ResidualConfig) -> ResidualVecEnv:
             """The residual ``config`` describes around ``venv``, clipped at the env's action bound."""
             return cls(venv, config.base, config.scale, config.gains, **config.options())
-
-        @property
-        def sim(self):  # the training code's read-outs (eval callback); policies never read it
-            return self.venv.sim
 
         def reset(self) -> np.ndarray:
             obs = self.venv.reset()

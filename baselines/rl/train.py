@@ -250,16 +250,14 @@ def check_training_size(algo: str, hp: Mapping[str, Any], n_envs: int, cfg: Any,
     return size
 
 
-def make_train_env(config, n_envs: int, seed: int | None, residual: ResidualConfig | Mapping[str, Any] | None = None):
+def make_train_env(config, n_envs: int, seed: int | None, residual: ResidualConfig | None = None):
     """The raw (unnormalized) training env: a PTCVecEnv, wrapped in ResidualVecEnv for residual runs
-    (``residual``: its settings, or a config.yaml ``residual`` section)."""
+    (``residual``: its settings)."""
     from .residual import residual_vec_env_class
     from .vec_env import PTCVecEnv
 
     venv = PTCVecEnv(config, n_envs=n_envs, seed=seed)
-    if residual:
-        if not isinstance(residual, ResidualConfig):
-            residual = ResidualConfig.from_section(residual)
+    if residual is not None:
         venv = residual_vec_env_class().from_config(venv, residual)
     return venv
 
@@ -472,7 +470,7 @@ def start_logs(training: Training) -> None:
 def run_document(training: Training) -> dict[str, Any]:
     """What config.yaml records: the run's setup, where learning stops, the observation layout, the versions."""
     run, raw = training.run, training.raw
-    layout = raw.observation_layout if hasattr(raw, "observation_layout") else raw.venv.observation_layout
+    layout = raw.observation_layout  # a ResidualVecEnv forwards it from its PTCVecEnv
     return {
         "algo": run.algo,
         "seed": run.seed,
