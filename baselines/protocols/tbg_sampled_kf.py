@@ -245,9 +245,10 @@ class TBGSampledKF(TBGSampled):
             prior[restart] = y[restart]  # K_0 = I: the estimate is the measurement itself
             nu[restart] = 0.0
         self._est = prior + np.einsum("mij,mj->mi", self.table.K[rows], nu)  # (K3)
-        self._inputs = np.where(new[:, None], 0.0, self._inputs @ self.Phi.T + self._w_prev[:, None] * self.Gamma)
-        if new.any():
+        if self.e0 == "filtered":  # s(k) and whether it counts from k = 0: only the filtered e(0) reads them
+            self._inputs = np.where(new[:, None], 0.0, self._inputs @ self.Phi.T + self._w_prev[:, None] * self.Gamma)
             self._at_start = np.where(new, k == 0, self._at_start)
+        if new.any():
             self.restarts[new] = 0
         self._age = age
 
