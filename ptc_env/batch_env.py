@@ -108,11 +108,11 @@ class BatchEnv:
         Returns the observations of every environment, ``(B, N, d)``."""
         sim = self.sim
         sim.reset(env_ids, seeds=seeds, x0=x0)
-        self._writer.refresh(sim)
         ids = np.arange(self.n_envs) if env_ids is None else np.asarray(env_ids, dtype=int).reshape(-1)
         self.n_clipped[ids] = 0
         if self.noise is not None:  # drawn after the simulator's own draws of the episode
             self.noise.reset(ids, [sim.episode_generator(b) for b in ids], sim.e0)
+        self._writer.refresh(sim, None if self.noise is None else self.noise.e0)
         self.err2 = squared_norms(sim.e)
         obs = self.observe()
         if not math.isfinite(float(obs.sum())):  # an initial error that overflows: saturated, as a step's are

@@ -128,9 +128,12 @@ class ObservationWriter:
         self._moving = [(index, name) for index, name in self._dynamic if name not in ("t", "tau")]
         self._template = np.zeros((sim.n_envs, sim.n_followers, layout.size))
 
-    def refresh(self, sim: BatchSim) -> None:
-        """Call after every reset of the simulator."""
+    def refresh(self, sim: BatchSim, e0: np.ndarray | None = None) -> None:
+        """Call after every reset of the simulator; ``e0`` ``(B, N, n)``: the e(0) the agents read, where it is not
+        the simulator's (a noisy reading)."""
         self.layout.fill(sim, self._template)
+        if e0 is not None and "e0" in self.layout:
+            _assign(self._template, self.layout["e0"], e0)
 
     def write(self, sim: BatchSim, dtype: np.dtype) -> np.ndarray:
         """Every agent's observation, a fresh ``(B, N, size)`` array of ``dtype``."""

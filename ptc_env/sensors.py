@@ -77,12 +77,11 @@ class MeasurementNoise:
             self._block[start:, b] = self._rngs[b].standard_normal(shape) * self.sigma
 
     def apply(self, obs: np.ndarray, layout: ObservationLayout) -> np.ndarray:
-        """The observations ``(B, N, d)`` as measured: the current sample's noise added to the measured fields."""
+        """The observations ``(B, N, d)`` as measured: the current sample's noise added to e and the received
+        neighbour inputs (the reading of e(0), :attr:`e0`, is part of the observation writer's template)."""
         current = self._block[self._pos]
         n = self.order
         obs[..., layout["e"]] += current[..., :n]
-        if "e0" in layout:
-            obs[..., layout["e0"]] = self.e0
         if self.channels > n and "neighbour_input" in layout:
             obs[..., layout["neighbour_input"].start] += current[..., n]
         return obs
