@@ -453,12 +453,11 @@ def cmd_tasks(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_evaluate_task(args: argparse.Namespace, tasks: list[str] | None = None) -> int:
-    """Evaluate on frozen benchmark tasks (``tasks``, by default ``--task``): a task fixes its env and
-    episodes, so any option that would change them is refused rather than silently ignored."""
+def cmd_evaluate_task(args: argparse.Namespace, tasks: list[str]) -> int:
+    """Evaluate on frozen benchmark tasks ``tasks``: a task fixes its env and episodes, so any option that would
+    change them is refused rather than silently ignored."""
     from .harness.benchmark import run_benchmark
 
-    tasks = args.task if tasks is None else tasks
     given = [f"--{k.replace('_', '-')}" for k in _EVAL_PHYSICS if getattr(args, k, None) is not None]
     if given:
         raise _OptionError(f"--task fixes the environment: {', '.join(given)} cannot be given with it")

@@ -224,12 +224,6 @@ class BenchmarkResult:
         self.files = write_report(out, texts, draw, writer="python: BenchmarkResult.write()")
         return self.files
 
-    def write_curves(self, out: str | Path) -> Path:
-        """curves.csv under ``out`` (:meth:`curves_rows`)."""
-        path = Path(out) / CURVES_FILE
-        path.write_text(csv_text(self.curves_rows()))
-        return path
-
     def write_figures(self, out: str | Path) -> list[Path]:
         """figures/<task>.png (:func:`plot_task`) and, per learned row whose runs all have evaluations.csv,
         figures/learning_<policy>.png (:func:`plot_learning_curves`), named after the row's label."""
@@ -831,8 +825,8 @@ def replot(out: str | Path, *, allow_pickle: bool = False, progress: bool = True
     with out_lock(out, "python: replot()"):
         result = load_result(out)
         _fill_curves(result, allow_pickle, progress)
-        (out / "summary.md").write_text(result.summary())
-        result.files = [out / "summary.md", result.write_curves(out), *result.write_figures(out)]
+        texts = {"summary.md": result.summary(), CURVES_FILE: csv_text(result.curves_rows())}
+        result.files = write_report(out, texts, result.write_figures, writer="python: replot()")
     return result
 
 
