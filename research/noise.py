@@ -21,8 +21,8 @@ IQM max|v|, the clipped share and the wall time) under ``--out`` and prints the 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
-import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -30,11 +30,9 @@ from typing import Any
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from baselines.harness.benchmark import run_benchmark  # noqa: E402
-from baselines.harness.io import write_csv  # noqa: E402
-from ptc_env.tasks import _BASE, Task  # noqa: E402
+from baselines.harness.benchmark import run_benchmark
+from baselines.harness.io import write_csv
+from ptc_env.tasks import get_task
 
 BASELINES: tuple[str, ...] = (
     "tbg_sampled",
@@ -57,8 +55,12 @@ def kf_specs(sigma: float, qs: Sequence[float], variants: Sequence[str]) -> list
 
 def evaluate(sigma: float, policies: Sequence[str], episodes: int, split: str) -> list[dict[str, Any]]:
     """One row per policy: its metrics on ``episodes`` episodes of ``split`` at noise ``sigma``."""
-    task = Task("noise_probe_v0", f"consensus_noisy_v0's configuration at sigma {sigma:g}",
-                dict(_BASE, measurement_noise=sigma), episodes=episodes, validation_episodes=episodes)  # fmt: skip
+    noisy = get_task("consensus_noisy_v0")
+    task = dataclasses.replace(
+        noisy, name="noise_probe_v0", description=f"{noisy.name}'s configuration at sigma {sigma:g}",
+        config={**noisy.config, "measurement_noise": sigma}, train_task="noise_probe_v0",
+        episodes=episodes, validation_episodes=episodes,
+    )  # fmt: skip
     rows = []
     for spec in policies:
         t0 = time.perf_counter()

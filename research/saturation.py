@@ -26,6 +26,7 @@ row per policy and episode), summary.json and summary.md under --out.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import time
 from pathlib import Path
@@ -41,10 +42,11 @@ from baselines.harness.io import write_csv
 from baselines.harness.stats import iqm
 from baselines.protocols.tbg_sampled import plan_tables
 from baselines.references import ZeroPolicy
-from ptc_env.tasks import _BASE, Task
+from ptc_env.tasks import Task, get_task
 
-BOUND = 3.0
-CONFIG: dict[str, Any] = dict(_BASE, action_bound=BOUND)
+TASK = get_task("consensus_saturated_v0")
+CONFIG: dict[str, Any] = dict(TASK.config)
+BOUND = float(CONFIG["action_bound"])
 MARGINS = (0.6, 0.8, 0.9, 0.95, 1.0)
 POLICIES = (
     "tbg_sampled",
@@ -59,8 +61,7 @@ CEILING = "bounded plan exists"
 
 def saturated_task(episodes: int) -> Task:
     """The saturated configuration as a task whose splits both hold ``episodes`` episodes."""
-    return Task("consensus_saturated_v0", "as nominal, |a|, |v| <= 3", CONFIG,
-                episodes=episodes, validation_episodes=episodes)  # fmt: skip
+    return dataclasses.replace(TASK, episodes=episodes, validation_episodes=episodes)
 
 
 def evaluate(task: Task, spec: str, split: str) -> tuple[dict[str, Any], list[dict[str, Any]]]:
