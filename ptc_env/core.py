@@ -400,7 +400,7 @@ class BatchSim:
             for key, val in self.disturbance.sample(rng, N).items():
                 self._params[key][:, b] = val
             if self._dropout:  # this episode's losses: a generator of their own, seeded from the episode's
-                self._links.seed(b, rng)
+                self._links.seed(b, self.episode_generator(b))
         self._XL[:, ids] = self.leader.x0[:, None]
         self._k[ids] = 0
         self._k_max = int(self._k.max())

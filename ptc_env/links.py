@@ -98,9 +98,9 @@ class LinkChannel:
             state["_loop_mats"] = None
         return state
 
-    def seed(self, b: int, episode_rng: np.random.Generator) -> None:
-        """Environment b's losses this episode: a generator of their own, seeded from the episode's."""
-        self._rngs[b] = np.random.default_rng(int(episode_rng.integers(2**63)))
+    def seed(self, b: int, rng: np.random.Generator) -> None:
+        """Environment b's losses this episode are drawn from ``rng`` (its own, :meth:`BatchSim.episode_generator`)."""
+        self._rngs[b] = rng
 
     def reset(self, ids: Sequence[int] | np.ndarray) -> None:
         """Nothing received, nothing lost yet in environments ``ids``; their next draws from their generators."""
